@@ -1,0 +1,345 @@
+"""Lagrangian dynamics of the climbing robot, derived once from `climbot.kinematics`.
+
+All quantities are CasADi Functions with named inputs and outputs, built on
+first use and cached per (grasping pair, passive set).  Shapes and units:
+
+    q, qd, qdd  9x1  canonical coordinates (MODEL.md) and their derivatives
+    u           6x1  efforts (F_a, F_b, F_c in N; tau_d, tau_e, tau_f in N·m)
+    F           3x1  task wrench (Fx, Fy in N, Mz in N·m) that the moving
+                     gripper exerts on its surroundings (world frame)
+    anchors     4x1  world positions (m) of the two grasped grippers, in the
+                     order of the pair's letters
+    lam         4x1  forces (N, world frame) the truss exerts on the two
+                     grasped grippers, in the same order
+
+Equations of motion in canonical coordinates, grippers i and j pinned:
+
+    M(q) qdd + h(q, qd) = B u + A(q)^T lam - J_ee(q)^T F,     h = C qd + g
+    A(q) qdd + Adot(q, qd) qd = 0
+
+where B maps efforts onto their own coordinates (d_k, phi_k), A is the
+Jacobian of the grasp constraint gripper_i(q) - anchor_i = 0, and J_ee the
+Jacobian of the moving gripper's pose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from .kinematics import (COORDINATES, EFFORT_COORDINATE, EFFORTS, NQ, Kinematics)
+from .params import LIMBS, Limits, Params, RobotParams
+
+PAIRS = ("ab", "bc", "ac")
+"""The three grasping pairs, in canonical spelling."""
+
+
+def normalise_pair(grasping: str) -> str:
+    """Return the canonical spelling ("ab", "bc" or "ac") of a grasping pair."""
+    if isinstance(grasping, str) and len(grasping) == 2 and set(grasping) <= set(LIMBS) \
+            and grasping[0] != grasping[1]:
+        return "".join(sorted(grasping))
+    raise ValueError(f"grasping = {grasping!r} is invalid: use one of {', '.join(PAIRS)}")
+
+
+def moving_limb(grasping: str) -> str:
+    """The limb that is not grasping."""
+    pair = normalise_pair(grasping)
+    return next(k for k in LIMBS if k not in pair)
+
+
+def normalise_passive(passive) -> tuple[str, ...]:
+    """Return passive efforts as a sorted tuple of effort names (may be empty)."""
+    if passive is None:
+        names: tuple = ()
+    elif isinstance(passive, str):
+        names = (passive,)
+    else:
+        names = tuple(passive)
+    for name in names:
+        if name not in EFFORTS:
+            raise ValueError(f"unknown joint {name!r}: efforts are named {', '.join(EFFORTS)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"passive = {passive!r} names a joint twice")
+    if len(names) > 1:
+        raise ValueError(
+            f"passive = {passive!r}: at most one effort may be passive; the grasped robot has "
+            f"5 degrees of freedom and needs at least 5 working actuators"
+        )
+    return tuple(sorted(names, key=EFFORTS.index))
+
+
+class SingularActiveSet(ValueError):
+    """The chosen active joints cannot produce the motion at this state."""
+
+
+@dataclass(frozen=True)
+class GraspFunctions:
+    """Grasp constraint of one pair.
+
+    constraint(q, anchors) -> phi (4x1, m); jacobian(q) -> A (4x9);
+    drift(q, qd) -> Adot qd (4x1, m/s²).
+    """
+
+    pair: str
+    constraint: ca.Function
+    jacobian: ca.Function
+    drift: ca.Function
+
+
+class RobotModel:
+    """The robot's dynamics as cached CasADi Functions.
+
+    Build one per parameter set (`model_for(params)` caches them); every
+    consumer (gait, controllers, OCPs, plots) calls these Functions and
+    derives no physics of its own.
+
+    Always-built Functions (inputs -> outputs):
+        mass_matrix(q) -> M (9x9)
+        bias(q, qd) -> h (9x1) = C qd + g
+        coriolis(q, qd) -> C (9x9), Christoffel form, so that Mdot - 2C is skew
+        gravity(q) -> g (9x1)
+        energy(q, qd) -> T, V (J; V measured from y = 0)
+        grippers(q) -> P (2x3), columns a, b, c
+        bodies(q) -> P (3x7): x, y, angle of chassis, cylinder_k, piston_k
+    """
+
+    def __init__(self, robot: RobotParams | None = None, limits: Limits | None = None):
+        self.robot = robot or RobotParams()
+        self.limits = limits or Limits()
+        kin = Kinematics(self.robot)
+        self.kin = kin
+        q = kin.q
+        qd = ca.SX.sym("qd", NQ)
+        self._q, self._qd = q, qd
+
+        mass = ca.SX.zeros(NQ, NQ)
+        potential = 0
+        for body in kin.bodies:
+            jp = ca.jacobian(body.position, q)
+            jr = ca.jacobian(body.angle, q)
+            mass += body.mass * (jp.T @ jp) + body.inertia * (jr.T @ jr)
+            potential += body.mass * self.robot.gravity * body.position[1]
+        kinetic = 0.5 * qd.T @ mass @ qd
+        g = ca.gradient(potential, q)
+        mdot = ca.reshape(ca.jtimes(ca.vec(mass), q, qd), NQ, NQ)
+        jmqd = ca.jacobian(mass @ qd, q)
+        coriolis = 0.5 * (mdot + jmqd - jmqd.T)
+        h = coriolis @ qd + g
+        self._M, self._h, self._g, self._C = mass, h, g, coriolis
+
+        self.mass_matrix = ca.Function("mass_matrix", [q], [mass], ["q"], ["M"])
+        self.bias = ca.Function("bias", [q, qd], [h], ["q", "qd"], ["h"])
+        self.coriolis = ca.Function("coriolis", [q, qd], [coriolis], ["q", "qd"], ["C"])
+        self.gravity = ca.Function("gravity", [q], [g], ["q"], ["g"])
+        self.energy = ca.Function("energy", [q, qd], [kinetic, potential],
+                                  ["q", "qd"], ["T", "V"])
+        self.grippers = ca.Function(
+            "grippers", [q], [ca.horzcat(*[kin.gripper[k] for k in LIMBS])], ["q"], ["P"])
+        self.bodies = ca.Function(
+            "bodies", [q],
+            [ca.horzcat(*[ca.vertcat(b.position, b.angle) for b in kin.bodies])], ["q"], ["P"])
+        self.body_names = tuple(b.name for b in kin.bodies)
+
+        self.B = np.zeros((NQ, len(EFFORTS)))
+        for j, name in enumerate(EFFORTS):
+            self.B[EFFORT_COORDINATE[name], j] = 1.0
+
+        self._grasp: dict[str, GraspFunctions] = {}
+        self._ee: dict[str, ca.Function] = {}
+        self._inverse: dict[tuple, ca.Function] = {}
+        self._forward: dict[str, ca.Function] = {}
+        self._reduced: dict[tuple, ca.Function] = {}
+        _smoke_test(self.mass_matrix, self.bias)
+
+    # ------------------------------------------------------------------ pieces
+    def _grasp_sx(self, pair: str):
+        q, qd = self._q, self._qd
+        i, j = pair
+        anchors = ca.SX.sym("anchors", 4)
+        points = ca.vertcat(self.kin.gripper[i], self.kin.gripper[j])
+        a = ca.jacobian(points, q)
+        drift = ca.jtimes(a @ qd, q, qd)
+        return anchors, points - anchors, a, drift
+
+    def grasp(self, grasping: str) -> GraspFunctions:
+        """Grasp constraint Functions of a pair (cached)."""
+        pair = normalise_pair(grasping)
+        if pair not in self._grasp:
+            q, qd = self._q, self._qd
+            anchors, phi, a, drift = self._grasp_sx(pair)
+            self._grasp[pair] = GraspFunctions(
+                pair,
+                ca.Function(f"grasp_{pair}", [q, anchors], [phi], ["q", "anchors"], ["phi"]),
+                ca.Function(f"grasp_jacobian_{pair}", [q], [a], ["q"], ["A"]),
+                ca.Function(f"grasp_drift_{pair}", [q, qd], [drift], ["q", "qd"], ["Adot_qd"]),
+            )
+        return self._grasp[pair]
+
+    def end_effector(self, limb: str) -> ca.Function:
+        """ee_<limb>(q, qd) -> pose (3x1: m, m, rad), J (3x9), Jdot_qd (3x1) (cached)."""
+        if limb not in LIMBS:
+            raise ValueError(f"limb = {limb!r} is invalid: use one of {', '.join(LIMBS)}")
+        if limb not in self._ee:
+            q, qd = self._q, self._qd
+            pose = self.kin.ee_pose(limb)
+            jac = ca.jacobian(pose, q)
+            self._ee[limb] = ca.Function(
+                f"ee_{limb}", [q, qd], [pose, jac, ca.jtimes(jac @ qd, q, qd)],
+                ["q", "qd"], ["pose", "J", "Jdot_qd"])
+        return self._ee[limb]
+
+    # --------------------------------------------------------- inverse dynamics
+    def inverse_dynamics_function(self, grasping: str, passive=()) -> ca.Function:
+        """inverse_dynamics_<pair>_<passive>(q, qd, qdd, F) -> u (6x1), lam (4x1).
+
+        With one passive effort the five others and the four grasp reactions
+        are found from the nine equations of motion exactly; the passive
+        effort is exactly zero.  With none passive the actuation is
+        redundant: the efforts minimising sum((u/u_ref)^2) are returned.
+        `F` is the task wrench of the moving gripper (zeros for free motion).
+        The Function also returns `cond`, the reciprocal condition estimate
+        of the matrix solved for the reactions (0 at a singular active set).
+        """
+        pair = normalise_pair(grasping)
+        names = normalise_passive(passive)
+        key = (pair, names)
+        if key not in self._inverse:
+            self._inverse[key] = self._build_inverse(pair, names)
+        return self._inverse[key]
+
+    def _build_inverse(self, pair: str, passive: tuple[str, ...]) -> ca.Function:
+        q, qd = self._q, self._qd
+        qdd = ca.SX.sym("qdd", NQ)
+        force = ca.SX.sym("F", 3)
+        _, _, a, _ = self._grasp_sx(pair)
+        jee = ca.jacobian(self.kin.ee_pose(moving_limb(pair)), q)
+        rhs = self._M @ qdd + self._h + jee.T @ force
+        unactuated = [0, 1, 2] + [EFFORT_COORDINATE[n] for n in passive]
+        actuated = [EFFORT_COORDINATE[n] for n in EFFORTS if n not in passive]
+        at = a.T
+        if len(passive) == 1:
+            a_dep = at[unactuated, :]
+            lam = ca.solve(a_dep, rhs[unactuated])
+            conditioning = ca.fabs(ca.det(a_dep))
+        else:
+            weights = np.array(self.limits.ratings()) ** -2.0
+            a_b = at[actuated, :]
+            a_0 = at[unactuated, :]
+            kkt = ca.blockcat([[a_b.T @ ca.diag(weights) @ a_b, a_0.T],
+                               [a_0, ca.SX.zeros(3, 3)]])
+            sol = ca.solve(kkt, ca.vertcat(a_b.T @ ca.diag(weights) @ rhs[actuated],
+                                           rhs[unactuated]))
+            lam = sol[:4]
+            conditioning = ca.fabs(ca.det(kkt))
+        residual = rhs - at @ lam
+        u = ca.SX.zeros(len(EFFORTS))
+        for name in EFFORTS:
+            if name not in passive:
+                u[EFFORTS.index(name)] = residual[EFFORT_COORDINATE[name]]
+        tag = passive[0] if passive else "all_active"
+        return ca.Function(f"inverse_dynamics_{pair}_{tag}", [q, qd, qdd, force],
+                           [u, lam, conditioning], ["q", "qd", "qdd", "F"],
+                           ["u", "lam", "cond"])
+
+    # --------------------------------------------------------- forward dynamics
+    def forward_dynamics_function(self, grasping: str) -> ca.Function:
+        """forward_dynamics_<pair>(q, qd, u, F) -> qdd (9x1), lam (4x1) (cached).
+
+        Solves the constrained equations of motion with both grasps rigid
+        (an index-1 DAE: the constraint holds at acceleration level).
+        """
+        pair = normalise_pair(grasping)
+        if pair not in self._forward:
+            q, qd = self._q, self._qd
+            u = ca.SX.sym("u", len(EFFORTS))
+            force = ca.SX.sym("F", 3)
+            _, _, a, drift = self._grasp_sx(pair)
+            jee = ca.jacobian(self.kin.ee_pose(moving_limb(pair)), q)
+            kkt = ca.blockcat([[self._M, -a.T], [a, ca.SX.zeros(4, 4)]])
+            rhs = ca.vertcat(ca.DM(self.B) @ u - jee.T @ force - self._h, -drift)
+            sol = ca.solve(kkt, rhs)
+            self._forward[pair] = ca.Function(
+                f"forward_dynamics_{pair}", [q, qd, u, force], [sol[:NQ], sol[NQ:]],
+                ["q", "qd", "u", "F"], ["qdd", "lam"])
+        return self._forward[pair]
+
+    # ------------------------------------------------------------ reduced model
+    def reduced_function(self, grasping: str, passive) -> ca.Function:
+        """The paper's reduced model (Eq. 5-6) in the five active joint coordinates.
+
+        reduced_<pair>_<passive>(q, qd) -> D (5x5), C (5x5), g (5x1), G (9x5),
+        J (3x5), Gdot_qdn (9x1).  The independent coordinates q_n are the
+        coordinates of the five active efforts, in the order of EFFORTS;
+        qd = G q̇_n and qdd = G q̈_n + Gdot_qdn.  Then
+            u_active = D q̈_n + C q̇_n + g + J^T F
+        with Ddot - 2C skew-symmetric, and J the Jacobian of the moving
+        gripper's pose (Eq. 4).  q and qd must satisfy the grasps.
+        """
+        pair = normalise_pair(grasping)
+        names = normalise_passive(passive)
+        if len(names) != 1:
+            raise ValueError(
+                f"passive = {passive!r}: the reduced model needs exactly one passive effort "
+                f"so that the five active joints are the independent coordinates"
+            )
+        key = (pair, names)
+        if key not in self._reduced:
+            self._reduced[key] = self._build_reduced(pair, names)
+        return self._reduced[key]
+
+    def independent_indices(self, passive) -> list[int]:
+        """Indices in q of the active joints' coordinates (the paper's IGCs)."""
+        names = normalise_passive(passive)
+        return [EFFORT_COORDINATE[n] for n in EFFORTS if n not in names]
+
+    def _build_reduced(self, pair: str, passive: tuple[str, ...]) -> ca.Function:
+        q, qd = self._q, self._qd
+        _, _, a, _ = self._grasp_sx(pair)
+        ind = self.independent_indices(passive)
+        dep = [0, 1, 2, EFFORT_COORDINATE[passive[0]]]
+        gmat = ca.SX.zeros(NQ, len(ind))
+        dep_block = -ca.solve(a[:, dep], a[:, ind])
+        for col, i in enumerate(ind):
+            gmat[i, col] = 1
+        for row, i in enumerate(dep):
+            gmat[i, :] = dep_block[row, :]
+        qdn = qd[ind]
+        gdot = ca.reshape(ca.jtimes(ca.vec(gmat), q, qd), NQ, len(ind))
+        d = gmat.T @ self._M @ gmat
+        c = gmat.T @ (self._M @ gdot + self._C @ gmat)
+        g = gmat.T @ self._g
+        jee = ca.jacobian(self.kin.ee_pose(moving_limb(pair)), q) @ gmat
+        return ca.Function(
+            f"reduced_{pair}_{passive[0]}", [q, qd], [d, c, g, gmat, jee, gdot @ qdn],
+            ["q", "qd"], ["D", "C", "g", "G", "J", "Gdot_qdn"])
+
+
+def _smoke_test(mass_matrix: ca.Function, bias: ca.Function) -> None:
+    """Evaluate freshly built Functions once, so a broken build fails at once."""
+    q0 = np.array([0.2, 0.23, 0.0, 0.0, 0.0, 0.0, 4.19, 5.24, 1.57])
+    m = np.array(mass_matrix(q0))
+    h = np.array(bias(q0, np.zeros(NQ)))
+    if not (np.all(np.isfinite(m)) and np.all(np.isfinite(h))):
+        raise RuntimeError("the dynamics Functions gave non-finite values at a test point")
+
+
+@lru_cache(maxsize=16)
+def _model_for(robot: RobotParams, limits: Limits) -> RobotModel:
+    return RobotModel(robot, limits)
+
+
+def model_for(params: Params | RobotParams | None = None) -> RobotModel:
+    """The cached RobotModel for a parameter set (built once per parameter set)."""
+    if params is None:
+        params = Params()
+    if isinstance(params, RobotParams):
+        return _model_for(params, Limits())
+    return _model_for(params.robot, params.limits)
+
+
+__all__ = ["PAIRS", "COORDINATES", "EFFORTS", "RobotModel", "model_for", "moving_limb",
+           "normalise_pair", "normalise_passive", "SingularActiveSet"]

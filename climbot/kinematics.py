@@ -1,0 +1,99 @@
+"""Body positions of the robot as CasADi SX expressions of the canonical coordinates.
+
+This is the only place where the robot's geometry is written.  Everything
+else (constraints, Jacobians, the Lagrangian) is derived from these
+expressions by automatic differentiation.
+
+Canonical coordinates (MODEL.md), world frame x right, y up:
+    q = [x, y, psi, d_a, d_b, d_c, phi_a, phi_b, phi_c]
+x, y: chassis centroid (m); psi: chassis angle (rad); d_k: jack extension
+(m); phi_k: motor angle, the limb's absolute direction minus psi (rad).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+from .params import LIMBS, VERTEX_ANGLES, RobotParams
+
+COORDINATES = ("x", "y", "psi", "d_a", "d_b", "d_c", "phi_a", "phi_b", "phi_c")
+"""Names of the nine canonical coordinates, in order."""
+
+EFFORTS = ("F_a", "F_b", "F_c", "tau_d", "tau_e", "tau_f")
+"""Names of the six actuator efforts, in order."""
+
+MOTOR_OF = {"a": "tau_d", "b": "tau_e", "c": "tau_f"}
+JACK_OF = {"a": "F_a", "b": "F_b", "c": "F_c"}
+LIMB_OF_EFFORT = {**{v: k for k, v in MOTOR_OF.items()}, **{v: k for k, v in JACK_OF.items()}}
+
+EFFORT_COORDINATE = {
+    "F_a": 3, "F_b": 4, "F_c": 5, "tau_d": 6, "tau_e": 7, "tau_f": 8,
+}
+"""Index in q of the coordinate each effort is conjugate to."""
+
+NQ = len(COORDINATES)
+
+
+def jack_index(limb: str) -> int:
+    """Index of d_limb in q."""
+    return 3 + LIMBS.index(limb)
+
+
+def motor_index(limb: str) -> int:
+    """Index of phi_limb in q."""
+    return 6 + LIMBS.index(limb)
+
+
+@dataclass(frozen=True)
+class BodyPoint:
+    """A rigid body's centre of mass and absolute angle, as SX of q."""
+
+    name: str
+    mass: float
+    inertia: float
+    position: ca.SX  # 2x1, world frame, m
+    angle: ca.SX  # 1x1, absolute angle, rad
+
+
+class Kinematics:
+    """Symbolic kinematics of the robot for one set of parameters.
+
+    Attributes:
+        q: the 9x1 SX symbol of canonical coordinates.
+        bodies: the seven rigid bodies (chassis, three cylinders, three pistons).
+        vertex[k], gripper[k]: 2x1 SX world positions of limb k's vertex and gripper.
+        limb_angle[k]: absolute direction of limb k, psi + phi_k (rad).
+    """
+
+    def __init__(self, robot: RobotParams):
+        self.robot = robot
+        q = ca.SX.sym("q", NQ)
+        self.q = q
+        x, y, psi = q[0], q[1], q[2]
+        centroid = ca.vertcat(x, y)
+        rot = ca.vertcat(ca.horzcat(ca.cos(psi), -ca.sin(psi)),
+                         ca.horzcat(ca.sin(psi), ca.cos(psi)))
+        self.rotation = rot
+        self.vertex, self.gripper, self.limb_angle = {}, {}, {}
+        bodies = [BodyPoint("chassis", robot.m_chassis, robot.I_chassis, centroid, psi)]
+        r = robot.vertex_radius
+        for k in LIMBS:
+            alpha = VERTEX_ANGLES[k]
+            d = q[jack_index(k)]
+            theta = psi + q[motor_index(k)]
+            axis = ca.vertcat(ca.cos(theta), ca.sin(theta))
+            vertex = centroid + rot @ ca.DM([r * ca.cos(alpha), r * ca.sin(alpha)])
+            self.vertex[k] = vertex
+            self.limb_angle[k] = theta
+            self.gripper[k] = vertex + (robot.L1 + robot.L2 + d) * axis
+            bodies.append(BodyPoint(f"cylinder_{k}", robot.m_cylinder, robot.I_cylinder,
+                                    vertex + (robot.L1 / 2) * axis, theta))
+            bodies.append(BodyPoint(f"piston_{k}", robot.m_piston, robot.I_piston,
+                                    vertex + (robot.L1 + d + robot.L2 / 2) * axis, theta))
+        self.bodies = tuple(bodies)
+
+    def ee_pose(self, limb: str) -> ca.SX:
+        """Pose (ee_x, ee_y, ee_phi) of limb's gripper: position (m) and absolute angle (rad)."""
+        return ca.vertcat(self.gripper[limb], self.limb_angle[limb])

@@ -1,0 +1,158 @@
+"""Parameters of the robot, the truss and the effort measure (MODEL.md, Table I).
+
+Every number the physics depends on lives here, in frozen dataclasses that
+validate themselves on construction.  SI units throughout: m, kg, kg·m², s,
+N, N·m, rad.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+LIMBS = ("a", "b", "c")
+"""Limb names, in the order of the canonical coordinates."""
+
+VERTEX_ANGLES = {"a": math.radians(210.0), "b": math.radians(330.0), "c": math.radians(90.0)}
+"""Direction of each chassis vertex from the centroid, in the chassis frame (rad)."""
+
+
+def _check_positive(obj, name: str) -> None:
+    value = getattr(obj, name)
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ValueError(
+            f"{type(obj).__name__}.{name} = {value!r} is invalid: it must be a finite number > 0"
+        )
+
+
+def _check_nonnegative(obj, name: str) -> None:
+    value = getattr(obj, name)
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+        raise ValueError(
+            f"{type(obj).__name__}.{name} = {value!r} is invalid: it must be a finite number >= 0"
+        )
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Geometry and inertia of the robot (Table I and MODEL.md).
+
+    Attributes:
+        b: side of the equilateral chassis triangle, m.
+        L1: cylinder length, m; the cylinder's CM is L1/2 from the vertex.
+        L2: piston length, m; the piston's CM is L1 + d + L2/2 from the vertex.
+        m_chassis, I_chassis: chassis mass (kg) and inertia about its centroid (kg·m²).
+        m_cylinder, I_cylinder: each cylinder's mass (kg) and inertia about its CM (kg·m²).
+        m_piston, I_piston: each piston's mass (kg) and inertia about its CM (kg·m²).
+        gravity: magnitude of gravity, m/s², acting along world -y.
+    """
+
+    b: float = 0.2
+    L1: float = 0.1
+    L2: float = 0.1
+    m_chassis: float = 4.0
+    I_chassis: float = 0.003
+    m_cylinder: float = 2.0
+    I_cylinder: float = 0.0016
+    m_piston: float = 2.0
+    I_piston: float = 0.0016
+    gravity: float = 9.81
+
+    def __post_init__(self) -> None:
+        for name in ("b", "L1", "L2", "m_chassis", "I_chassis", "m_cylinder",
+                     "I_cylinder", "m_piston", "I_piston"):
+            _check_positive(self, name)
+        _check_nonnegative(self, "gravity")
+
+    @property
+    def vertex_radius(self) -> float:
+        """Distance from the centroid to each vertex, b/√3 (m)."""
+        return self.b / math.sqrt(3.0)
+
+    @property
+    def base_length(self) -> float:
+        """Limb length with the jack retracted, L1 + L2 (m)."""
+        return self.L1 + self.L2
+
+    def scaled_masses(self, factor: float) -> "RobotParams":
+        """A copy with every mass and inertia multiplied by `factor` (model mismatch)."""
+        if not (math.isfinite(factor) and factor > 0):
+            raise ValueError(f"mass scale factor = {factor!r} is invalid: it must be > 0")
+        changes = {f.name: getattr(self, f.name) * factor for f in fields(self)
+                   if f.name.startswith(("m_", "I_"))}
+        return RobotParams(**{**self.__dict__, **changes})
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Joint ranges and effort ratings.
+
+    Attributes:
+        d_min, d_max: jack stroke, m (0 <= d_min < d_max).
+        motor_half_range: half-width of each motor's range about its vertex's
+            outward radial direction, rad (default 150°; must lie in (0, π]).
+            150° is also the condition that a limb does not pass through the
+            chassis, whose interior angle at a vertex is 60°.
+        jack_rating: reference force for the effort measure J, N.
+        motor_rating: reference torque for the effort measure J, N·m.
+    """
+
+    d_min: float = 0.0
+    d_max: float = 0.1
+    motor_half_range: float = math.radians(150.0)
+    jack_rating: float = 100.0
+    motor_rating: float = 10.0
+
+    def __post_init__(self) -> None:
+        _check_nonnegative(self, "d_min")
+        _check_positive(self, "d_max")
+        if self.d_min >= self.d_max:
+            raise ValueError(
+                f"Limits.d_min = {self.d_min!r} must be below Limits.d_max = {self.d_max!r}"
+            )
+        _check_positive(self, "motor_half_range")
+        if self.motor_half_range > math.pi:
+            raise ValueError(
+                f"Limits.motor_half_range = {self.motor_half_range!r} rad is invalid: "
+                f"it must lie in (0, π]"
+            )
+        _check_positive(self, "jack_rating")
+        _check_positive(self, "motor_rating")
+
+    def motor_range(self, limb: str) -> tuple[float, float]:
+        """(lower, upper) bound of motor angle phi_limb, rad."""
+        centre = VERTEX_ANGLES[limb]
+        return centre - self.motor_half_range, centre + self.motor_half_range
+
+    def ratings(self) -> tuple[float, ...]:
+        """Rating of each of the six efforts (F_a, F_b, F_c, tau_d, tau_e, tau_f)."""
+        return (self.jack_rating,) * 3 + (self.motor_rating,) * 3
+
+
+@dataclass(frozen=True)
+class Truss:
+    """The truss the robot climbs: two vertical poles, grasp sites every h.
+
+    Attributes:
+        W: pole spacing, m (poles at x = 0 and x = W).
+        h: rung spacing, m; one gait cycle raises the robot by h.
+        H: height on the right pole where gripper c grasps in step 1, m.
+    """
+
+    W: float = 0.4
+    h: float = 0.1
+    H: float = 0.4
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "W")
+        _check_positive(self, "h")
+        _check_positive(self, "H")
+
+
+@dataclass(frozen=True)
+class Params:
+    """Everything the model needs, in one immutable object."""
+
+    robot: RobotParams = field(default_factory=RobotParams)
+    limits: Limits = field(default_factory=Limits)
+    truss: Truss = field(default_factory=Truss)
