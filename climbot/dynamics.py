@@ -151,7 +151,7 @@ class RobotModel:
         self._grasp: dict[str, GraspFunctions] = {}
         self._ee: dict[str, ca.Function] = {}
         self._inverse: dict[tuple, ca.Function] = {}
-        self._forward: dict[str, ca.Function] = {}
+        self._forward: dict[tuple, ca.Function] = {}
         self._reduced: dict[tuple, ca.Function] = {}
         _smoke_test(self.mass_matrix, self.bias)
 
@@ -246,26 +246,59 @@ class RobotModel:
                            ["u", "lam", "cond"])
 
     # --------------------------------------------------------- forward dynamics
-    def forward_dynamics_function(self, grasping: str) -> ca.Function:
-        """forward_dynamics_<pair>(q, qd, u, F) -> qdd (9x1), lam (4x1) (cached).
+    def forward_dynamics_function(self, grasping: str, passive=None) -> ca.Function:
+        """forward_dynamics_<pair>[_<passive>](q, qd, u, F) -> qdd (9x1) (cached).
 
         Solves the constrained equations of motion with both grasps rigid
         (an index-1 DAE: the constraint holds at acceleration level).
+
+        With `passive=None` the full KKT system in q̈ and the reactions is
+        solved: valid at every non-singular configuration of the chain.
+        With `passive` naming an effort, the system is solved in the
+        coordinates of that active set (qdd = G q̈_n + w, D q̈_n = Gᵀ(...)),
+        about twice as fast, but singular exactly where that active set is.
+        Only the KKT form also returns the grasp reactions lam (4x1, N).
         """
         pair = normalise_pair(grasping)
-        if pair not in self._forward:
-            q, qd = self._q, self._qd
-            u = ca.SX.sym("u", len(EFFORTS))
-            force = ca.SX.sym("F", 3)
-            _, _, a, drift = self._grasp_sx(pair)
-            jee = ca.jacobian(self.kin.ee_pose(moving_limb(pair)), q)
+        names = None if passive is None else normalise_passive(passive)
+        key = (pair, names)
+        if key not in self._forward:
+            self._forward[key] = self._build_forward(pair, names)
+        return self._forward[key]
+
+    def _build_forward(self, pair: str, passive) -> ca.Function:
+        q, qd = self._q, self._qd
+        u = ca.SX.sym("u", len(EFFORTS))
+        force = ca.SX.sym("F", 3)
+        _, _, a, drift = self._grasp_sx(pair)
+        jee = ca.jacobian(self.kin.ee_pose(moving_limb(pair)), q)
+        applied = ca.DM(self.B) @ u - jee.T @ force - self._h
+        if passive is None:
             kkt = ca.blockcat([[self._M, -a.T], [a, ca.SX.zeros(4, 4)]])
-            rhs = ca.vertcat(ca.DM(self.B) @ u - jee.T @ force - self._h, -drift)
-            sol = ca.solve(kkt, rhs)
-            self._forward[pair] = ca.Function(
-                f"forward_dynamics_{pair}", [q, qd, u, force], [sol[:NQ], sol[NQ:]],
-                ["q", "qd", "u", "F"], ["qdd", "lam"])
-        return self._forward[pair]
+            sol = ca.solve(kkt, ca.vertcat(applied, -drift))
+            return ca.Function(f"forward_dynamics_{pair}", [q, qd, u, force],
+                               [sol[:NQ], sol[NQ:]], ["q", "qd", "u", "F"], ["qdd", "lam"])
+        if len(passive) != 1:
+            raise ValueError("the partitioned forward dynamics needs exactly one passive effort")
+        gmat, dep = self._null_basis(a, passive)
+        w = ca.SX.zeros(NQ)
+        w[dep] = ca.solve(a[:, dep], -drift)
+        reduced_mass = gmat.T @ self._M @ gmat
+        qddn = ca.solve(reduced_mass, gmat.T @ (applied - self._M @ w))
+        return ca.Function(f"forward_dynamics_{pair}_{passive[0]}", [q, qd, u, force],
+                           [gmat @ qddn + w], ["q", "qd", "u", "F"], ["qdd"])
+
+    def _null_basis(self, a: ca.SX, passive: tuple[str, ...]):
+        """G (9x5) with A G = 0 and identity rows at the active coordinates; dependent indices."""
+        ind = self.independent_indices(passive)
+        dep = [0, 1, 2, EFFORT_COORDINATE[passive[0]]]
+        gmat = ca.SX.zeros(NQ, len(ind))
+        dep_block = -ca.solve(a[:, dep], a[:, ind])
+        for col, i in enumerate(ind):
+            gmat[i, col] = 1
+        for row, i in enumerate(dep):
+            gmat[i, :] = dep_block[row, :]
+        return gmat, dep
 
     # ------------------------------------------------------------ reduced model
     def reduced_function(self, grasping: str, passive) -> ca.Function:
@@ -300,13 +333,7 @@ class RobotModel:
         q, qd = self._q, self._qd
         _, _, a, _ = self._grasp_sx(pair)
         ind = self.independent_indices(passive)
-        dep = [0, 1, 2, EFFORT_COORDINATE[passive[0]]]
-        gmat = ca.SX.zeros(NQ, len(ind))
-        dep_block = -ca.solve(a[:, dep], a[:, ind])
-        for col, i in enumerate(ind):
-            gmat[i, col] = 1
-        for row, i in enumerate(dep):
-            gmat[i, :] = dep_block[row, :]
+        gmat, _ = self._null_basis(a, passive)
         qdn = qd[ind]
         gdot = ca.reshape(ca.jtimes(ca.vec(gmat), q, qd), NQ, len(ind))
         d = gmat.T @ self._M @ gmat

@@ -1,0 +1,63 @@
+"""Shared helpers: random states of the grasped robot that satisfy the grasps exactly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from climbot import home_pose, model_for
+from climbot.closure import (UnreachableError, close_chain_closed_form, close_chain_newton,
+                             dependent_indices)
+from climbot.dynamics import PAIRS
+from climbot.kinematics import MOTOR_OF
+
+PASSIVE_CHOICES = {pair: tuple(MOTOR_OF[k] for k in pair) for pair in PAIRS}
+"""The paper's design space: one of the two grasping motors is passive."""
+
+
+@pytest.fixture(scope="session")
+def model():
+    return model_for()
+
+
+def random_configuration(model, pair: str, rng: np.random.Generator):
+    """A random reachable configuration of `pair` and its anchors.
+
+    A random pose near home (any chassis angle, jacks within stroke) fixes the
+    anchors; the active coordinates are then perturbed and the chain closed
+    again, so the returned q is a closure solution, not the sample itself.
+    """
+    passive = PASSIVE_CHOICES[pair][int(rng.integers(2))]
+    while True:
+        q = home_pose()
+        q[0:2] += rng.uniform(-0.3, 0.3, 2)
+        q[2] = rng.uniform(-np.pi, np.pi)
+        q[3:6] = rng.uniform(0.0, 0.1, 3)
+        q[6:9] += rng.uniform(-0.6, 0.6, 3)
+        anchors = np.asarray(model.grippers(q))[:, ["abc".index(k) for k in pair]].T.ravel()
+        trial = q.copy()
+        for i in (3, 4, 5, 6, 7, 8):
+            trial[i] += rng.uniform(-0.01, 0.01)
+        try:
+            q = close_chain_closed_form(model, pair, anchors, trial, passive)
+        except UnreachableError:
+            continue
+        a_dep = np.asarray(model.grasp(pair).jacobian(q))[:, dependent_indices(passive)]
+        if np.linalg.svd(a_dep, compute_uv=False).min() > 0.03:  # clear of singular poses
+            return q, anchors, passive
+
+
+def random_state(model, pair: str, rng: np.random.Generator):
+    """(q, qd, qdd, anchors, passive) with q, qd and qdd all consistent with the grasps."""
+    q, anchors, passive = random_configuration(model, pair, rng)
+    grasp = model.grasp(pair)
+    a = np.asarray(grasp.jacobian(q))
+    null = np.linalg.svd(a)[2][4:].T
+    qd = null @ rng.normal(size=5)
+    drift = np.asarray(grasp.drift(q, qd)).ravel()
+    qdd = -np.linalg.pinv(a) @ drift + null @ rng.normal(size=5)
+    return q, qd, qdd, anchors, passive
+
+
+def newton_close(model, pair, anchors, q, passive):
+    return close_chain_newton(model, pair, anchors, q, passive)
