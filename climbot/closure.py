@@ -175,7 +175,7 @@ def home_pose(params: Params | None = None, *, lift: float = 0.0) -> np.ndarray:
         raise UnreachableError(
             f"home pose: with retracted limbs of length L1 + L2 = {reach:.4f} m and chassis "
             f"side b = {robot.b:.4f} m, pole spacing W = {truss.W:.4f} m is unreachable; "
-            f"W must lie in ({robot.b - 2 * reach:.4f}, {robot.b + 2 * reach:.4f}) m")
+            f"W must lie in ({max(0.0, robot.b - 2 * reach):.4f}, {robot.b + 2 * reach:.4f}) m")
     height = math.sqrt(reach * reach - half_gap * half_gap)
     phi_a = math.atan2(-height, -half_gap) % (2.0 * math.pi)
     q = np.zeros(NQ)
