@@ -37,7 +37,8 @@ def dependent_indices(passive) -> list[int]:
     """Indices in q of the dependent coordinates for a passive effort: x, y, psi, and its own."""
     names = normalise_passive(passive)
     if len(names) != 1:
-        raise ValueError(f"passive = {passive!r}: the closed chain needs exactly one passive effort")
+        raise ValueError(
+            f"passive = {passive!r}: the closed chain needs exactly one passive effort")
     return [0, 1, 2, EFFORT_COORDINATE[names[0]]]
 
 

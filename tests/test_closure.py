@@ -52,7 +52,8 @@ def test_branch_follows_the_reference_configuration(model):
 def test_unreachable_geometry_names_limbs_and_spacing(model):
     q = home_pose()
     far = np.array([0.0, 0.0, 0.9, 0.0])
-    with pytest.raises(UnreachableError, match=r"limb b of length 0\.2000 m .* spacing of 0\.9000 m"):
+    with pytest.raises(UnreachableError,
+                       match=r"limb b of length 0\.2000 m .* spacing of 0\.9000 m"):
         close_chain_closed_form(model, "ab", far, q, "tau_e")
 
 

@@ -6,10 +6,10 @@ import pytest
 
 import climbot
 from climbot import SingularActiveSet, forward_dynamics, home_pose, inverse_dynamics
-from climbot.closure import close_chain_newton, home_anchors
+from climbot.closure import close_chain_newton
 from climbot.dynamics import PAIRS, moving_limb
 from climbot.kinematics import EFFORTS
-from climbot.params import Params, RobotParams, Truss
+from climbot.params import Params, RobotParams
 
 from conftest import PASSIVE_CHOICES, random_configuration, random_state
 
