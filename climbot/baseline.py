@@ -296,10 +296,17 @@ def closure_error(q_end, q_target) -> dict:
 
 def plan_baseline(params: Params | None = None, opts: BaselineOptions | None = None,
                   gait: Gait | None = None) -> Trajectory:
-    """The baseline cycle for `params` with the paper's passive joints."""
+    """The baseline cycle for `params` with the paper's passive joints.
+
+    Raises:
+        UnreachableError, BoundaryError: the truss is out of the robot's reach
+            (the message names the step and the joint or spacing).
+        PlanningError: a step passes through a singular or unreachable pose.
+    """
     params = params or Params()
     opts = opts or BaselineOptions()
     gait = gait or paper_gait(params, opts.step_duration)
+    boundary_configurations(params)  # fails early, naming the step, on a truss out of reach
     if opts.variant == "literal":
         return literal_cycle(params, gait, opts)
     return consistent_cycle(params, gait, opts)

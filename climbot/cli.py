@@ -73,6 +73,51 @@ def cmd_model(args) -> int:
     return 0
 
 
+def cmd_baseline(args) -> int:
+    from .baseline import BaselineOptions, limit_violations, paper_pull_up, plan_baseline
+    from .reports import run_summary, write_baseline_report
+    params = _params(args)
+    opts = BaselineOptions(variant=args.variant, samples=args.samples, metric=args.metric)
+    out = Path(args.out)
+    print(f"climbot baseline: planning the {opts.variant} cycle on W = {args.W} m, "
+          f"h = {args.h} m, H = {args.H} m ...", file=sys.stderr)
+    traj = plan_baseline(params, opts)
+    static = home_report(params)["static_efforts"]["tau_e"]["efforts"]
+    summary = run_summary(traj, params, "baseline", {
+        "variant": opts.variant, "metric": opts.metric, "samples_per_step": opts.samples,
+        "closure_error": traj.info["closure_error"],
+        "limit_violations": limit_violations(traj, params),
+        "home_static": static, "eq11": list(paper_pull_up())})
+    write_baseline_report(out, traj, params, summary)
+    _print_steps(summary)
+    print(f"wrote trajectory.csv, summary.json, table2.md, notes.md, joints.png, efforts.png "
+          f"to {out}")
+    return 0
+
+
+def _print_steps(summary: dict) -> None:
+    print("step grasp passive    J       work(J)  " + "".join(f"{n:>8s}" for n in EFFORTS))
+    for s in summary["steps"]:
+        print(f"{s['step']:4d} {s['grasping']:5s} {s['passive'] or '-':8s}{s['J']:8.3f}"
+              f"{s['work']:10.3f}  " + "".join(f"{s['peak_abs'][n]:8.2f}" for n in EFFORTS))
+    c = summary["cycle"]
+    print(f"cycle J = {c['J']:.4f}, work = {c['work']:.3f} J")
+
+
+def cmd_verify(args) -> int:
+    from .verify import find_trajectories, verify_file
+    failed = 0
+    for path in find_trajectories(Path(args.target)):
+        rep = verify_file(path, tol=args.tol)
+        verdict = "PASS" if rep.passed else "FAIL"
+        print(f"{verdict} {path}: {rep.samples} samples, max relative difference "
+              f"{rep.max_relative:.2e} (tol {rep.tol:g})")
+        print("  per joint max |Δq̈|: " + ", ".join(f"{k} {v:.1e}"
+                                                    for k, v in rep.per_joint.items()))
+        failed += not rep.passed
+    return 1 if failed else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="climbot", description="Design, optimal control and simulation of a truss climber.")
@@ -81,6 +126,23 @@ def build_parser() -> argparse.ArgumentParser:
     _truss_args(p)
     p.add_argument("--json", help="also write the report to this JSON file")
     p.set_defaults(run=cmd_model)
+
+    p = sub.add_parser("baseline", help="the paper's cycle: quintic plan and computed torque")
+    _truss_args(p)
+    p.add_argument("--out", default="results/baseline", help="output folder")
+    p.add_argument("--variant", default="literal", choices=None,
+                   help="literal (Eq. 10-11, default) or consistent (joint quintics between "
+                        "closed boundary poses)")
+    p.add_argument("--metric", default="paper",
+                   help="pseudo-inverse metric: paper (default) or joint")
+    p.add_argument("--samples", type=int, default=201, help="samples per step (default 201)")
+    p.set_defaults(run=cmd_baseline)
+
+    p = sub.add_parser("verify", help="replay trajectory files in MuJoCo and compare")
+    p.add_argument("target", help="a trajectory.csv, or a folder searched for them")
+    p.add_argument("--tol", type=float, default=1e-6,
+                   help="largest accepted relative acceleration difference (default 1e-6)")
+    p.set_defaults(run=cmd_verify)
     return parser
 
 
@@ -89,7 +151,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.run(args)
-    except (UnreachableError, SingularActiveSet, ValueError) as exc:
+    except (UnreachableError, SingularActiveSet, ValueError, FileNotFoundError,
+            ImportError) as exc:
         print(f"climbot {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

@@ -7,10 +7,11 @@ table; everything is computed from the truss, so other spacings work alike.
 `boundary_configurations(params)` gives the six closed, consistent
 configurations C0..C5 between the steps (C0 = home, C5 = home + (0, h)).
 The consistent baseline interpolates between them, and the optimiser starts
-from them.  C1 keeps the chassis at home and points limb c at the grasp
-site.  C2 and C3 are the reachable poses nearest their predecessors, with
-every jack inside its stroke (a small IPOPT problem).  C4 keeps C3's
-chassis and raises limb c vertically, retracted.
+from them.  C1, C2 and C3 are the poses nearest their predecessors (in a
+weighted joint-space norm) that put all three grippers on their sites, with
+every jack inside its stroke and every motor inside its range (a small
+IPOPT problem).  C4 keeps C3's chassis and raises limb c vertically,
+retracted.
 """
 
 from __future__ import annotations
@@ -146,7 +147,8 @@ def _nearest_pose_solver(params: Params):
     q_prev, sites = p[:NQ], p[NQ:]
     grippers = model.grippers(q)
     g = ca.vertcat(*[grippers[:, i] - sites[2 * i:2 * i + 2] for i in range(3)])
-    scale = np.array([1, 1, 0.2, 1, 1, 1, 0.2, 0.2, 0.2])  # m and rad·(0.2 m)
+    # A chassis turn swings the heaviest body: 1 m per rad; a motor turn swings a limb (0.2 m).
+    scale = np.array([1, 1, 1, 1, 1, 1, 0.2, 0.2, 0.2])
     f = ca.sumsqr((q - q_prev) * scale)
     return ca.nlpsol("nearest_pose", "ipopt", {"x": q, "p": p, "f": f, "g": g},
                      {"ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-12,
@@ -174,18 +176,10 @@ def boundary_configurations(params: Params | None = None) -> tuple[np.ndarray, .
     model = model_for(params)
     truss = params.truss
     c0 = home_pose(params)
-    r = params.robot
-    # C1: chassis at home, limb c pointed at (W, H).
-    c1 = c0.copy()
-    vertex_c = np.asarray(model.bodies(c0))[:2, 0] + r.vertex_radius * np.array([0.0, 1.0])
-    reach = np.array([truss.W, truss.H]) - vertex_c
-    c1[jack_index("c")] = float(np.hypot(*reach)) - r.base_length
-    c1[motor_index("c")] = math.atan2(reach[1], reach[0])
     lo, hi = _bounds(params)
-    _check_inside(c1, lo, hi, 1, truss)
     solver = _nearest_pose_solver(params)
-    configs = [c0, c1]
-    for step in (2, 3):
+    configs = [c0]
+    for step in (1, 2, 3):
         sites = grippers_after(params, step)
         p = np.concatenate([configs[-1], *[sites[k] for k in LIMBS]])
         sol = solver(x0=configs[-1], p=p, lbx=lo, ubx=hi, lbg=0, ubg=0)

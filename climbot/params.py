@@ -156,3 +156,23 @@ class Params:
     robot: RobotParams = field(default_factory=RobotParams)
     limits: Limits = field(default_factory=Limits)
     truss: Truss = field(default_factory=Truss)
+
+
+def params_to_dict(params: Params) -> dict:
+    """Plain-data form of a parameter set (for summaries and cache keys)."""
+    return {"robot": dict(params.robot.__dict__), "limits": dict(params.limits.__dict__),
+            "truss": dict(params.truss.__dict__)}
+
+
+def params_from_dict(data: dict) -> Params:
+    """Inverse of params_to_dict; unknown keys raise a ValueError naming them."""
+    parts = {}
+    for key, cls in (("robot", RobotParams), ("limits", Limits), ("truss", Truss)):
+        values = dict(data.get(key, {}))
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"params.{key}: unknown fields {', '.join(unknown)}; "
+                             f"valid fields are {', '.join(sorted(known))}")
+        parts[key] = cls(**values)
+    return Params(**parts)

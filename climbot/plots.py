@@ -1,0 +1,105 @@
+"""Figures: joint motions (like the paper's Fig. 10), efforts (Fig. 11), verification.
+
+Every function takes plain trajectories and a path, writes one PNG and
+returns the path.  Matplotlib runs headless (Agg).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .kinematics import COORDINATES, EFFORTS  # noqa: E402
+from .trajectory import Trajectory  # noqa: E402
+
+JOINTS = ("d_a", "d_b", "d_c", "phi_a", "phi_b", "phi_c")
+EFFORT_UNITS = {"F_a": "N", "F_b": "N", "F_c": "N", "tau_d": "N·m", "tau_e": "N·m",
+                "tau_f": "N·m"}
+
+
+def _step_lines(ax, traj: Trajectory) -> None:
+    for seg in traj.segments[1:]:
+        ax.axvline(seg.t[0], color="0.8", lw=0.8, zorder=0)
+
+
+def _stack(traj: Trajectory, attr: str) -> tuple[np.ndarray, np.ndarray]:
+    t = np.concatenate([s.t for s in traj.segments])
+    return t, np.concatenate([getattr(s, attr) for s in traj.segments])
+
+
+def plot_joints(trajs: dict[str, Trajectory], path: Path, title: str = "") -> Path:
+    """Jack extensions (mm) and motor angles (deg) over the cycle, one panel per joint."""
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
+    for label, traj in trajs.items():
+        t, q = _stack(traj, "q")
+        for ax, name in zip(axes.flat, JOINTS):
+            i = COORDINATES.index(name)
+            y = q[:, i] * 1000 if name.startswith("d_") else np.degrees(q[:, i])
+            ax.plot(t, y, label=label)
+    first = next(iter(trajs.values()))
+    for ax, name in zip(axes.flat, JOINTS):
+        _step_lines(ax, first)
+        ax.set_title(name)
+        ax.set_ylabel("mm" if name.startswith("d_") else "deg")
+        ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("t (s)")
+    axes.flat[0].legend(fontsize=8)
+    fig.suptitle(title or "Joint motions over one climbing cycle (grey lines: step switches)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_efforts(trajs: dict[str, Trajectory], path: Path, title: str = "") -> Path:
+    """The six efforts over the cycle, one panel per actuator, trajectories overlaid."""
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
+    for label, traj in trajs.items():
+        t, u = _stack(traj, "u")
+        for j, ax in enumerate(axes.flat):
+            ax.plot(t, u[:, j], label=label)
+    first = next(iter(trajs.values()))
+    for j, ax in enumerate(axes.flat):
+        _step_lines(ax, first)
+        ax.set_title(EFFORTS[j])
+        ax.set_ylabel(EFFORT_UNITS[EFFORTS[j]])
+        ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("t (s)")
+    axes.flat[0].legend(fontsize=8)
+    fig.suptitle(title or "Actuator efforts over one climbing cycle (zero where passive)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_verification(t: np.ndarray, ours: np.ndarray, theirs: np.ndarray, path: Path,
+                      title: str) -> Path:
+    """File accelerations against MuJoCo's, per coordinate, with the relative error."""
+    fig, axes = plt.subplots(3, 4, figsize=(14, 8), sharex=True)
+    scale = max(np.abs(theirs).max(), 1e-300)
+    for i, ax in enumerate(axes.flat[:9]):
+        ax.plot(t, ours[:, i], lw=1.6, label="file")
+        ax.plot(t, theirs[:, i], "--", lw=1.0, label="MuJoCo (rigid pins)")
+        ax.set_title(f"{COORDINATES[i]}_ddot")
+        ax.grid(alpha=0.3)
+    axes.flat[0].legend(fontsize=8)
+    err = np.abs(ours - theirs).max(axis=1) / scale
+    ax = axes.flat[9]
+    ax.semilogy(t, np.maximum(err, 1e-18))
+    ax.set_title("max |Δ| / max |q̈|")
+    ax.grid(alpha=0.3)
+    for ax in axes.flat[10:]:
+        ax.axis("off")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return Path(path)

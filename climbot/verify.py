@@ -1,0 +1,101 @@
+"""Replay a trajectory file in MuJoCo, as the paper checks MATLAB against MSC-ADAMS.
+
+For every sample the file's efforts (and task load, if the file has one)
+are applied to the MuJoCo twin of the robot with the sample's grasps.  The
+rigid-pin accelerations (see `climbot.mujoco_model`) are then compared with
+the file's q̈.  The file passes when the largest difference, relative to the
+largest |q̈| in the file, is below the tolerance.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .files import atomic_write_json, read_trajectory
+from .kinematics import COORDINATES
+from .params import Params, params_from_dict
+from .plots import plot_verification
+
+
+@dataclass(frozen=True)
+class VerifyReport:
+    """Agreement of one trajectory file with MuJoCo.
+
+    Attributes:
+        path: the trajectory file.
+        passed: max relative difference below tol.
+        max_relative: max |q̈_file − q̈_MuJoCo| / max |q̈_file| over all samples.
+        per_joint: coordinate name -> max |difference| (m/s² or rad/s²).
+        samples: number of samples replayed.
+        tol: the tolerance used.
+    """
+
+    path: Path
+    passed: bool
+    max_relative: float
+    per_joint: dict
+    samples: int
+    tol: float
+
+
+def params_beside(path: Path) -> Params:
+    """The parameters stored in summary.json next to a trajectory file (default if none)."""
+    summary = Path(path).with_name("summary.json")
+    if summary.is_file():
+        data = json.loads(summary.read_text())
+        if "params" in data:
+            return params_from_dict(data["params"])
+    return Params()
+
+
+def verify_file(path: Path, tol: float = 1e-6, plot: bool = True) -> VerifyReport:
+    """Replay one trajectory CSV in MuJoCo; write verify.png and verify.json beside it."""
+    from .mujoco_model import MujocoReplica
+    path = Path(path)
+    traj = read_trajectory(path)
+    params = params_beside(path)
+    replicas: dict[str, MujocoReplica] = {}
+    t_all, ours, theirs = [], [], []
+    for seg in traj.segments:
+        rep = replicas.setdefault(seg.grasping, MujocoReplica(params.robot, seg.grasping))
+        load = None
+        if seg.extra:
+            load = np.column_stack([np.nan_to_num(seg.extra[c]) for c in ("Fx", "Fy", "Mz")])
+        for k in range(len(seg.t)):
+            force = None if load is None else load[k]
+            theirs.append(rep.rigid_accelerations(seg.q[k], seg.qd[k], seg.u[k], force))
+            ours.append(seg.qdd[k])
+            t_all.append(seg.t[k])
+    ours_a, theirs_a = np.array(ours), np.array(theirs)
+    diff = np.abs(ours_a - theirs_a)
+    scale = max(float(np.abs(ours_a).max()), 1e-12)
+    max_rel = float(diff.max() / scale)
+    report = VerifyReport(path, max_rel < tol, max_rel,
+                          dict(zip(COORDINATES, diff.max(axis=0).tolist())), len(ours), tol)
+    atomic_write_json(path.with_name("verify.json"), {
+        "file": path.name, "passed": report.passed, "max_relative": max_rel, "tol": tol,
+        "per_joint_max_abs": report.per_joint, "samples": report.samples,
+        "method": "MuJoCo rigid-pin KKT from mj_fullM, qfrc_bias, efc_J, mj_jacDot"})
+    if plot:
+        verdict = "PASS" if report.passed else "FAIL"
+        plot_verification(np.array(t_all), ours_a, theirs_a, path.with_name("verify.png"),
+                          f"{path.parent.name}/{path.name}: {verdict}, max relative "
+                          f"difference {max_rel:.2e} (tol {tol:g})")
+    return report
+
+
+def find_trajectories(target: Path) -> list[Path]:
+    """trajectory.csv files at target: the file itself, or every one below a folder."""
+    target = Path(target)
+    if target.is_file():
+        return [target]
+    if not target.is_dir():
+        raise FileNotFoundError(f"{target}: no such file or folder")
+    found = sorted(target.rglob("trajectory.csv"))
+    if not found:
+        raise FileNotFoundError(f"{target}: no trajectory.csv in this folder or below it")
+    return found
