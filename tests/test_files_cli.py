@@ -1,0 +1,102 @@
+"""MODEL.md files, the baseline and verify commands, malformed input."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from climbot.baseline import BaselineOptions, plan_baseline
+from climbot.cli import main
+from climbot.files import BASE_COLUMNS, TrajectoryFileError, read_trajectory, write_trajectory
+from climbot.params import Params
+
+pytest.importorskip("mujoco")
+
+
+@pytest.fixture(scope="module")
+def baseline_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("baseline")
+    assert main(["baseline", "--out", str(out), "--samples", "41"]) == 0
+    return out
+
+
+def test_baseline_writes_every_promised_file(baseline_dir):
+    for name in ("trajectory.csv", "summary.json", "table2.md", "notes.md", "joints.png",
+                 "efforts.png"):
+        assert (baseline_dir / name).stat().st_size > 0, name
+    summary = json.loads((baseline_dir / "summary.json").read_text())
+    assert [s["passive"] for s in summary["steps"]] == ["tau_e", "tau_f", "tau_f", "tau_e",
+                                                         "tau_e"]
+    assert summary["params"]["truss"] == {"W": 0.4, "h": 0.1, "H": 0.4}
+    with open(baseline_dir / "trajectory.csv") as fh:
+        header = next(csv.reader(fh))
+    assert header == BASE_COLUMNS
+
+
+def test_csv_round_trip_is_exact(tmp_path):
+    traj = plan_baseline(Params(), BaselineOptions("consistent", 11))
+    write_trajectory(tmp_path / "trajectory.csv", traj)
+    back = read_trajectory(tmp_path / "trajectory.csv")
+    assert len(back.segments) == 5
+    for a, b in zip(traj.segments, back.segments):
+        assert (a.step, a.grasping, a.moving, a.passive) == (b.step, b.grasping, b.moving,
+                                                             b.passive)
+        for name in ("t", "q", "qd", "qdd", "u"):
+            assert np.array_equal(getattr(a, name), getattr(b, name))
+
+
+def test_verify_passes_on_the_baseline(baseline_dir, capsys):
+    assert main(["verify", str(baseline_dir)]) == 0
+    assert "PASS" in capsys.readouterr().out
+    report = json.loads((baseline_dir / "verify.json").read_text())
+    assert report["passed"] and report["max_relative"] < 1e-9
+    assert (baseline_dir / "verify.png").stat().st_size > 0
+
+
+def test_verify_fails_on_altered_efforts(baseline_dir, tmp_path, capsys):
+    rows = list(csv.reader(open(baseline_dir / "trajectory.csv")))
+    col = rows[0].index("F_b")
+    rows[30][col] = repr(float(rows[30][col]) * 1.01)  # one sample, one percent
+    bad = tmp_path / "trajectory.csv"
+    with open(bad, "w", newline="") as fh:
+        csv.writer(fh).writerows(rows)
+    assert main(["verify", str(bad)]) == 1
+    assert "FAIL" in capsys.readouterr().out
+
+
+def test_malformed_trajectory_files_are_named(tmp_path):
+    rows = list(csv.reader(open(plan_and_write(tmp_path))))
+    rows[3][rows[0].index("d_b")] = "abc"
+    with open(tmp_path / "bad.csv", "w", newline="") as fh:
+        csv.writer(fh).writerows(rows)
+    with pytest.raises(TrajectoryFileError, match=r"bad\.csv, row 4: column d_b = 'abc' is not"):
+        read_trajectory(tmp_path / "bad.csv")
+    (tmp_path / "short.csv").write_text("t,step\n0,1\n")
+    with pytest.raises(TrajectoryFileError, match=r"missing columns grasping, moving"):
+        read_trajectory(tmp_path / "short.csv")
+
+
+def plan_and_write(tmp_path):
+    path = tmp_path / "trajectory.csv"
+    write_trajectory(path, plan_baseline(Params(), BaselineOptions("consistent", 5)))
+    return path
+
+
+def test_cli_reports_bad_input_in_one_line(capsys):
+    assert main(["baseline", "--W", "1.0", "--out", "/nonexistent/never"]) == 2
+    err = capsys.readouterr().err
+    assert "climbot baseline: error: home pose" in err and "W = 1.0000 m is unreachable" in err
+    assert main(["baseline", "--variant", "fancy"]) == 2
+    assert "variant = 'fancy' is invalid" in capsys.readouterr().err
+    assert main(["verify", "/nonexistent/folder"]) == 2
+    assert "no such file or folder" in capsys.readouterr().err
+
+
+def test_model_command_prints_the_home_pose(capsys, tmp_path):
+    assert main(["model", "--json", str(tmp_path / "m.json")]) == 0
+    out = capsys.readouterr().out
+    assert "phi_a   240.000°" in out and "gripper c at (0.2000, 0.5464) m" in out
+    report = json.loads((tmp_path / "m.json").read_text())
+    eff = report["static_efforts"]["tau_e"]["efforts"]
+    assert eff["F_a"] == pytest.approx(eff["F_b"]) and eff["tau_e"] == 0.0
