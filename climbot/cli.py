@@ -104,6 +104,33 @@ def _print_steps(summary: dict) -> None:
     print(f"cycle J = {c['J']:.4f}, work = {c['work']:.3f} J")
 
 
+def cmd_optimise(args) -> int:
+    from ocp.run import NoValidSolution, optimise
+    from ocp.step import OCPOptions
+    params = _params(args)
+    opts = OCPOptions(N=args.N, design_space=args.design_space)
+    what = f"step {args.step}" if args.step else "the five-step cycle"
+    print(f"climbot optimise: {what} on W = {args.W} m, h = {args.h} m, H = {args.H} m, "
+          f"N = {args.N}, {opts.design_space} design space, {args.workers} worker(s)",
+          file=sys.stderr)
+    try:
+        summary = optimise(params, opts, Path(args.out), step=args.step, passive=args.passive,
+                           workers=args.workers, animate=not args.no_animation)
+    except NoValidSolution as exc:
+        print(f"climbot optimise: {exc}", file=sys.stderr)
+        return 1
+    _print_steps(summary)
+    best = summary["best"]
+    print(f"passive joints chosen: {', '.join(p or 'none' for p in best['schedule'])} "
+          f"(paper: {', '.join(summary['paper_schedule'])})")
+    text = (Path(args.out) / "comparison.md").read_text().splitlines()
+    for line in text[2:4]:
+        print(line)
+    print(f"wrote trajectory.csv, summary.json, comparison.md, comparison.csv, efforts.png"
+          f"{'' if args.no_animation else ', cycle.gif'} and candidates/ to {args.out}")
+    return 0
+
+
 def cmd_verify(args) -> int:
     from .verify import find_trajectories, verify_file
     failed = 0
@@ -137,6 +164,21 @@ def build_parser() -> argparse.ArgumentParser:
                    help="pseudo-inverse metric: paper (default) or joint")
     p.add_argument("--samples", type=int, default=201, help="samples per step (default 201)")
     p.set_defaults(run=cmd_baseline)
+
+    p = sub.add_parser("optimise", help="optimal control of the cycle (or one step): least "
+                                        "effort, with the passive joints chosen")
+    _truss_args(p)
+    p.add_argument("--out", default="results/optimised", help="output folder")
+    p.add_argument("--N", type=int, default=40, help="collocation intervals per step (40)")
+    p.add_argument("--design-space", default="paper",
+                   help="paper (a grasping motor passive; default) or extended (any grasping "
+                        "actuator passive, or all six active)")
+    p.add_argument("--workers", type=int, default=1, help="processes for the candidate solves")
+    p.add_argument("--step", type=int, default=None, help="solve this step (1-5) alone")
+    p.add_argument("--passive", default=None,
+                   help="fix the passive effort (e.g. tau_e, or none) instead of searching")
+    p.add_argument("--no-animation", action="store_true", help="skip cycle.gif")
+    p.set_defaults(run=cmd_optimise)
 
     p = sub.add_parser("verify", help="replay trajectory files in MuJoCo and compare")
     p.add_argument("target", help="a trajectory.csv, or a folder searched for them")

@@ -95,6 +95,8 @@ class Limits:
             chassis, whose interior angle at a vertex is 60°.
         jack_rating: reference force for the effort measure J, N.
         motor_rating: reference torque for the effort measure J, N·m.
+        jack_force_max: largest |F| a jack can exert, N (the optimiser's bound).
+        motor_torque_max: largest |tau| a motor can exert, N·m (the optimiser's bound).
     """
 
     d_min: float = 0.0
@@ -102,6 +104,8 @@ class Limits:
     motor_half_range: float = math.radians(150.0)
     jack_rating: float = 100.0
     motor_rating: float = 10.0
+    jack_force_max: float = 300.0
+    motor_torque_max: float = 30.0
 
     def __post_init__(self) -> None:
         _check_nonnegative(self, "d_min")
@@ -116,13 +120,17 @@ class Limits:
                 f"Limits.motor_half_range = {self.motor_half_range!r} rad is invalid: "
                 f"it must lie in (0, π]"
             )
-        _check_positive(self, "jack_rating")
-        _check_positive(self, "motor_rating")
+        for name in ("jack_rating", "motor_rating", "jack_force_max", "motor_torque_max"):
+            _check_positive(self, name)
 
     def motor_range(self, limb: str) -> tuple[float, float]:
         """(lower, upper) bound of motor angle phi_limb, rad."""
         centre = VERTEX_ANGLES[limb]
         return centre - self.motor_half_range, centre + self.motor_half_range
+
+    def effort_limits(self) -> tuple[float, ...]:
+        """Largest |effort| of each of the six actuators (N, N·m)."""
+        return (self.jack_force_max,) * 3 + (self.motor_torque_max,) * 3
 
     def ratings(self) -> tuple[float, ...]:
         """Rating of each of the six efforts (F_a, F_b, F_c, tau_d, tau_e, tau_f)."""

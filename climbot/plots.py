@@ -103,3 +103,52 @@ def plot_verification(t: np.ndarray, ours: np.ndarray, theirs: np.ndarray, path:
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return Path(path)
+
+
+def animate_cycle(traj: Trajectory, params, path: Path, frames_per_step: int = 12) -> Path:
+    """An animated GIF of the robot on the truss through the trajectory's steps."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    from .dynamics import model_for
+    from .params import LIMBS
+    model = model_for(params)
+    t = params.truss
+    samples = []
+    for seg in traj.segments:
+        idx = np.linspace(0, len(seg.t) - 1, frames_per_step).round().astype(int)
+        samples += [(seg, i) for i in idx]
+    fig, ax = plt.subplots(figsize=(4.5, 6))
+    top = t.H + 3 * t.h + 0.3
+    ax.set_xlim(-0.25, t.W + 0.25)
+    ax.set_ylim(-0.15, top)
+    ax.set_aspect("equal")
+    for x in (0.0, t.W):
+        ax.plot([x, x], [-0.15, top], color="0.6", lw=4, zorder=0)
+    for y in np.arange(0.0, top, t.h):
+        ax.plot([-0.02, 0.02], [y, y], color="0.5", lw=1)
+        ax.plot([t.W - 0.02, t.W + 0.02], [y, y], color="0.5", lw=1)
+    chassis, = ax.plot([], [], color="tab:blue", lw=2)
+    limbs = [ax.plot([], [], lw=3, solid_capstyle="round")[0] for _ in LIMBS]
+    grips = ax.scatter([0, 0, 0], [0, 0, 0], s=30, color="k", zorder=3)
+    label = ax.text(0.02, 0.98, "", transform=ax.transAxes, va="top", fontsize=9)
+    r = params.robot.vertex_radius
+
+    def draw(n):
+        seg, i = samples[n]
+        q = seg.q[i]
+        verts = [q[:2] + r * np.array([np.cos(q[2] + a), np.sin(q[2] + a)])
+                 for a in np.radians([210, 330, 90, 210])]
+        chassis.set_data(*np.array(verts).T)
+        g = np.asarray(model.grippers(q))
+        for k, line in enumerate(limbs):
+            line.set_data([verts[k][0], g[0, k]], [verts[k][1], g[1, k]])
+        grips.set_offsets(g.T)
+        grips.set_color(["k" if k in seg.grasping else "tab:red" for k in LIMBS])
+        label.set_text(f"step {seg.step}: grasp {seg.grasping}, passive "
+                       f"{seg.passive or 'none'}\nt = {seg.t[i]:.2f} s")
+        return chassis, *limbs, grips, label
+
+    anim = FuncAnimation(fig, draw, frames=len(samples), blit=False)
+    anim.save(path, writer=PillowWriter(fps=10))
+    plt.close(fig)
+    return Path(path)

@@ -157,3 +157,87 @@ def write_baseline_report(out: Path, traj: Trajectory, params: Params, summary: 
                 f"Joint motions, {label} baseline (cf. the paper's Fig. 10)")
     plot_efforts({label: traj}, out / "efforts.png",
                  f"Actuator efforts, {label} baseline (cf. the paper's Fig. 11)")
+
+
+COMPARISON_COLUMNS = ("paper Table II", "literal baseline", "consistent baseline", "optimised")
+
+
+def comparison_rows(params: Params, baselines: dict, optimised: Trajectory, steps, chosen
+                    ) -> list[dict]:
+    """Rows of comparison.csv: per step and joint the peak |effort|, J, work; passive joints."""
+    eff = {"literal baseline": trajectory_effort(baselines["literal"], params.limits),
+           "consistent baseline": trajectory_effort(baselines["consistent"], params.limits),
+           "optimised": trajectory_effort(optimised, params.limits)}
+    opt_by_step = {s.step: e for s, e in zip(optimised.segments, eff["optimised"]["steps"])}
+    paper_passive = ("tau_e", "tau_f", "tau_f", "tau_e", "tau_e")
+    rows = []
+    for k in steps:
+        base = {name: eff[name]["steps"][k - 1] for name in ("literal baseline",
+                                                               "consistent baseline")}
+        for joint in EFFORTS:
+            rows.append({"step": k, "quantity": f"peak |{joint}|",
+                         "paper Table II": abs(PAPER_TABLE_II[joint][k - 1]),
+                         **{n: base[n]["peak_abs"][joint] for n in base},
+                         "optimised": opt_by_step[k]["peak_abs"][joint]})
+        for q in ("J", "work"):
+            rows.append({"step": k, "quantity": q, "paper Table II": None,
+                         **{n: base[n][q] for n in base}, "optimised": opt_by_step[k][q]})
+        rows.append({"step": k, "quantity": "passive", "paper Table II": paper_passive[k - 1],
+                     "literal baseline": paper_passive[k - 1],
+                     "consistent baseline": paper_passive[k - 1],
+                     "optimised": chosen[list(steps).index(k)] or "none (all active)"})
+    for q in ("J", "work"):
+        total = {n: sum(eff[n]["steps"][k - 1][q] for k in steps)
+                 for n in ("literal baseline", "consistent baseline")}
+        rows.append({"step": "total", "quantity": q, "paper Table II": None, **total,
+                     "optimised": sum(opt_by_step[k][q] for k in steps)})
+    return rows
+
+
+def comparison_csv(rows: list[dict]) -> str:
+    import csv
+    import io
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["step", "quantity", *COMPARISON_COLUMNS])
+    for r in rows:
+        w.writerow([r["step"], r["quantity"], *("" if r[c] is None else
+                                                (repr(r[c]) if isinstance(r[c], float)
+                                                 else r[c]) for c in COMPARISON_COLUMNS)])
+    return buf.getvalue()
+
+
+def comparison_markdown(rows: list[dict], summary: dict, steps) -> str:
+    """comparison.md: headline ratios, then the full table."""
+    totals = {r["quantity"]: r for r in rows if r["step"] == "total"}
+    j = totals["J"]
+    lines = [f"# Optimised against the paper's baseline (steps {', '.join(map(str, steps))})", ""]
+    lines.append(f"- J = ∫Σ(u/u_ref)² dt: optimised {j['optimised']:.4f}, literal baseline "
+                 f"{j['literal baseline']:.4f} (ratio {j['optimised'] / j['literal baseline']:.3f}),"
+                 f" consistent baseline {j['consistent baseline']:.4f} (ratio "
+                 f"{j['optimised'] / j['consistent baseline']:.3f}).")
+    w = totals["work"]
+    lines.append(f"- Mechanical work: optimised {w['optimised']:.2f} J, literal "
+                 f"{w['literal baseline']:.2f} J, consistent {w['consistent baseline']:.2f} J.")
+    best = summary["best"]
+    lines.append(f"- Chosen passive joints: {', '.join(best['schedule'][i] or 'none' for i in range(len(steps)))}"
+                 f" (paper: {', '.join(summary['paper_schedule'])}).")
+    relax = summary.get("relaxation")
+    if relax:
+        lines.append(f"- All six active in every step (the relaxation, a lower bound): J = "
+                     f"{relax['J']:.4f} ({relax['status']}).")
+    valid = sum(c["valid"] for c in summary["candidates"])
+    lines.append(f"- Candidates solved: {len(summary['candidates'])}, valid: {valid}. "
+                 f"IPOPT status of the best: {best['status']}, {best['iterations']} iterations.")
+    lines += ["", "Peak efforts are in N (F) and N·m (tau). J and work are "
+              "trapezoidal integrals over each file's own samples, computed the same way for "
+              "every column. Table II gives peaks only.", "",
+              "| step | quantity | " + " | ".join(COMPARISON_COLUMNS) + " |",
+              "|---|---|" + "---|" * len(COMPARISON_COLUMNS)]
+    for r in rows:
+        cells = []
+        for c in COMPARISON_COLUMNS:
+            v = r[c]
+            cells.append("" if v is None else (f"{v:.3f}" if isinstance(v, float) else str(v)))
+        lines.append(f"| {r['step']} | {r['quantity']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

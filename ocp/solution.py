@@ -1,0 +1,206 @@
+"""Solving a built Transcription: bounds per candidate, warm starts, result objects.
+
+A solve never raises away its last iterate.  The result carries IPOPT's
+return_status, our own measure of the constraint violation and of the
+dynamics residual (recomputed from climbot's Functions, not from the NLP),
+and `valid`, which is True only when IPOPT reports success *and* both
+measures are small.  Invalid results are reported, never written as
+trajectories.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from climbot.kinematics import EFFORTS, NQ
+from climbot.trajectory import Segment, Trajectory
+
+from .collocation import REACTION_SCALE, Transcription
+
+VALID_VIOLATION = 1e-7
+"""Largest constraint violation (scaled units: m, m/s, 100 N) of a valid solution."""
+VALID_DYNAMICS = 1e-5
+"""Largest dynamics residual (N or N·m) of a valid solution."""
+
+
+@dataclass
+class Guess:
+    """Initial values per phase: arrays of shape (2N+1, 9|6|4) for q, v, a, u, lam."""
+
+    q: list
+    v: list
+    a: list
+    u: list
+    lam: list
+
+
+@dataclass
+class OCPResult:
+    """Outcome of one solve.
+
+    Attributes:
+        success: IPOPT's own success flag.
+        status: IPOPT's return_status string.
+        valid: success and our own checks passed (see module doc).
+        cost: the objective J (Simpson's rule on the collocation points).
+        iterations: IPOPT iterations.
+        solve_time, build_time: wall seconds (build_time is the problem's, shared).
+        constraint_violation: max bound or constraint violation at the solution.
+        dynamics_residual: max |M a + h − B u − Aᵀλ| over all points, N or N·m.
+        passive: passive effort per phase ("" where all six are active).
+        trajectory: the sampled solution (nodes and midpoints), also when invalid.
+        x: the raw decision vector (for warm starts).
+        config: plain data describing the problem and options.
+    """
+
+    success: bool
+    status: str
+    valid: bool
+    cost: float
+    iterations: int
+    solve_time: float
+    build_time: float
+    constraint_violation: float
+    dynamics_residual: float
+    passive: tuple
+    trajectory: Trajectory
+    x: np.ndarray = field(repr=False, default=None)
+    lam_g: np.ndarray = field(repr=False, default=None)
+    config: dict = field(default_factory=dict)
+
+    def stats(self) -> dict:
+        """JSON-ready solver statistics."""
+        return {"success": self.success, "status": self.status, "valid": self.valid,
+                "J": self.cost, "iterations": self.iterations,
+                "solve_time_s": self.solve_time, "build_time_s": self.build_time,
+                "constraint_violation": self.constraint_violation,
+                "dynamics_residual": self.dynamics_residual,
+                "passive": list(self.passive)}
+
+
+def bounds_for(tr: Transcription, passive: tuple, fixed_q: dict, end_angle: dict,
+               margin: dict, signs: dict) -> tuple[np.ndarray, ...]:
+    """Bounds of one candidate.
+
+    Args:
+        passive: per phase, the passive effort name or "" (all active).
+        fixed_q: state index -> configuration (9,) to fix there.
+        end_angle: phase index -> required absolute angle of the moving limb (rad).
+        margin: phase index -> {motor: minimum |det|}.
+        signs: phase index -> {motor: +1 or -1}, the det's sign along the guess.
+    """
+    lbx, ubx, lbg, ubg = tr.lbx.copy(), tr.ubx.copy(), tr.lbg.copy(), tr.ubg.copy()
+    for k, name in enumerate(passive):
+        if name:
+            j = EFFORTS.index(name)
+            for sl in tr.vars[k].w_sl:
+                lbx[sl.start + j] = ubx[sl.start + j] = 0.0
+    for s, q in fixed_q.items():
+        lbx[tr.q[s]] = ubx[tr.q[s]] = q
+    for k, angle in end_angle.items():
+        row = tr.vars[k].angle_row
+        lbg[row] = ubg[row] = angle
+    for k, pv in enumerate(tr.vars):
+        for rows in pv.margin_rows:
+            for motor, sl in rows:
+                m = margin.get(k, {}).get(motor, 0.0)
+                if signs[k][motor] > 0:
+                    lbg[sl], ubg[sl] = m, np.inf
+                else:
+                    lbg[sl], ubg[sl] = -np.inf, -m
+    return lbx, ubx, lbg, ubg
+
+
+def pack_guess(tr: Transcription, guess: Guess) -> np.ndarray:
+    """The decision vector of a guess (shared switch points take the later phase's value)."""
+    x0 = np.zeros(tr.lbx.size)
+    for k, pv in enumerate(tr.vars):
+        for j, s in enumerate(tr.state_points(k)):
+            x0[tr.q[s]] = guess.q[k][j]
+            x0[tr.v[s]] = guess.v[k][j]
+            x0[pv.a_sl[j]] = guess.a[k][j]
+            x0[pv.w_sl[j]] = guess.u[k][j] / tr.ratings
+            x0[pv.r_sl[j]] = guess.lam[k][j] / REACTION_SCALE
+    return np.clip(x0, tr.lbx, tr.ubx)
+
+
+def det_signs(tr: Transcription, guess: Guess) -> dict:
+    """Sign of each margin determinant along the guess (it must not change along it)."""
+    signs = {}
+    for k, ph in enumerate(tr.phases):
+        grasp = tr.model.grasp(ph.pair)
+        signs[k] = {}
+        for limb in ph.pair:
+            from climbot.kinematics import MOTOR_OF, motor_index
+            dep = [0, 1, 2, motor_index(limb)]
+            dets = [np.linalg.det(np.asarray(grasp.jacobian(q))[:, dep]) for q in guess.q[k]]
+            signs[k][MOTOR_OF[limb]] = 1.0 if np.median(dets) > 0 else -1.0
+    return signs
+
+
+def solve(tr: Transcription, p: np.ndarray, bounds, x0: np.ndarray, times: list,
+          passive: tuple, config: dict) -> OCPResult:
+    """Run IPOPT and wrap the outcome in an OCPResult (never raises on failure)."""
+    lbx, ubx, lbg, ubg = bounds
+    t0 = time.perf_counter()
+    sol = tr.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    solve_time = time.perf_counter() - t0
+    stats = tr.solver.stats()
+    x = np.asarray(sol["x"]).ravel()
+    g = np.asarray(sol["g"]).ravel()
+    viol = float(max(np.max(np.maximum(lbg - g, 0.0), initial=0.0),
+                     np.max(np.maximum(g - ubg, 0.0), initial=0.0),
+                     np.max(np.maximum(lbx - x, 0.0), initial=0.0),
+                     np.max(np.maximum(x - ubx, 0.0), initial=0.0)))
+    traj, dyn_res = extract(tr, x, times, passive)
+    valid = bool(stats["success"]) and viol < VALID_VIOLATION and dyn_res < VALID_DYNAMICS
+    return OCPResult(bool(stats["success"]), stats["return_status"], valid,
+                     float(sol["f"]), int(stats["iter_count"]), solve_time, tr.build_time,
+                     viol, dyn_res, tuple(passive), traj, x,
+                     np.asarray(sol["lam_g"]).ravel(), config)
+
+
+def extract(tr: Transcription, x: np.ndarray, times: list, passive: tuple
+            ) -> tuple[Trajectory, float]:
+    """Segments of the solution and the largest dynamics residual, recomputed by climbot."""
+    segments = []
+    worst = 0.0
+    B = tr.model.B
+    for k, (ph, pv) in enumerate(zip(tr.phases, tr.vars)):
+        idx = list(tr.state_points(k))
+        q = np.array([x[tr.q[s]] for s in idx])
+        v = np.array([x[tr.v[s]] for s in idx])
+        a = np.array([x[sl] for sl in pv.a_sl])
+        u = np.array([x[sl] for sl in pv.w_sl]) * tr.ratings
+        lam = np.array([x[sl] for sl in pv.r_sl]) * REACTION_SCALE
+        if passive[k]:
+            u[:, EFFORTS.index(passive[k])] = 0.0  # exactly, as the bound says
+        grasp = tr.model.grasp(ph.pair)
+        for j in range(len(idx)):
+            res = (np.asarray(tr.model.mass_matrix(q[j])) @ a[j]
+                   + np.asarray(tr.model.bias(q[j], v[j])).ravel() - B @ u[j]
+                   - np.asarray(grasp.jacobian(q[j])).T @ lam[j])
+            worst = max(worst, float(np.abs(res).max()))
+        segments.append(Segment(k + 1, ph.pair, ph.moving, passive[k], np.asarray(times[k]),
+                                q, v, a, u))
+    return Trajectory(tuple(segments)), worst
+
+
+def collocation_times(N: int, durations: list[float], t0: float = 0.0) -> list[np.ndarray]:
+    """Sample times (2N+1 per phase: nodes and midpoints) of consecutive phases."""
+    out, start = [], t0
+    for T in durations:
+        out.append(start + np.linspace(0.0, T, 2 * N + 1))
+        start += T
+    return out
+
+
+def ca_version() -> str:
+    return ca.__version__
+
+
+_ = NQ
