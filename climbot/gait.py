@@ -173,7 +173,6 @@ def boundary_configurations(params: Params | None = None) -> tuple[np.ndarray, .
             ranges; the message names the step and the truss.
     """
     params = params or Params()
-    model = model_for(params)
     truss = params.truss
     c0 = home_pose(params)
     lo, hi = _bounds(params)

@@ -212,16 +212,17 @@ def comparison_markdown(rows: list[dict], summary: dict, steps) -> str:
     totals = {r["quantity"]: r for r in rows if r["step"] == "total"}
     j = totals["J"]
     lines = [f"# Optimised against the paper's baseline (steps {', '.join(map(str, steps))})", ""]
+    lit, con = j["literal baseline"], j["consistent baseline"]
     lines.append(f"- J = ∫Σ(u/u_ref)² dt: optimised {j['optimised']:.4f}, literal baseline "
-                 f"{j['literal baseline']:.4f} (ratio {j['optimised'] / j['literal baseline']:.3f}),"
-                 f" consistent baseline {j['consistent baseline']:.4f} (ratio "
-                 f"{j['optimised'] / j['consistent baseline']:.3f}).")
+                 f"{lit:.4f} (ratio {j['optimised'] / lit:.3f}), consistent baseline "
+                 f"{con:.4f} (ratio {j['optimised'] / con:.3f}).")
     w = totals["work"]
     lines.append(f"- Mechanical work: optimised {w['optimised']:.2f} J, literal "
                  f"{w['literal baseline']:.2f} J, consistent {w['consistent baseline']:.2f} J.")
     best = summary["best"]
-    lines.append(f"- Chosen passive joints: {', '.join(best['schedule'][i] or 'none' for i in range(len(steps)))}"
-                 f" (paper: {', '.join(summary['paper_schedule'])}).")
+    chosen = ", ".join(name or "none" for name in best["schedule"])
+    lines.append(f"- Chosen passive joints: {chosen} "
+                 f"(paper: {', '.join(summary['paper_schedule'])}).")
     relax = summary.get("relaxation")
     if relax:
         lines.append(f"- All six active in every step (the relaxation, a lower bound): J = "

@@ -5,22 +5,30 @@ constant grasping pair and N intervals.  Its 2N+1 points are the nodes
 (even indices) and the interval midpoints (odd).  Consecutive phases share
 their switch point's configuration, and the velocity there is zero.
 
-Decision variables (canonical order, MODEL.md):
-    per state point   q (9), v (9)   configuration and velocity (shared at switches)
-    per phase point   a (9)          acceleration
-                      w (6)          efforts over their ratings, u = w · u_ref
-                      r (4)          grasp reactions over 100 N, lam = 100 r
+Decision variables, stored by kind in column blocks (canonical order, MODEL.md):
+    Q, V  (9 x S)       configuration and velocity at the S state points
+                        (S = P·2N + 1; switch points shared)
+    A     (9 x P(2N+1)) acceleration at each phase point
+    W     (6 x P(2N+1)) efforts over their ratings, u = w · u_ref
+    R     (4 x P(2N+1)) grasp reactions over 100 N, lam = 100 r
 
-Constraints at every point (a fixed point skips the position-level ones):
-    dynamics            (M a + h − B u − Aᵀ lam) / scale = 0      (9, implicit form)
-    acceleration        A a + Ȧ v = 0                             (4)
-    velocity            A v = 0                                   (4, interior points only)
-    grasps              gripper_i(q) − site_i = 0 for every gripper pinned there
-    singularity margin  ±det A[:, (x, y, psi, phi_c)] ≥ margin_c, both grasping motors c
-and per interval the separated Hermite-Simpson defects, on the phase's five
-*independent* coordinates only (d_a, d_b, d_c, the moving limb's phi and one
-grasping motor's phi).  The dependent coordinates follow from the grasps at
-every point, so the grasps hold exactly and no equation is redundant.
+Constraints (a fixed point skips the position-level ones):
+    dynamics            (M a + h − B u − Aᵀ lam) / scale = 0      (9 per point, implicit)
+    acceleration        A a + Ȧ v = 0                             (4 per point)
+    velocity            A v = 0                                   (4 per interior point)
+    singularity margin  ±det A[:, (x, y, psi, phi_c)] ≥ margin_c for both grasping motors c
+    grasps              gripper_i(q) − site_i = 0 for every gripper pinned at a state point
+and per interval the separated Hermite-Simpson defects on the phase's five
+*independent* coordinates only: the jacks, the moving limb's phi and one
+grasping motor's phi (the "partition").  The dependent coordinates follow
+from the grasps at every point, so the grasps hold exactly and no equation
+is redundant.
+
+Every per-point quantity comes from one SX Function per grasping pair, built
+from climbot's model Functions and `map`ped over the points.  The NLP itself
+is an MX graph of those maps and of linear slicing.  Its generated code
+holds each point Function once, so compiling it (`jit=True`) takes seconds,
+not the minutes a fully expanded NLP would.
 
 The passive effort is not part of the structure: it is set at solve time by
 the bounds w = 0.  One built NLP therefore serves every candidate of both
@@ -33,8 +41,13 @@ Objective: J = Σ_phases ∫ Σ_j (u_j / u_ref_j)² dt, by Simpson's rule.
 
 from __future__ import annotations
 
+import hashlib
+import os
+import subprocess
+import tempfile
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -47,18 +60,14 @@ DYNAMICS_SCALE = np.array([100, 100, 10, 100, 100, 100, 10, 10, 10], float)
 """Row scaling of the dynamics residual: 100 N for force rows, 10 N·m for torque rows."""
 REACTION_SCALE = 100.0
 """Grasp reactions are decided in units of 100 N."""
+SITE_NAMES = ("a0", "b0", "c1", "a1", "b1")
+"""Grasp sites: a0 = (0, 0), b0 = (W, 0), c1 = (W, H), a1 = (0, h), b1 = (W, h)."""
 
 
-def site_expr(name: str, p) -> ca.SX:
-    """World position of a named grasp site from p = (W, h, H, ...).
-
-    a0 = (0, 0), b0 = (W, 0), c1 = (W, H), a1 = (0, h), b1 = (W, h).
-    """
+def site_matrix(p) -> ca.MX:
+    """2 x 5 matrix of the grasp sites' positions, columns in SITE_NAMES order, from p."""
     W, h, H = p[0], p[1], p[2]
-    table = {"a0": (0, 0), "b0": (W, 0), "c1": (W, H), "a1": (0, h), "b1": (W, h)}
-    if name not in table:
-        raise ValueError(f"unknown grasp site {name!r}: use one of {', '.join(table)}")
-    return ca.vertcat(*table[name])
+    return ca.vertcat(ca.horzcat(0, W, W, 0, W), ca.horzcat(0, 0, H, h, h))
 
 
 @dataclass(frozen=True)
@@ -70,10 +79,10 @@ class PhaseDef:
         sites: site name of each grasping gripper, e.g. (("a", "a0"), ("b", "b0")).
         end_sites: grippers pinned at the phase's last point besides the pair
             (the moving gripper's grasp target), e.g. (("c", "c1"),).
-        end_angle: constrain the moving limb's absolute angle at the end to a value
-            given at solve time.
-        partition: the grasping motor whose angle is a *dependent* coordinate of
-            the transcription (the other grasping motor's is independent).
+        end_angle: constrain the moving limb's absolute angle at the end to a
+            value given at solve time.
+        partition: the grasping motor whose angle is a *dependent* coordinate
+            of the transcription (the other grasping motor's is independent).
     """
 
     pair: str
@@ -90,6 +99,10 @@ class PhaseDef:
         if self.partition not in (MOTOR_OF[pair[0]], MOTOR_OF[pair[1]]):
             raise ValueError(f"partition = {self.partition!r} must be a motor of the grasping "
                              f"limbs {pair}")
+        for _, site in (*self.sites, *self.end_sites):
+            if site not in SITE_NAMES:
+                raise ValueError(f"unknown grasp site {site!r}: use one of "
+                                 f"{', '.join(SITE_NAMES)}")
 
     @property
     def moving(self) -> str:
@@ -103,42 +116,13 @@ class PhaseDef:
 
 @dataclass
 class PhaseVars:
-    """Symbols and x-slices of one phase's per-point variables."""
+    """x-slices of one phase's per-point variables and g-slices of its candidate rows."""
 
-    a: list = field(default_factory=list)
-    w: list = field(default_factory=list)
-    r: list = field(default_factory=list)
     a_sl: list = field(default_factory=list)
     w_sl: list = field(default_factory=list)
     r_sl: list = field(default_factory=list)
-    margin_rows: list = field(default_factory=list)  # per point: [(motor, slice), ...]
-    angle_row: slice | None = None
-
-
-class _Builder:
-    """Collects variables and constraints with their bounds, in order."""
-
-    def __init__(self):
-        self.x, self.lbx, self.ubx = [], [], []
-        self.g, self.lbg, self.ubg = [], [], []
-        self.nx = self.ng = 0
-
-    def var(self, name: str, n: int, lb, ub) -> tuple[ca.SX, slice]:
-        sym = ca.SX.sym(name, n)
-        self.x.append(sym)
-        self.lbx.append(np.broadcast_to(np.asarray(lb, float), (n,)))
-        self.ubx.append(np.broadcast_to(np.asarray(ub, float), (n,)))
-        self.nx += n
-        return sym, slice(self.nx - n, self.nx)
-
-    def con(self, expr, lb=0.0, ub=0.0) -> slice:
-        expr = ca.vec(expr)
-        n = expr.numel()
-        self.g.append(expr)
-        self.lbg.append(np.broadcast_to(np.asarray(lb, float), (n,)))
-        self.ubg.append(np.broadcast_to(np.asarray(ub, float), (n,)))
-        self.ng += n
-        return slice(self.ng - n, self.ng)
+    margin_rows: list = field(default_factory=list)  # per point: [(motor, g index), ...]
+    angle_row: int | None = None
 
 
 def joint_bounds(limits: Limits) -> tuple[np.ndarray, np.ndarray]:
@@ -148,6 +132,28 @@ def joint_bounds(limits: Limits) -> tuple[np.ndarray, np.ndarray]:
         lo[jack_index(k)], hi[jack_index(k)] = limits.d_min, limits.d_max
         lo[motor_index(k)], hi[motor_index(k)] = limits.motor_range(k)
     return lo, hi
+
+
+def point_function(model: RobotModel, limits: Limits, pair: str) -> ca.Function:
+    """SX Function of everything evaluated at one point of a phase grasping with `pair`.
+
+    point_<pair>(q, v, a, w, r) -> dyn (9, scaled), acc (4), vel (4), det (2), L (1):
+    the dynamics residual, the acceleration- and velocity-level grasp
+    constraints, det A[:, (x, y, psi, phi_c)] for the pair's two motors in
+    the pair's order, and the running cost Σ w².
+    """
+    q, v, a = (ca.SX.sym(n, NQ) for n in ("q", "v", "a"))
+    w, r = ca.SX.sym("w", 6), ca.SX.sym("r", 4)
+    grasp = model.grasp(pair)
+    amat = grasp.jacobian(q)
+    ratings = np.array(limits.ratings())
+    resid = (model.mass_matrix(q) @ a + model.bias(q, v) - ca.DM(model.B) @ (w * ratings)
+             - amat.T @ (REACTION_SCALE * r))
+    dets = ca.vertcat(*[ca.det(amat[:, [0, 1, 2, motor_index(k)]]) for k in pair])
+    return ca.Function(f"point_{pair}", [q, v, a, w, r],
+                       [resid / DYNAMICS_SCALE, amat @ a + grasp.drift(q, v), amat @ v, dets,
+                        ca.sumsqr(w)], ["q", "v", "a", "w", "r"],
+                       ["dyn", "acc", "vel", "det", "L"])
 
 
 class Transcription:
@@ -161,9 +167,15 @@ class Transcription:
         fixed: state-point indices whose configuration is fixed at solve time
             (their position-level constraints are skipped: they hold by the data).
         ipopt_options: extra options for IPOPT.
+        backend: how the NLP is evaluated (measured in scripts/bench_ocp.py):
+            "sx"       one flat SX graph, interpreted (no compiler; the default),
+            "mx"       an MX graph of mapped point Functions, interpreted (fastest build),
+            "compiled" the "mx" graph's generated C, compiled once with gcc -O1 and
+                       cached on disk under climbot.compiled.cache_dir(), keyed by a
+                       hash of the source (fastest solve once compiled).
 
     Attributes:
-        solver: the casadi nlpsol (IPOPT, exact Hessian of the SX Lagrangian).
+        solver: the casadi nlpsol (IPOPT, exact Hessian).
         q, v: per state point, slices of q and v in the decision vector.
         vars: per phase, a PhaseVars.
         lbx, ubx, lbg, ubg: the default bounds; callers copy and specialise them.
@@ -171,96 +183,125 @@ class Transcription:
     """
 
     def __init__(self, model: RobotModel, limits: Limits, phases, N: int,
-                 fixed: tuple[int, ...] = (), ipopt_options: dict | None = None):
+                 fixed: tuple[int, ...] = (), ipopt_options: dict | None = None,
+                 backend: str = "sx"):
         if not (isinstance(N, int) and N >= 2):
             raise ValueError(f"N = {N!r} is invalid: use an integer >= 2 intervals per step")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend = {backend!r} is invalid: use one of {', '.join(BACKENDS)}")
+        self.backend = backend
+        sym = ca.SX if backend == "sx" else ca.MX
         t0 = time.perf_counter()
         self.model, self.limits, self.phases, self.N = model, limits, tuple(phases), N
-        self.n_state = len(self.phases) * 2 * N + 1
-        self.fixed = tuple(sorted(set(i % self.n_state for i in fixed)))
-        b = _Builder()
-        p = ca.SX.sym("p", 3 + len(self.phases))
+        P = len(self.phases)
+        npp = 2 * N + 1
+        S = P * 2 * N + 1
+        self.n_state = S
+        self.fixed = tuple(sorted(set(i % S for i in fixed)))
         self.ratings = np.array(limits.ratings())
-        w_max = np.array(limits.effort_limits()) / self.ratings
+        # ---- decision vector layout: vec(Q), vec(V), vec(A), vec(W), vec(R)
+        sizes = {"Q": (NQ, S), "V": (NQ, S), "A": (NQ, P * npp), "W": (6, P * npp),
+                 "R": (4, P * npp)}
+        offsets, n = {}, 0
+        for key, (rows, cols) in sizes.items():
+            offsets[key] = n
+            n += rows * cols
+        self.nx = n
+        x = sym.sym("x", n)
+        blk = {key: ca.reshape(x[offsets[key]:offsets[key] + r * c], r, c)
+               for key, (r, c) in sizes.items()}
+        col = lambda key, j: slice(offsets[key] + sizes[key][0] * j,  # noqa: E731
+                                   offsets[key] + sizes[key][0] * (j + 1))
+        self.q = [col("Q", s) for s in range(S)]
+        self.v = [col("V", s) for s in range(S)]
         lo, hi = joint_bounds(limits)
-        qs, vs, self.q, self.v = [], [], [], []
-        for s in range(self.n_state):
-            q, qsl = b.var(f"q{s}", NQ, lo, hi)
-            v, vsl = b.var(f"v{s}", NQ, -np.inf, np.inf)
-            qs.append(q)
-            vs.append(v)
-            self.q.append(qsl)
-            self.v.append(vsl)
-        B = ca.DM(model.B)
-        objective = 0
-        self.vars: list[PhaseVars] = []
-        for k, ph in enumerate(self.phases):
-            grasp = model.grasp(ph.pair)
-            hstep = p[3 + k] / N
-            pv = PhaseVars()
-            running = []
-            for j in range(2 * N + 1):
-                s = k * 2 * N + j
-                q, v = qs[s], vs[s]
-                a, asl = b.var(f"a{k}_{j}", NQ, -np.inf, np.inf)
-                w, wsl = b.var(f"w{k}_{j}", 6, -w_max, w_max)
-                r, rsl = b.var(f"r{k}_{j}", 4, -np.inf, np.inf)
-                for lst, item in ((pv.a, a), (pv.w, w), (pv.r, r), (pv.a_sl, asl),
-                                  (pv.w_sl, wsl), (pv.r_sl, rsl)):
-                    lst.append(item)
-                amat = grasp.jacobian(q)
-                resid = model.mass_matrix(q) @ a + model.bias(q, v) \
-                    - B @ (w * self.ratings) - amat.T @ (REACTION_SCALE * r)
-                b.con(resid / DYNAMICS_SCALE)
-                b.con(amat @ a + grasp.drift(q, v))
-                if 0 < j < 2 * N:
-                    b.con(amat @ v)
-                rows = []
-                if s not in self.fixed:
-                    for limb in ph.pair:
-                        dep = [0, 1, 2, motor_index(limb)]
-                        rows.append((MOTOR_OF[limb], b.con(ca.det(amat[:, dep]), -np.inf,
-                                                           np.inf)))
-                pv.margin_rows.append(rows)
-                running.append(ca.sumsqr(w))
-            ind = ph.independent()
-            for i in range(N):
-                s0, sm, s1 = (k * 2 * N + 2 * i + o for o in range(3))
-                j0, jm, j1 = 2 * i, 2 * i + 1, 2 * i + 2
-                q0, qm, q1 = qs[s0][ind], qs[sm][ind], qs[s1][ind]
-                v0, vm, v1 = vs[s0][ind], vs[sm][ind], vs[s1][ind]
-                a0, am, a1 = pv.a[j0][ind], pv.a[jm][ind], pv.a[j1][ind]
-                b.con(qm - (q0 + q1) / 2 - hstep / 8 * (v0 - v1))
-                b.con(vm - (v0 + v1) / 2 - hstep / 8 * (a0 - a1))
-                b.con(q1 - q0 - hstep / 6 * (v0 + 4 * vm + v1))
-                b.con(v1 - v0 - hstep / 6 * (a0 + 4 * am + a1))
-                objective += hstep / 6 * (running[j0] + 4 * running[jm] + running[j1])
-            if ph.end_angle:
-                q_end = qs[(k + 1) * 2 * N]
-                pv.angle_row = b.con(q_end[2] + q_end[motor_index(ph.moving)],
-                                     -np.inf, np.inf)
-            self.vars.append(pv)
-        self.pins = self._pins()
-        for s, pins in enumerate(self.pins):
-            if s in self.fixed:
-                continue
-            grip = model.grippers(qs[s])
-            for limb, site in pins:
-                b.con(grip[:, LIMBS.index(limb)] - site_expr(site, p))
-        self.lbx, self.ubx = np.concatenate(b.lbx), np.concatenate(b.ubx)
-        self.lbg, self.ubg = np.concatenate(b.lbg), np.concatenate(b.ubg)
-        for s in range(self.n_state):  # zero velocity at every phase boundary
-            if s % (2 * N) == 0:
+        w_max = np.array(limits.effort_limits()) / self.ratings
+        self.lbx, self.ubx = np.full(n, -np.inf), np.full(n, np.inf)
+        for s in range(S):
+            self.lbx[self.q[s]], self.ubx[self.q[s]] = lo, hi
+            if s % (2 * N) == 0:  # at rest at every phase boundary
                 self.lbx[self.v[s]] = self.ubx[self.v[s]] = 0.0
-        x, g = ca.vertcat(*b.x), ca.vertcat(*b.g)
+        p = sym.sym("p", 3 + P)
+        g_parts, lbg, ubg = [], [], []
+        ng = 0
+
+        def add(expr, lb=0.0, ub=0.0):
+            nonlocal ng
+            expr = ca.vec(expr)
+            m = expr.numel()
+            g_parts.append(expr)
+            lbg.append(np.full(m, lb, float))
+            ubg.append(np.full(m, ub, float))
+            ng += m
+            return ng - m
+
+        objective = 0
+        self.vars = []
+        fns: dict[str, ca.Function] = {}
+        for k, ph in enumerate(self.phases):
+            pv = PhaseVars()
+            cols_state = slice(k * 2 * N, k * 2 * N + npp)
+            cols_phase = slice(k * npp, (k + 1) * npp)
+            for j in range(npp):
+                c = k * npp + j
+                pv.a_sl.append(col("A", c))
+                pv.w_sl.append(col("W", c))
+                pv.r_sl.append(col("R", c))
+                self.lbx[col("W", c)], self.ubx[col("W", c)] = -w_max, w_max
+            fn = fns.setdefault(ph.pair, point_function(model, limits, ph.pair))
+            Qk, Vk = blk["Q"][:, cols_state], blk["V"][:, cols_state]
+            Ak, Wk, Rk = blk["A"][:, cols_phase], blk["W"][:, cols_phase], blk["R"][:, cols_phase]
+            dyn, acc, vel, det, run = fn.map(npp)(Qk, Vk, Ak, Wk, Rk)
+            add(dyn)
+            add(acc)
+            add(vel[:, 1:npp - 1])
+            free = [j for j in range(npp) if k * 2 * N + j not in self.fixed]
+            start = add(det[:, free], -np.inf, np.inf)
+            motors = [MOTOR_OF[limb] for limb in ph.pair]
+            pv.margin_rows = [[] for _ in range(npp)]
+            for i, j in enumerate(free):
+                pv.margin_rows[j] = [(motors[0], start + 2 * i), (motors[1], start + 2 * i + 1)]
+            ind = ph.independent()
+            hstep = p[3 + k] / N
+            q0, qm, q1 = Qk[ind, 0:npp - 1:2], Qk[ind, 1:npp:2], Qk[ind, 2:npp:2]
+            v0, vm, v1 = Vk[ind, 0:npp - 1:2], Vk[ind, 1:npp:2], Vk[ind, 2:npp:2]
+            a0, am, a1 = Ak[ind, 0:npp - 1:2], Ak[ind, 1:npp:2], Ak[ind, 2:npp:2]
+            add(qm - (q0 + q1) / 2 - hstep / 8 * (v0 - v1))
+            add(vm - (v0 + v1) / 2 - hstep / 8 * (a0 - a1))
+            add(q1 - q0 - hstep / 6 * (v0 + 4 * vm + v1))
+            add(v1 - v0 - hstep / 6 * (a0 + 4 * am + a1))
+            simpson = np.ones(npp)
+            simpson[1::2] = 4.0
+            simpson[2:npp - 1:2] = 2.0
+            objective += hstep / 3 * ca.dot(ca.DM(simpson / 2), run.T)
+            if ph.end_angle:
+                q_end = blk["Q"][:, (k + 1) * 2 * N]
+                pv.angle_row = add(q_end[2] + q_end[motor_index(ph.moving)], -np.inf, np.inf)
+            self.vars.append(pv)
+        # ---- grasp pins: gripper positions of all state points, minus their sites
+        self.pins = self._pins()
+        grip = model.grippers.map(S)(blk["Q"])  # 2 x 3S: columns (a, b, c) per point
+        sites = site_matrix(p)
+        for limb in LIMBS:
+            idx = [s for s in range(S) if s not in self.fixed and limb in dict(self.pins[s])]
+            if not idx:
+                continue
+            onehot = np.zeros((len(SITE_NAMES), len(idx)))
+            for i, s in enumerate(idx):
+                onehot[SITE_NAMES.index(dict(self.pins[s])[limb]), i] = 1.0
+            cols = [3 * s + LIMBS.index(limb) for s in idx]
+            add(grip[:, cols] - sites @ ca.DM(onehot))
+        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
+        g = ca.vertcat(*g_parts)
+        self.nlp_size = (n, g.numel())
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                "ipopt.tol": 1e-9, "ipopt.constr_viol_tol": 1e-10, "ipopt.max_iter": 3000,
+                "ipopt.tol": 1e-8, "ipopt.constr_viol_tol": 1e-10, "ipopt.max_iter": 3000,
                 "ipopt.linear_solver": "mumps", **(ipopt_options or {})}
-        self.nlp_size = (x.numel(), g.numel())
         self.solver = ca.nlpsol("climbot_ocp", "ipopt", {"x": x, "p": p, "f": objective,
                                                          "g": g}, opts)
-        self.constraints = ca.Function("constraints", [x, p], [g, objective], ["x", "p"],
-                                       ["g", "f"])
+        if backend == "compiled":
+            self.library = _compiled_library(self.solver)
+            self.solver = ca.nlpsol("climbot_ocp", "ipopt", str(self.library), opts)
         self.build_time = time.perf_counter() - t0
 
     def _pins(self) -> list[list[tuple[str, str]]]:
@@ -278,4 +319,33 @@ class Transcription:
         return range(k * 2 * self.N, (k + 1) * 2 * self.N + 1)
 
 
-__all__ = ["Transcription", "PhaseDef", "joint_bounds", "site_expr"]
+def _compiled_library(solver: ca.Function) -> Path:
+    """The solver's generated C compiled into a shared library, cached by source hash."""
+    from climbot.compiled import cache_dir
+    folder = cache_dir() / "nlp"
+    folder.mkdir(parents=True, exist_ok=True)
+    compiler = os.environ.get("CC", "gcc")
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        here = os.getcwd()
+        os.chdir(tmp)
+        try:
+            solver.generate_dependencies("climbot_nlp.c")
+        finally:
+            os.chdir(here)
+        source = Path(tmp) / "climbot_nlp.c"
+        digest = hashlib.sha256(source.read_bytes())
+        digest.update(f"{compiler} -O1 {ca.__version__}".encode())
+        library = folder / f"nlp_{digest.hexdigest()[:20]}.so"
+        if not library.exists():
+            target = Path(tmp) / library.name
+            proc = subprocess.run([compiler, "-O1", "-fPIC", "-shared", str(source), "-o",
+                                   str(target), "-lm"], capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise RuntimeError(f"compiling the NLP failed:\n{proc.stderr[-2000:]}")
+            os.replace(target, library)
+    return library
+
+
+BACKENDS = ("sx", "mx", "compiled")
+
+__all__ = ["Transcription", "PhaseDef", "joint_bounds", "point_function", "SITE_NAMES"]

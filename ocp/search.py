@@ -80,10 +80,11 @@ def _load(folder: Path, key: str) -> tuple[dict, Trajectory] | None:
     if not (rec_path.is_file() and arr_path.is_file()):
         return None
     record = json.loads(rec_path.read_text())
+    meta = record.pop("segments")
     data = np.load(arr_path)
     segs = [Segment(m["step"], m["grasping"], m["moving"], m["passive"],
                     *(data[f"{i}_{n}"] for n in ("t", "q", "qd", "qdd", "u")))
-            for i, m in enumerate(record["segments"])]
+            for i, m in enumerate(meta)]
     return record, Trajectory(tuple(segs))
 
 

@@ -13,10 +13,9 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 
-from climbot.kinematics import EFFORTS, NQ
+from climbot.kinematics import EFFORTS, MOTOR_OF, motor_index
 from climbot.trajectory import Segment, Trajectory
 
 from .collocation import REACTION_SCALE, Transcription
@@ -135,7 +134,6 @@ def det_signs(tr: Transcription, guess: Guess) -> dict:
         grasp = tr.model.grasp(ph.pair)
         signs[k] = {}
         for limb in ph.pair:
-            from climbot.kinematics import MOTOR_OF, motor_index
             dep = [0, 1, 2, motor_index(limb)]
             dets = [np.linalg.det(np.asarray(grasp.jacobian(q))[:, dep]) for q in guess.q[k]]
             signs[k][MOTOR_OF[limb]] = 1.0 if np.median(dets) > 0 else -1.0
@@ -143,7 +141,7 @@ def det_signs(tr: Transcription, guess: Guess) -> dict:
 
 
 def solve(tr: Transcription, p: np.ndarray, bounds, x0: np.ndarray, times: list,
-          passive: tuple, config: dict) -> OCPResult:
+          passive: tuple, steps: tuple, config: dict) -> OCPResult:
     """Run IPOPT and wrap the outcome in an OCPResult (never raises on failure)."""
     lbx, ubx, lbg, ubg = bounds
     t0 = time.perf_counter()
@@ -156,7 +154,7 @@ def solve(tr: Transcription, p: np.ndarray, bounds, x0: np.ndarray, times: list,
                      np.max(np.maximum(g - ubg, 0.0), initial=0.0),
                      np.max(np.maximum(lbx - x, 0.0), initial=0.0),
                      np.max(np.maximum(x - ubx, 0.0), initial=0.0)))
-    traj, dyn_res = extract(tr, x, times, passive)
+    traj, dyn_res = extract(tr, x, times, passive, steps)
     valid = bool(stats["success"]) and viol < VALID_VIOLATION and dyn_res < VALID_DYNAMICS
     return OCPResult(bool(stats["success"]), stats["return_status"], valid,
                      float(sol["f"]), int(stats["iter_count"]), solve_time, tr.build_time,
@@ -164,7 +162,7 @@ def solve(tr: Transcription, p: np.ndarray, bounds, x0: np.ndarray, times: list,
                      np.asarray(sol["lam_g"]).ravel(), config)
 
 
-def extract(tr: Transcription, x: np.ndarray, times: list, passive: tuple
+def extract(tr: Transcription, x: np.ndarray, times: list, passive: tuple, steps: tuple
             ) -> tuple[Trajectory, float]:
     """Segments of the solution and the largest dynamics residual, recomputed by climbot."""
     segments = []
@@ -185,7 +183,7 @@ def extract(tr: Transcription, x: np.ndarray, times: list, passive: tuple
                    + np.asarray(tr.model.bias(q[j], v[j])).ravel() - B @ u[j]
                    - np.asarray(grasp.jacobian(q[j])).T @ lam[j])
             worst = max(worst, float(np.abs(res).max()))
-        segments.append(Segment(k + 1, ph.pair, ph.moving, passive[k], np.asarray(times[k]),
+        segments.append(Segment(steps[k], ph.pair, ph.moving, passive[k], np.asarray(times[k]),
                                 q, v, a, u))
     return Trajectory(tuple(segments)), worst
 
@@ -198,9 +196,3 @@ def collocation_times(N: int, durations: list[float], t0: float = 0.0) -> list[n
         start += T
     return out
 
-
-def ca_version() -> str:
-    return ca.__version__
-
-
-_ = NQ

@@ -7,9 +7,11 @@ solved once per passive candidate by changing bounds only.
 Boundary conditions:
   * the first configuration is fixed: home for step 1, otherwise the boundary
     pose C_{K-1} (`climbot.gait.boundary_configurations`);
-  * steps 1-3 end with the moving gripper on its grasp site at rest, and
-    step 1 with limb c at the paper's approach angle (atan2 from the home
-    vertex of c to the site: 15° on the default truss, as Eq. 10);
+  * steps 1-3 end with the moving gripper on its grasp site at rest.  Step 1
+    solved alone (the benchmark problem) also fixes limb c at the paper's
+    approach angle (atan2 from the home vertex of c to the site: 15° on the
+    default truss, as Eq. 10).  In the cycle that angle is free, like every
+    intermediate configuration;
   * step 5 ends at home + (0, h), fixed.  When step 4 is solved alone it ends
     at C4 (it has no grasp target); inside the cycle its end is free;
   * every step switch is at rest; configurations at the switches are free.
@@ -30,7 +32,7 @@ import numpy as np
 from climbot.baseline import joint_quintic_segment
 from climbot.dynamics import model_for
 from climbot.gait import boundary_configurations, grippers_after, paper_gait
-from climbot.kinematics import EFFORTS, JACK_OF, MOTOR_OF
+from climbot.kinematics import EFFORTS, JACK_OF, MOTOR_OF, motor_index
 from climbot.params import Params
 
 from .collocation import PhaseDef, Transcription
@@ -55,12 +57,14 @@ class OCPOptions:
             or all six active).
         singularity_margin: minimum |det A[:, (x, y, psi, phi_c)]| for both
             grasping motors c, as a fraction of its value at home (0 disables).
+        backend: "sx", "mx" or "compiled" (see ocp.collocation.Transcription).
         ipopt: extra IPOPT options, as (name, value) pairs.
     """
 
     N: int = 40
     design_space: str = "paper"
     singularity_margin: float = 0.15
+    backend: str = "sx"
     ipopt: tuple = ()
 
     def __post_init__(self):
@@ -112,13 +116,14 @@ class GaitProblem:
             st = self.gait.steps[k - 1]
             end_sites = (SITE_AFTER[k],) if k in SITE_AFTER else ()
             phases.append(PhaseDef(st.grasping, tuple(SITES_BEFORE[k].items()), end_sites,
-                                   end_angle=(k == 1), partition=st.passive))
+                                   end_angle=(k == 1 and len(steps) == 1),
+                                   partition=st.passive))
         n_state = len(phases) * 2 * opts.N + 1
         fixed = [0]
         if steps[-1] in (4, 5):
             fixed.append(n_state - 1)
         self.transcription = Transcription(self.model, params.limits, phases, opts.N,
-                                           tuple(fixed), dict(opts.ipopt))
+                                           tuple(fixed), dict(opts.ipopt), opts.backend)
         self.fixed = tuple(fixed)
 
     # -------------------------------------------------------------- pieces
@@ -161,20 +166,16 @@ class GaitProblem:
         return g
 
     def margins(self, params: Params) -> dict:
-        """Minimum |det| per phase and grasping motor: the fraction times its home value."""
+        """Minimum |det| per phase and grasping motor: a fraction of its value at the
+        phase's start pose (the boundary pose before the step)."""
         frac = self.opts.singularity_margin
-        home = boundary_configurations(params)[0]
+        configs = boundary_configurations(params)
         out = {}
         for k, ph in enumerate(self.transcription.phases):
-            grasp = self.model.grasp(ph.pair)
-            out[k] = {}
-            for limb in ph.pair:
-                from climbot.kinematics import motor_index
-                dep = [0, 1, 2, motor_index(limb)]
-                q_ref = home if ph.pair == "ab" else boundary_configurations(params)[
-                    self.steps[k] - 1]
-                out[k][MOTOR_OF[limb]] = frac * abs(np.linalg.det(
-                    np.asarray(grasp.jacobian(q_ref))[:, dep]))
+            amat = np.asarray(self.model.grasp(ph.pair).jacobian(configs[self.steps[k] - 1]))
+            out[k] = {MOTOR_OF[limb]: frac * abs(np.linalg.det(amat[:, [0, 1, 2,
+                                                                         motor_index(limb)]]))
+                      for limb in ph.pair}
         return out
 
     # --------------------------------------------------------------- solve
@@ -195,13 +196,14 @@ class GaitProblem:
             raise ValueError(f"passive = {passive!r}: give one entry per step {self.steps}")
         for k, name in zip(self.steps, passive):
             st = self.gait.steps[k - 1]
-            if name and name not in candidates(st.grasping, "extended"):
+            allowed = candidates(st.grasping, "extended")
+            if name and name not in allowed:
                 raise ValueError(f"step {k}: passive = {name!r} is not an actuator of the "
                                  f"grasping limbs {st.grasping} (choose from "
-                                 f"{', '.join(c or 'none' for c in candidates(st.grasping, 'extended'))})")
+                                 f"{', '.join(c or 'none' for c in allowed)})")
         tr = self.transcription
         guess = self.guess(params, passive)
-        end_angle = {self.steps.index(1): approach_angle(params)} if 1 in self.steps else {}
+        end_angle = {0: approach_angle(params)} if self.steps == (1,) else {}
         bounds = bounds_for(tr, tuple(passive), self._fixed_q(params), end_angle,
                             self.margins(params), det_signs(tr, guess))
         start = pack_guess(tr, guess) if x0 is None else np.clip(x0, bounds[0], bounds[1])
@@ -211,10 +213,8 @@ class GaitProblem:
         config = {"steps": list(self.steps), "N": self.opts.N,
                   "singularity_margin": self.opts.singularity_margin,
                   "nlp_size": list(tr.nlp_size)}
-        res = solve(tr, self._p(params), bounds, start, times, tuple(passive), config)
-        for seg, k in zip(res.trajectory.segments, self.steps):
-            object.__setattr__(seg, "step", k)
-        return res
+        return solve(tr, self._p(params), bounds, start, times, tuple(passive), self.steps,
+                     config)
 
 
 @lru_cache(maxsize=8)
