@@ -100,3 +100,27 @@ def test_model_command_prints_the_home_pose(capsys, tmp_path):
     report = json.loads((tmp_path / "m.json").read_text())
     eff = report["static_efforts"]["tau_e"]["efforts"]
     assert eff["F_a"] == pytest.approx(eff["F_b"]) and eff["tau_e"] == 0.0
+
+
+def test_optimise_one_step_writes_its_files_and_passes_verify(tmp_path, capsys):
+    out = tmp_path / "opt"
+    assert main(["optimise", "--step", "1", "--passive", "tau_e", "--out", str(out),
+                 "--no-animation"]) == 0
+    for name in ("trajectory.csv", "summary.json", "comparison.md", "comparison.csv",
+                 "efforts.png"):
+        assert (out / name).stat().st_size > 0, name
+    summary = json.loads((out / "summary.json").read_text())
+    step = summary["steps"][0]
+    assert step["passive"] == "tau_e" and step["solver"]["status"] == "Solve_Succeeded"
+    assert step["solver"]["iterations"] > 0 and step["solver"]["solve_time_s"] > 0
+    rows = list(csv.DictReader(open(out / "comparison.csv")))
+    j_row = next(r for r in rows if r["step"] == "total" and r["quantity"] == "J")
+    assert float(j_row["optimised"]) < float(j_row["literal baseline"])
+    capsys.readouterr()
+    assert main(["verify", str(out / "trajectory.csv")]) == 0
+    assert "PASS" in capsys.readouterr().out
+
+
+def test_optimise_refuses_a_passive_joint_of_the_moving_limb(tmp_path, capsys):
+    assert main(["optimise", "--step", "1", "--passive", "tau_f", "--out", str(tmp_path)]) == 2
+    assert "'tau_f' is not an actuator of the grasping limbs ab" in capsys.readouterr().err
