@@ -131,6 +131,29 @@ def cmd_optimise(args) -> int:
     return 0
 
 
+def cmd_manipulate(args) -> int:
+    from .control import Gains
+    from .manipulation import run_study
+    from .simulate import Scenario
+    scenario = Scenario(T=args.T, dt=args.dt, mismatch=args.mismatch, gains=Gains())
+    print(f"climbot manipulate: FBL and adaptive control for {args.T} s, plant masses "
+          f"{100 * args.mismatch:+.0f} % off the model ...", file=sys.stderr)
+    summary = run_study(Params(), scenario, Path(args.out), compiled=not args.interpreted)
+    for name, t in summary["tracking"].items():
+        print(f"{name:9s} end-point error: RMS {t['rms_m']:.3e} m, max {t['max_m']:.3e} m")
+    print("estimate within 10 % of the load's peak after (s): "
+          + ", ".join(f"{k} {v}" for k, v in summary["estimate_settling_s"].items()))
+    lim = summary["reference_limits"]
+    if lim["first_violation_s"] is not None:
+        print(f"note: the joint reference leaves the range of {lim['joint']} at "
+              f"t = {lim['first_violation_s']:.2f} s (the horizon's limit)")
+    for c in summary["paper_claims"]:
+        print(f"paper: {c['claim']}\n  ours: {c['measured']}")
+    print(f"wrote fbl/ and adaptive/ trajectory.csv and summary.json, summary.json, path.png, "
+          f"estimates.png, inputs.png to {args.out}")
+    return 0
+
+
 def cmd_verify(args) -> int:
     from .verify import find_trajectories, verify_file
     failed = 0
@@ -179,6 +202,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fix the passive effort (e.g. tau_e, or none) instead of searching")
     p.add_argument("--no-animation", action="store_true", help="skip cycle.gif")
     p.set_defaults(run=cmd_optimise)
+
+    p = sub.add_parser("manipulate", help="feedback linearisation against adaptive force "
+                                          "control under the paper's unknown load")
+    p.add_argument("--out", default="results/manipulation", help="output folder")
+    p.add_argument("--T", type=float, default=3.0, help="horizon, s (default 3)")
+    p.add_argument("--dt", type=float, default=1e-3, help="RK4 step and control period, s")
+    p.add_argument("--mismatch", type=float, default=0.0,
+                   help="plant masses off the model by this fraction (e.g. 0.1)")
+    p.add_argument("--interpreted", action="store_true",
+                   help="do not compile the horizon (no C compiler needed)")
+    p.set_defaults(run=cmd_manipulate)
 
     p = sub.add_parser("verify", help="replay trajectory files in MuJoCo and compare")
     p.add_argument("target", help="a trajectory.csv, or a folder searched for them")

@@ -152,3 +152,62 @@ def animate_cycle(traj: Trajectory, params, path: Path, frames_per_step: int = 1
     anim.save(path, writer=PillowWriter(fps=10))
     plt.close(fig)
     return Path(path)
+
+
+def plot_manipulation(results: dict, out: Path) -> list[Path]:
+    """path.png (cf. Fig. 7), estimates.png (Fig. 8), inputs.png (Fig. 9)."""
+    out = Path(out)
+    paths = []
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    any_res = next(iter(results.values()))
+    axes[0].plot(any_res.ee_ref[:, 0], any_res.ee_ref[:, 1], "k--", lw=1.2, label="desired")
+    for name, res in results.items():
+        axes[0].plot(res.ee[:, 0], res.ee[:, 1], label=name)
+        axes[1].semilogy(res.t, np.maximum(res.tracking_error(), 1e-12), label=name)
+    axes[0].set_xlabel("x (m)")
+    axes[0].set_ylabel("y (m)")
+    axes[0].set_title("End-point path under the unknown load")
+    axes[0].legend()
+    axes[1].set_xlabel("t (s)")
+    axes[1].set_ylabel("|position error| (m)")
+    axes[1].set_title("Tracking error")
+    axes[1].legend()
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    paths.append(out / "path.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    if "adaptive" in results:
+        res = results["adaptive"]
+        fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+        for i, (ax, name, unit) in enumerate(zip(axes, ("Fx", "Fy", "Mz"), ("N", "N", "N·m"))):
+            ax.plot(res.t, res.F[:, i], "k--", label="true")
+            ax.plot(res.t, res.F_hat[:, i], label="estimate")
+            ax.set_title(name)
+            ax.set_xlabel("t (s)")
+            ax.set_ylabel(unit)
+            ax.grid(alpha=0.3)
+        axes[0].legend()
+        fig.suptitle("Adaptive controller: estimated against true load (cf. Fig. 8)")
+        fig.tight_layout()
+        paths.append(out / "estimates.png")
+        fig.savefig(paths[-1], dpi=110)
+        plt.close(fig)
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
+    for name, res in results.items():
+        for j, ax in enumerate(axes.flat):
+            ax.plot(res.t, res.u[:, j], label=name)
+    for j, ax in enumerate(axes.flat):
+        ax.set_title(EFFORTS[j])
+        ax.set_ylabel(EFFORT_UNITS[EFFORTS[j]])
+        ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("t (s)")
+    axes.flat[0].legend()
+    fig.suptitle("Control inputs (cf. Fig. 9; tau_e passive)")
+    fig.tight_layout()
+    paths.append(out / "inputs.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    return paths
