@@ -42,7 +42,7 @@ def test_constant_load_lyapunov_function_never_increases_and_estimate_converges(
 def test_lyapunov_derivative_equals_minus_s_kd_s():
     """Eq. 26 under a constant load: dV/dt = −SᵀK_D S.  Both sides are computed
     independently (V by differences along the simulation, the right side from S)."""
-    scenario = Scenario(T=0.5, load="constant", constant_load=(5.0, -8.0, 12.0),
+    scenario = Scenario(T=0.25, dt=2.5e-4, load="constant", constant_load=(5.0, -8.0, 12.0),
                         sample_every=1)
     res = simulate(PARAMS, scenario, "adaptive")
     dv = np.diff(res.V) / scenario.dt
