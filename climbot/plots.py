@@ -32,52 +32,51 @@ def _stack(traj: Trajectory, attr: str) -> tuple[np.ndarray, np.ndarray]:
     return t, np.concatenate([getattr(s, attr) for s in traj.segments])
 
 
-def plot_joints(trajs: dict[str, Trajectory], path: Path, title: str = "") -> Path:
-    """Jack extensions (mm) and motor angles (deg) over the cycle, one panel per joint."""
+def _six_panels(trajs: dict[str, Trajectory], path: Path, title: str, names, values,
+                units) -> Path:
+    """One panel per joint or effort, every trajectory overlaid, step switches in grey.
+
+    values(traj) -> (t, Y) with one column per panel; units(name) -> axis label.
+    """
     fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
     for label, traj in trajs.items():
-        t, q = _stack(traj, "q")
-        for ax, name in zip(axes.flat, JOINTS):
-            i = COORDINATES.index(name)
-            y = q[:, i] * 1000 if name.startswith("d_") else np.degrees(q[:, i])
-            ax.plot(t, y, label=label)
+        t, y = values(traj)
+        for j, ax in enumerate(axes.flat):
+            ax.plot(t, y[:, j], label=label)
     first = next(iter(trajs.values()))
-    for ax, name in zip(axes.flat, JOINTS):
+    for ax, name in zip(axes.flat, names):
         _step_lines(ax, first)
         ax.set_title(name)
-        ax.set_ylabel("mm" if name.startswith("d_") else "deg")
+        ax.set_ylabel(units(name))
         ax.grid(alpha=0.3)
     for ax in axes[1]:
         ax.set_xlabel("t (s)")
     axes.flat[0].legend(fontsize=8)
-    fig.suptitle(title or "Joint motions over one climbing cycle (grey lines: step switches)")
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
+
+
+def plot_joints(trajs: dict[str, Trajectory], path: Path, title: str = "") -> Path:
+    """Jack extensions (mm) and motor angles (deg) over the cycle, one panel per joint."""
+    def values(traj):
+        t, q = _stack(traj, "q")
+        cols = [COORDINATES.index(n) for n in JOINTS]
+        return t, np.column_stack([q[:, i] * 1000 if COORDINATES[i].startswith("d_")
+                                   else np.degrees(q[:, i]) for i in cols])
+
+    return _six_panels(trajs, path, title or "Joint motions over one climbing cycle (grey "
+                       "lines: step switches)", JOINTS, values,
+                       lambda n: "mm" if n.startswith("d_") else "deg")
 
 
 def plot_efforts(trajs: dict[str, Trajectory], path: Path, title: str = "") -> Path:
     """The six efforts over the cycle, one panel per actuator, trajectories overlaid."""
-    fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
-    for label, traj in trajs.items():
-        t, u = _stack(traj, "u")
-        for j, ax in enumerate(axes.flat):
-            ax.plot(t, u[:, j], label=label)
-    first = next(iter(trajs.values()))
-    for j, ax in enumerate(axes.flat):
-        _step_lines(ax, first)
-        ax.set_title(EFFORTS[j])
-        ax.set_ylabel(EFFORT_UNITS[EFFORTS[j]])
-        ax.grid(alpha=0.3)
-    for ax in axes[1]:
-        ax.set_xlabel("t (s)")
-    axes.flat[0].legend(fontsize=8)
-    fig.suptitle(title or "Actuator efforts over one climbing cycle (zero where passive)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _six_panels(trajs, path, title or "Actuator efforts over one climbing cycle (zero "
+                       "where passive)", EFFORTS, lambda traj: _stack(traj, "u"),
+                       EFFORT_UNITS.get)
 
 
 def plot_verification(t: np.ndarray, ours: np.ndarray, theirs: np.ndarray, path: Path,

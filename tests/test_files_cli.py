@@ -124,3 +124,22 @@ def test_optimise_one_step_writes_its_files_and_passes_verify(tmp_path, capsys):
 def test_optimise_refuses_a_passive_joint_of_the_moving_limb(tmp_path, capsys):
     assert main(["optimise", "--step", "1", "--passive", "tau_f", "--out", str(tmp_path)]) == 2
     assert "'tau_f' is not an actuator of the grasping limbs ab" in capsys.readouterr().err
+
+
+def test_two_optimise_runs_write_identical_files(tmp_path):
+    for name in ("one", "two"):
+        assert main(["optimise", "--step", "3", "--passive", "tau_d", "--N", "20",
+                     "--out", str(tmp_path / name), "--no-animation"]) == 0
+    for name in ("trajectory.csv", "comparison.csv", "comparison.md"):
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
+    one = json.loads((tmp_path / "one" / "summary.json").read_text())
+    two = json.loads((tmp_path / "two" / "summary.json").read_text())
+
+    def strip(d):  # wall times are the only thing allowed to differ
+        if isinstance(d, dict):
+            return {k: strip(v) for k, v in d.items() if not k.endswith("time_s")}
+        if isinstance(d, list):
+            return [strip(v) for v in d]
+        return d
+
+    assert strip(one) == strip(two)
