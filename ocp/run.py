@@ -42,7 +42,17 @@ def optimise(params: Params, opts: OCPOptions, out: Path, step: int | None = Non
     if passive in ("none", "all"):
         passive = ""
     gait = paper_gait(params)
-    schedules = schedules_for(steps, opts.design_space, gait, passive)
+    if opts.design_space == "extended" and passive is None and len(steps) > 1:
+        # 5^5 schedules, but each one's feasible set lies inside the all-active one: the
+        # relaxation is the extended optimum.  The paper's 32 are solved for comparison.
+        schedules = schedules_for(steps, "paper", gait) + [tuple("" for _ in steps)]
+        how = ("extended: the all-active relaxation contains every one of the 5^5 schedules, "
+               "so it is their optimum (up to local optimality); the 32 paper-space "
+               "schedules are solved beside it")
+    else:
+        schedules = schedules_for(steps, opts.design_space, gait, passive)
+        how = ("enumeration on one built NLP" if passive is None else
+               f"fixed passive {passive or 'none'}")
     found = search(params, opts, steps, schedules, out / "candidates", workers,
                    relaxation=(passive is None), progress=progress)
     best = found["best"]
@@ -52,7 +62,7 @@ def optimise(params: Params, opts: OCPOptions, out: Path, step: int | None = Non
                                                     "design_space": opts.design_space,
                                                     "singularity_margin":
                                                         opts.singularity_margin},
-        "search": "enumeration on one built NLP" if passive is None else "fixed passive",
+        "search": how,
         "candidates": cands, "relaxation": found["relaxation"],
     }
     if best is None:

@@ -9,11 +9,15 @@ at rest at both ends.
 
 climbot: Hermite-Simpson, implicit dynamics (accelerations and reactions
 are decision variables), independent coordinates only in the defects.
-rockit (`rockit-meco`, benchmark only): the explicit form, with ẋ = (v,
-forward_dynamics(q, v, u)) from climbot's KKT forward dynamics, the grasps
-holding through the acceleration-level constraint.  It uses
-DirectCollocation(N, degree 4 Radau) and piecewise-linear controls (order
-1), with and without expand.  Both start from the consistent baseline, and
+rockit (`rockit-meco`, benchmark only), in two forms:
+  * explicit: ẋ = (v, forward_dynamics(q, v, u)) from climbot's KKT forward
+    dynamics, the grasps holding through the acceleration-level constraint;
+  * implicit: the same DAE as climbot's transcription, with accelerations and
+    grasp reactions as algebraic states and the inverse-dynamics residual and
+    the acceleration-level constraint as algebraic equations.
+It uses DirectCollocation(N, degree 4 Radau) and piecewise-linear controls
+(order 1), with and without expand.  A rockit solve that fails is reported
+with IPOPT's status (error_on_fail is off).  Both start from the consistent baseline, and
 both use IPOPT with MUMPS and an exact Hessian.
 
 Each time is the minimum over --repeat solves from the same initial guess
@@ -23,6 +27,7 @@ Each time is the minimum over --repeat solves from the same initial guess
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import time
 from pathlib import Path
@@ -51,7 +56,8 @@ def bench_climbot(params: Params, N: int, repeat: int) -> dict:
             "valid": best.valid}
 
 
-def bench_rockit(params: Params, N: int, repeat: int, expand: bool, max_wall: float) -> dict:
+def bench_rockit(params: Params, N: int, repeat: int, expand: bool, max_wall: float,
+                 form: str = "explicit") -> dict:
     from rockit import DirectCollocation, Ocp
     from climbot import model_for
     model = model_for(params)
@@ -71,9 +77,18 @@ def bench_rockit(params: Params, N: int, repeat: int, expand: bool, max_wall: fl
     v = ocp.state(NQ)
     w = ocp.control(5, order=1)
     u6 = ca.vertcat(*[w[active.index(j)] * ratings[j] if j != passive else 0 for j in range(6)])
-    qdd = fd(q, v, u6, ca.DM.zeros(3))[0]
     ocp.set_der(q, v)
-    ocp.set_der(v, qdd)
+    if form == "explicit":
+        ocp.set_der(v, fd(q, v, u6, ca.DM.zeros(3))[0])
+    else:  # the implicit form, as climbot transcribes it: accelerations and reactions algebraic
+        acc = ocp.algebraic(NQ)
+        lam = ocp.algebraic(4)
+        grasp = model.grasp("ab")
+        amat = grasp.jacobian(q)
+        ocp.set_der(v, acc)
+        ocp.add_alg((model.mass_matrix(q) @ acc + model.bias(q, v) - ca.DM(model.B) @ u6
+                     - amat.T @ (100 * lam)) / ca.DM([100, 100, 10, 100, 100, 100, 10, 10, 10]))
+        ocp.add_alg(amat @ acc + grasp.drift(q, v))
     ocp.add_objective(ocp.integral(ca.sumsqr(w)))
     lo, hi = joint_bounds(params.limits)
     for i in range(3, NQ):
@@ -92,7 +107,7 @@ def bench_rockit(params: Params, N: int, repeat: int, expand: bool, max_wall: fl
     ocp.subject_to(ocp.at_tf(v[ind]) == 0)  # the rest follows from A v = 0
     ocp.solver("ipopt", {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                          "ipopt.tol": 1e-8, "expand": expand,
-                         "ipopt.max_wall_time": float(max_wall)})
+                         "ipopt.max_wall_time": float(max_wall), "error_on_fail": False})
     ocp.method(DirectCollocation(N=N))
     times = np.linspace(0.0, 1.0, 2 * N + 1)
 
@@ -103,6 +118,9 @@ def bench_rockit(params: Params, N: int, repeat: int, expand: bool, max_wall: fl
     ocp.set_initial(q, along(guess.q[0]))
     ocp.set_initial(v, along(guess.v[0]))
     ocp.set_initial(w, along(guess.u[0][:, active] / ratings[active]))
+    if form == "implicit":
+        ocp.set_initial(acc, along(guess.a[0]))
+        ocp.set_initial(lam, along(guess.lam[0] / 100))
     best = None
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -115,6 +133,7 @@ def bench_rockit(params: Params, N: int, repeat: int, expand: bool, max_wall: fl
                     "ipopt_s": sum(v for k, v in stats.items() if k.startswith("t_wall_"))}
     best["build_and_first_solve_s"] = time.perf_counter() - t_build
     best["expand"] = expand
+    best["form"] = form
     return best
 
 
@@ -126,6 +145,8 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-rockit", action="store_true")
     ap.add_argument("--rockit-expand", choices=("both", "yes", "no"), default="both",
                     help="rockit with expand=True, False or both")
+    ap.add_argument("--rockit-form", choices=("explicit", "implicit", "both"),
+                    default="both", help="rockit with the explicit or the implicit form")
     ap.add_argument("--max-wall", type=float, default=1800.0,
                     help="IPOPT wall-time limit per rockit solve, s (its status says if hit)")
     args = ap.parse_args(argv)
@@ -137,10 +158,11 @@ def main(argv=None) -> int:
           f"{c['solve_s']:.3f} s (build {c['build_s']:.2f} s), NLP {c['nlp_size']}", flush=True)
     if not args.skip_rockit:
         choice = {"both": (True, False), "yes": (True,), "no": (False,)}[args.rockit_expand]
-        for expand in choice:
-            r = bench_rockit(params, args.N, args.repeat, expand, args.max_wall)
-            res[f"rockit_expand_{expand}"] = r
-            print(f"rockit (expand={expand})  J = {r['J']:.6f}  {r['status']}, "
+        forms = ("implicit", "explicit") if args.rockit_form == "both" else (args.rockit_form,)
+        for form, expand in itertools.product(forms, choice):
+            r = bench_rockit(params, args.N, args.repeat, expand, args.max_wall, form)
+            res[f"rockit_{form}_expand_{expand}"] = r
+            print(f"rockit ({form}, expand={expand})  J = {r['J']:.6f}  {r['status']}, "
                   f"{r['iterations']} it, solve {r['solve_s']:.3f} s   "
                   f"time ratio rockit/climbot = {r['solve_s'] / c['solve_s']:.1f}, "
                   f"J difference {100 * (r['J'] - c['J']) / c['J']:+.2f} %", flush=True)
