@@ -42,7 +42,7 @@ from ocp.collocation import joint_bounds
 from ocp.step import GaitProblem, OCPOptions, approach_angle
 
 
-def bench_climbot(params: Params, N: int, repeat: int) -> dict:
+def bench_climbot(params: Params, N: int, repeat: int) -> tuple[dict, object]:
     t0 = time.perf_counter()
     problem = GaitProblem(params, (1,), OCPOptions(N=N))
     build = time.perf_counter() - t0
@@ -52,12 +52,13 @@ def bench_climbot(params: Params, N: int, repeat: int) -> dict:
         if best is None or res.solve_time < best.solve_time:
             best = res
     return {"J": best.cost, "status": best.status, "iterations": best.iterations,
-            "solve_s": best.solve_time, "build_s": build, "nlp_size": best.config["nlp_size"],
-            "valid": best.valid}
+            "solve_s": best.solve_time, "s_per_iteration": best.solve_time / best.iterations,
+            "build_s": build, "nlp_size": best.config["nlp_size"], "valid": best.valid}, best
 
 
 def bench_rockit(params: Params, N: int, repeat: int, expand: bool, max_wall: float,
-                 form: str = "explicit") -> dict:
+                 form: str = "explicit", start=None) -> dict:
+    """One rockit configuration; `start` (a climbot OCPResult) replaces the baseline guess."""
     from rockit import DirectCollocation, Ocp
     from climbot import model_for
     model = model_for(params)
@@ -67,6 +68,12 @@ def bench_rockit(params: Params, N: int, repeat: int, expand: bool, max_wall: fl
     from climbot.gait import paper_gait
     problem.gait = paper_gait(params)
     guess = problem.guess(params, ("tau_e",))
+    if start is not None:  # climbot's optimum as the initial guess
+        seg = start.trajectory.segments[0]
+        guess.q[0], guess.v[0], guess.a[0], guess.u[0] = seg.q, seg.qd, seg.qdd, seg.u
+        inv = model.inverse_dynamics_function("ab", "tau_e")
+        guess.lam[0] = np.array([np.asarray(inv(q, v, a, np.zeros(3))[1]).ravel()
+                                 for q, v, a in zip(seg.q, seg.qd, seg.qdd)])
     fd = model.forward_dynamics_function("ab")
     ratings = np.array(params.limits.ratings())
     passive = EFFORTS.index("tau_e")
@@ -124,13 +131,17 @@ def bench_rockit(params: Params, N: int, repeat: int, expand: bool, max_wall: fl
     best = None
     for _ in range(repeat):
         t0 = time.perf_counter()
-        sol = ocp.solve()
+        try:
+            sol = ocp.solve()
+            stats, value = sol.stats, sol.value
+        except RuntimeError:  # rockit raises on failure; keep IPOPT's status and last J
+            opti = ocp._method.opti
+            stats, value = opti.stats(), opti.debug.value
         wall = time.perf_counter() - t0
-        stats = sol.stats
         if best is None or wall < best["solve_s"]:
-            best = {"J": float(sol.value(ocp.objective)), "status": stats["return_status"],
+            best = {"J": float(value(ocp.objective)), "status": stats["return_status"],
                     "iterations": stats["iter_count"], "solve_s": wall,
-                    "ipopt_s": sum(v for k, v in stats.items() if k.startswith("t_wall_"))}
+                    "s_per_iteration": wall / max(stats["iter_count"], 1)}
     best["build_and_first_solve_s"] = time.perf_counter() - t_build
     best["expand"] = expand
     best["form"] = form
@@ -147,12 +158,16 @@ def main(argv=None) -> int:
                     help="rockit with expand=True, False or both")
     ap.add_argument("--rockit-form", choices=("explicit", "implicit", "both"),
                     default="both", help="rockit with the explicit or the implicit form")
+    ap.add_argument("--rockit-start", choices=("baseline", "climbot"), default="baseline",
+                    help="rockit's initial guess: the consistent baseline (as climbot's) or "
+                         "climbot's optimum (checks that both solve the same problem)")
     ap.add_argument("--max-wall", type=float, default=1800.0,
                     help="IPOPT wall-time limit per rockit solve, s (its status says if hit)")
     args = ap.parse_args(argv)
     params = Params()
-    res = {"casadi": ca.__version__, "N": args.N, "climbot": bench_climbot(params, args.N,
-                                                                          args.repeat)}
+    climbot_res, optimum = bench_climbot(params, args.N, args.repeat)
+    res = {"casadi": ca.__version__, "N": args.N, "climbot": climbot_res,
+           "rockit_start": args.rockit_start}
     c = res["climbot"]
     print(f"climbot  J = {c['J']:.6f}  {c['status']}, {c['iterations']} it, solve "
           f"{c['solve_s']:.3f} s (build {c['build_s']:.2f} s), NLP {c['nlp_size']}", flush=True)
@@ -160,10 +175,12 @@ def main(argv=None) -> int:
         choice = {"both": (True, False), "yes": (True,), "no": (False,)}[args.rockit_expand]
         forms = ("implicit", "explicit") if args.rockit_form == "both" else (args.rockit_form,)
         for form, expand in itertools.product(forms, choice):
-            r = bench_rockit(params, args.N, args.repeat, expand, args.max_wall, form)
+            r = bench_rockit(params, args.N, args.repeat, expand, args.max_wall, form,
+                             optimum if args.rockit_start == "climbot" else None)
             res[f"rockit_{form}_expand_{expand}"] = r
             print(f"rockit ({form}, expand={expand})  J = {r['J']:.6f}  {r['status']}, "
-                  f"{r['iterations']} it, solve {r['solve_s']:.3f} s   "
+                  f"{r['iterations']} it, solve {r['solve_s']:.3f} s "
+                  f"({r['s_per_iteration'] * 1e3:.1f} ms/it)   "
                   f"time ratio rockit/climbot = {r['solve_s'] / c['solve_s']:.1f}, "
                   f"J difference {100 * (r['J'] - c['J']) / c['J']:+.2f} %", flush=True)
     if args.json:
