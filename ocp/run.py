@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from climbot.baseline import BaselineOptions, plan_baseline
@@ -20,7 +19,7 @@ class NoValidSolution(RuntimeError):
 
 
 def optimise(params: Params, opts: OCPOptions, out: Path, step: int | None = None,
-             passive: str | None = None, workers: int = 1, progress=sys.stderr,
+             passive: str | None = None, workers: int = 1, progress=True,
              animate: bool = True) -> dict:
     """Optimise one step or the whole cycle and write MODEL.md files and comparisons.
 

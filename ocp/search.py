@@ -118,8 +118,10 @@ def _init_worker():
 
 def search(params: Params, opts: OCPOptions, steps: tuple, schedules: list[tuple],
            folder: Path | None, workers: int = 1, relaxation: bool = True,
-           progress=sys.stderr) -> dict:
+           progress=True) -> dict:
     """Solve `schedules` (and the relaxation) for `steps`; return records and the best.
+
+    `progress`: True for the current sys.stderr, False or None for silence, or a stream.
 
     Returns a dict with "candidates" (records in schedule order), "relaxation"
     (its record or None), "best" (the valid record of least J or None) and
@@ -130,9 +132,11 @@ def search(params: Params, opts: OCPOptions, steps: tuple, schedules: list[tuple
     results: dict[tuple, tuple[dict, Trajectory]] = {}
     t_start = time.perf_counter()
 
+    stream = sys.stderr if progress is True else (progress or None)
+
     def say(msg):
-        if progress is not None:
-            print(f"[{time.perf_counter() - t_start:7.1f} s] {msg}", file=progress, flush=True)
+        if stream is not None:
+            print(f"[{time.perf_counter() - t_start:7.1f} s] {msg}", file=stream, flush=True)
 
     def cached(schedule):
         if folder is None:
