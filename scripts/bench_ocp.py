@@ -133,13 +133,13 @@ def bench_rockit(params: Params, N: int, repeat: int, expand: bool, max_wall: fl
         t0 = time.perf_counter()
         try:
             sol = ocp.solve()
-            stats, value = sol.stats, sol.value
+            stats, J = sol.stats, float(sol.value(ocp.objective))
         except RuntimeError:  # rockit raises on failure; keep IPOPT's status and last J
             opti = ocp._method.opti
-            stats, value = opti.stats(), opti.debug.value
+            stats, J = opti.stats(), float(opti.debug.value(opti.f))
         wall = time.perf_counter() - t0
         if best is None or wall < best["solve_s"]:
-            best = {"J": float(value(ocp.objective)), "status": stats["return_status"],
+            best = {"J": J, "status": stats["return_status"],
                     "iterations": stats["iter_count"], "solve_s": wall,
                     "s_per_iteration": wall / max(stats["iter_count"], 1)}
     best["build_and_first_solve_s"] = time.perf_counter() - t_build
