@@ -29,6 +29,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from climbot.files import atomic_write_json
 from climbot import home_pose, model_for
 from climbot.compiled import BufferCall, compile_function
 from climbot.kinematics import COORDINATES, EFFORT_COORDINATE, EFFORTS
@@ -204,8 +205,7 @@ def main(argv=None) -> int:
     else:
         print("Pinocchio not installed (pip install pin): no peer figures", file=sys.stderr)
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(res, indent=2, default=str))
+        atomic_write_json(args.json, json.loads(json.dumps(res, default=str)))
     return 0
 
 

@@ -35,6 +35,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from climbot.files import atomic_write_json
 from climbot.gait import boundary_configurations
 from climbot.kinematics import EFFORTS, NQ, motor_index
 from climbot.params import Params
@@ -184,8 +185,7 @@ def main(argv=None) -> int:
                   f"time ratio rockit/climbot = {r['solve_s'] / c['solve_s']:.1f}, "
                   f"J difference {100 * (r['J'] - c['J']) / c['J']:+.2f} %", flush=True)
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(res, indent=2, default=str))
+        atomic_write_json(args.json, json.loads(json.dumps(res, default=str)))
     return 0
 
 

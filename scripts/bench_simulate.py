@@ -17,12 +17,12 @@ Real-time factor = simulated seconds / wall seconds (minimum of 3 runs).
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
+from climbot.files import atomic_write_json
 from climbot.closure import home_pose
 from climbot.compiled import BufferCall, compile_function
 from climbot.params import Params
@@ -87,8 +87,7 @@ def main(argv=None) -> int:
             print(f"  {name:30s} {r['wall_s']:8.3f} s   real-time factor "
                   f"{r['real_time_factor']:8.1f}   speed-up {peer / r['wall_s']:6.1f}")
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(out, indent=2))
+        atomic_write_json(args.json, out)
     return 0
 
 
