@@ -72,3 +72,29 @@ def test_paper_coordinates_at_the_initial_state_of_eq_28():
     d1, d2, gamma, theta3, d3 = paper_coordinates(home_pose())
     assert (d1, d2, d3) == (0.0, 0.0, 0.0)
     assert np.isclose(gamma, 2 * np.pi / 3) and np.isclose(theta3, np.pi / 2)
+
+
+hypothesis = pytest.importorskip("hypothesis")
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None)
+@given(d=st.lists(st.floats(0.0, 0.1), min_size=3, max_size=3),
+       dphi=st.lists(st.floats(-0.3, 0.3), min_size=2, max_size=2),
+       passive=st.sampled_from(["tau_d", "tau_e"]))
+def test_closed_form_and_newton_agree_for_any_active_joints_near_home(model, d, dphi, passive):
+    """Property: wherever the closed form finds a pose, Newton from it stays there and
+    the grasps close to 1e-10; where it finds none, it says so with UnreachableError."""
+    anchors = home_anchors(Truss())
+    trial = home_pose()
+    trial[3:6] = d
+    active_motor = 6 if passive == "tau_e" else 7
+    trial[active_motor] += dphi[0]
+    trial[8] += dphi[1]
+    try:
+        q = close_chain_closed_form(model, "ab", anchors, trial, passive)
+    except UnreachableError:
+        return
+    assert np.abs(np.asarray(model.grasp("ab").constraint(q, anchors))).max() < 1e-10
+    assert np.allclose(close_chain_newton(model, "ab", anchors, q, passive), q, atol=1e-12)
