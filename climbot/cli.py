@@ -154,6 +154,33 @@ def cmd_manipulate(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from ocp.step import OCPOptions
+    from ocp.sweep import SweepOptions, parse_axis, run_sweep
+    from .gait import PAPER_PASSIVE
+    from .plots import plot_sweep
+    t = Truss()
+    Ws = parse_axis("W", args.W) if args.W else [t.W]
+    hs = parse_axis("h", args.h) if args.h else [t.h]
+    Hs = parse_axis("H", args.H) if args.H else [t.H]
+    opts = SweepOptions(OCPOptions(N=args.N, design_space=args.design_space), args.schedules,
+                        args.point_time_limit)
+    print(f"climbot sweep: {len(Ws) * len(hs) * len(Hs)} points (W {Ws}, h {hs}, H {Hs}), "
+          f"schedules: {args.schedules}, N = {args.N}, "
+          f"{'Dask at ' + args.scheduler if args.scheduler else f'{args.workers} worker(s)'}",
+          file=sys.stderr)
+    records = run_sweep(Params(), Ws, hs, Hs, opts, Path(args.out), args.workers,
+                        args.scheduler, args.overwrite)
+    plot_sweep(records, Path(args.out), "-".join(PAPER_PASSIVE))
+    ok = [r for r in records if r["status"] == "ok"]
+    print(f"{len(ok)} of {len(records)} points solved; wrote sweep.csv, maps.png, records/ "
+          f"and points/ to {args.out}")
+    for r in records:
+        if r["status"] != "ok":
+            print(f"  W={r['W']} h={r['h']} H={r['H']}: {r['status']}: {r['reason'][:160]}")
+    return 0 if ok else 1
+
+
 def cmd_verify(args) -> int:
     from .verify import find_trajectories, verify_file
     failed = 0
@@ -213,6 +240,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--interpreted", action="store_true",
                    help="do not compile the horizon (no C compiler needed)")
     p.set_defaults(run=cmd_manipulate)
+
+    p = sub.add_parser("sweep", help="cycle optimisation over a grid of truss geometries")
+    p.add_argument("--W", help="pole spacings: START:STOP:NUM or a,b,c (m)")
+    p.add_argument("--h", help="rung spacings: START:STOP:NUM or a,b,c (m)")
+    p.add_argument("--H", help="grasp heights: START:STOP:NUM or a,b,c (m)")
+    p.add_argument("--out", default="results/sweep", help="output folder")
+    p.add_argument("--workers", type=int, default=1, help="processes, one point each")
+    p.add_argument("--scheduler", default=None,
+                   help="address of a Dask distributed scheduler (tcp://host:port)")
+    p.add_argument("--overwrite", action="store_true", help="redo points already recorded")
+    p.add_argument("--N", type=int, default=40, help="collocation intervals per step (40)")
+    p.add_argument("--design-space", default="paper", help="paper or extended")
+    p.add_argument("--schedules", default="search",
+                   help="search (32 schedules + relaxation per point) or paper (one solve)")
+    p.add_argument("--point-time-limit", type=float, default=1800.0,
+                   help="wall seconds per point (default 1800)")
+    p.set_defaults(run=cmd_sweep)
 
     p = sub.add_parser("verify", help="replay trajectory files in MuJoCo and compare")
     p.add_argument("target", help="a trajectory.csv, or a folder searched for them")

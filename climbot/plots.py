@@ -210,3 +210,44 @@ def plot_manipulation(results: dict, out: Path) -> list[Path]:
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
     return paths
+
+
+def plot_sweep(records: list[dict], out: Path, paper_schedule: str) -> list[Path]:
+    """Maps over (W, h) for the first H: J, peak F_a, peak tau_f, status, schedule change."""
+    out = Path(out)
+    Hs = sorted({r["H"] for r in records})
+    rows = [r for r in records if r["H"] == Hs[0]]
+    Ws = sorted({r["W"] for r in rows})
+    hs = sorted({r["h"] for r in rows})
+    statuses = sorted({r["status"] for r in rows})
+
+    def grid(value):
+        g = np.full((len(hs), len(Ws)), np.nan)
+        for r in rows:
+            v = value(r)
+            g[hs.index(r["h"]), Ws.index(r["W"])] = np.nan if v is None else v
+        return g
+
+    panels = [("J = ∫Σ(u/u_ref)² dt", grid(lambda r: r["J"]), "viridis"),
+              ("peak |F_a| (N)", grid(lambda r: r["peak_F_a"]), "magma"),
+              ("peak |tau_f| (N·m)", grid(lambda r: r["peak_tau_f"]), "magma"),
+              ("status: " + ", ".join(f"{i} = {s}" for i, s in enumerate(statuses)),
+               grid(lambda r: statuses.index(r["status"])), "tab10"),
+              ("schedule differs from the paper's (1) or not (0)",
+               grid(lambda r: None if not r["schedule"] else
+                    float(r["schedule"] != paper_schedule)), "coolwarm")]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.8))
+    extent = [min(Ws), max(Ws), min(hs), max(hs)]
+    for ax, (title, g, cmap) in zip(axes, panels):
+        im = ax.imshow(g, origin="lower", aspect="auto", cmap=cmap,
+                       extent=extent if len(Ws) > 1 and len(hs) > 1 else None)
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("W (m)")
+        ax.set_ylabel("h (m)")
+        fig.colorbar(im, ax=ax, shrink=0.8)
+    fig.suptitle(f"Sweep over truss geometry at H = {Hs[0]} m")
+    fig.tight_layout()
+    path = out / "maps.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return [path]

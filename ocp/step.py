@@ -217,7 +217,15 @@ class GaitProblem:
                      config)
 
 
-@lru_cache(maxsize=8)
 def gait_problem(params: Params, steps: tuple[int, ...], opts: OCPOptions) -> GaitProblem:
-    """Cached GaitProblem (built once per robot, limits, steps and options)."""
-    return GaitProblem(params, steps, opts)
+    """Cached GaitProblem, built once per robot, limits, steps and options.
+
+    The truss is not part of the key: it enters the NLP through p, so pass the
+    parameters with their truss to `solve`.
+    """
+    return _gait_problem(params.robot, params.limits, tuple(steps), opts)
+
+
+@lru_cache(maxsize=8)
+def _gait_problem(robot, limits, steps, opts) -> GaitProblem:
+    return GaitProblem(Params(robot=robot, limits=limits), steps, opts)
