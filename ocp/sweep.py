@@ -45,8 +45,9 @@ from .search import CODE_VERSION, schedule_label, schedules_for
 from .step import OCPOptions, gait_problem
 
 SCHEDULES = ("search", "paper")
-CSV_COLUMNS = ["W", "h", "H", "status", "reason", "schedule", "J", "work", "solve_time_s",
-               *[f"peak_{n}" for n in EFFORTS], "key"]
+CSV_COLUMNS = ["W", "h", "H", "status", "reason", "schedule", "J", "work",
+               *[f"peak_{n}" for n in EFFORTS], "iterations", "warm_start", "solve_time_s",
+               "key"]
 
 
 def parse_axis(name: str, text: str) -> list[float]:
@@ -119,17 +120,21 @@ def solve_point(task: dict) -> dict:
         boundary_configurations(params)
     except (UnreachableError, BoundaryError) as exc:
         return {**record, "status": "unreachable", "reason": str(exc)}
-    ocp = replace(sweep.ocp, ipopt=tuple(sweep.ocp.ipopt) + (
-        ("ipopt.max_wall_time", float(sweep.point_time_limit)),))
-    problem = gait_problem(params, (1, 2, 3, 4, 5), ocp)
+    problem = _problem(params, sweep)
     gait = paper_gait(params)
+    warm = _load_warm(task)
+    iterations = 0
     if sweep.schedules == "paper":
         schedules = [tuple(PAPER_PASSIVE)]
-        x0 = None
+        x0 = warm
+        seed_x = None
     else:
-        relax = problem.solve(("",) * 5, params)
+        relax = problem.solve(("",) * 5, params, warm)
+        iterations += relax.iterations
         x0 = relax.x if relax.valid else None
+        seed_x = x0
         schedules = schedules_for((1, 2, 3, 4, 5), "paper", gait)
+    record["warm_start"] = task.get("warm_from") or ""
     best, statuses = None, []
     for sched in schedules:
         if time.perf_counter() - t0 > sweep.point_time_limit:
@@ -137,10 +142,12 @@ def solve_point(task: dict) -> dict:
                     "reason": f"over the {sweep.point_time_limit:g} s limit after "
                               f"{len(statuses)} of {len(schedules)} schedules"}
         res = problem.solve(sched, params, x0)
+        iterations += res.iterations
         statuses.append(res.status)
         if res.valid and (best is None or res.cost < best.cost):
             best = res
     elapsed = time.perf_counter() - t0
+    record["iterations"] = iterations
     if best is None:
         status = "timeout" if "Maximum_WallTime_Exceeded" in statuses else "failed"
         return {**record, "status": status, "solve_time_s": elapsed,
@@ -148,11 +155,52 @@ def solve_point(task: dict) -> dict:
     from climbot.reports import run_summary, write_run
     summary = run_summary(best.trajectory, params, "sweep", {"best": best.stats(),
                                                               "schedule": list(best.passive)})
-    write_run(Path(task["out"]) / "points" / task["key"], best.trajectory, summary)
+    folder = Path(task["out"]) / "points" / task["key"]
+    write_run(folder, best.trajectory, summary)
+    _save_warm(folder, seed_x if seed_x is not None else best.x)
     peaks = summary["cycle"]["peak_abs"]
     return {**record, "status": "ok", "schedule": schedule_label(best.passive),
             "J": summary["cycle"]["J"], "work": summary["cycle"]["work"],
             "solve_time_s": elapsed, **{f"peak_{n}": peaks[n] for n in EFFORTS}}
+
+
+def _problem(params: Params, sweep: SweepOptions):
+    """The cycle problem of a sweep (cached per process; the truss is not in the key)."""
+    ocp = replace(sweep.ocp, ipopt=tuple(sweep.ocp.ipopt) + (
+        ("ipopt.max_wall_time", float(sweep.point_time_limit)),))
+    return gait_problem(params, (1, 2, 3, 4, 5), ocp)
+
+
+def _save_warm(folder: Path, x: np.ndarray) -> None:
+    """The decision vector a neighbour can start from (atomic write)."""
+    tmp = folder / ".warm.npy.tmp"
+    with open(tmp, "wb") as fh:
+        np.save(fh, x)
+    os.replace(tmp, folder / "warm.npy")
+
+
+def _load_warm(task: dict):
+    if not task.get("warm_from"):
+        return None
+    path = Path(task["out"]) / "points" / task["warm_from"] / "warm.npy"
+    return np.load(path) if path.is_file() else None
+
+
+def waves(shape: tuple[int, ...]) -> tuple[list[list[int]], dict[int, int | None]]:
+    """Continuation order over a grid of `shape`: waves of flat indices by Chebyshev
+    distance from the centre, and for each point its warm-start neighbour (the nearest
+    point of an earlier wave, ties to the lowest index; None for the centre)."""
+    cells = list(itertools.product(*[range(n) for n in shape]))
+    centre = tuple((n - 1) // 2 for n in shape)
+    dist = [max(abs(a - b) for a, b in zip(c, centre)) for c in cells]
+    order = [[i for i, d in enumerate(dist) if d == k] for k in range(max(dist) + 1)]
+    neighbour: dict[int, int | None] = {}
+    for k, wave in enumerate(order):
+        earlier = [i for w in order[:k] for i in w]
+        for i in wave:
+            neighbour[i] = None if not earlier else min(
+                earlier, key=lambda j: (max(abs(a - b) for a, b in zip(cells[i], cells[j])), j))
+    return order, neighbour
 
 
 def sweep_csv(records: list[dict]) -> str:
@@ -168,10 +216,13 @@ def sweep_csv(records: list[dict]) -> str:
 
 def run_sweep(base: Params, Ws, hs, Hs, opts: SweepOptions, out: Path, workers: int = 1,
               scheduler: str | None = None, overwrite: bool = False,
-              progress=True) -> list[dict]:
+              progress=True, continuation: bool = True) -> list[dict]:
     """Solve every (W, h, H) point not yet recorded; return the records in point order.
 
-    The CSV written for the records at the end has a stable row order (W, then h, then H).
+    With `continuation`, points are solved in waves outward from the grid's centre, each
+    warm-started from its nearest point of an earlier wave (`waves`); the neighbour is
+    fixed by the grid, not by timing, so results do not depend on the worker count.
+    The CSV has a stable row order (W, then h, then H).
     """
     out = Path(out)
     (out / "records").mkdir(parents=True, exist_ok=True)
@@ -179,16 +230,24 @@ def run_sweep(base: Params, Ws, hs, Hs, opts: SweepOptions, out: Path, workers: 
     points = [replace(base, truss=Truss(W=W, h=h, H=H))
               for W, h, H in itertools.product(Ws, hs, Hs)]
     keys = [point_key(p, opts) for p in points]
+    order, neighbour = waves((len(Ws), len(hs), len(Hs))) if continuation else (
+        [list(range(len(points)))], {i: None for i in range(len(points))})
     records: dict[str, dict] = {}
-    todo = []
-    for p, key in zip(points, keys):
-        path = out / "records" / f"{key}.json"
-        if path.is_file() and not overwrite:
-            records[key] = json.loads(path.read_text())
-        else:
-            todo.append({"params": params_to_dict(p), "ocp": asdict(opts.ocp),
-                         "schedules": opts.schedules, "time_limit": opts.point_time_limit,
-                         "key": key, "out": str(out)})
+    todo_waves = []
+    for wave in order:
+        todo_waves.append([])
+        for i in wave:
+            key = keys[i]
+            path = out / "records" / f"{key}.json"
+            if path.is_file() and not overwrite:
+                records[key] = json.loads(path.read_text())
+                continue
+            n = neighbour[i]
+            todo_waves[-1].append({
+                "params": params_to_dict(points[i]), "ocp": asdict(opts.ocp),
+                "schedules": opts.schedules, "time_limit": opts.point_time_limit,
+                "key": key, "out": str(out), "warm_from": None if n is None else keys[n]})
+    todo = [t for w in todo_waves for t in w]
     t_start = time.perf_counter()
 
     def say(msg):
@@ -211,20 +270,28 @@ def run_sweep(base: Params, Ws, hs, Hs, opts: SweepOptions, out: Path, workers: 
             + (f", J = {record['J']:.4f} ({record['schedule']})" if record["J"] else
                f" ({record['reason'][:80]})") + f"; ETA {eta:.0f} s")
 
+    done = 0
     if scheduler:
-        from distributed import Client, as_completed as dask_completed
+        from distributed import Client
+        from distributed import as_completed as dask_completed
         with Client(scheduler) as client:
-            futures = [client.submit(solve_point, t, pure=False) for t in todo]
-            for done, fut in enumerate(dask_completed(futures), start=1):
-                arrived(fut.result(), done)
+            for wave in todo_waves:
+                futures = [client.submit(solve_point, t, pure=False) for t in wave]
+                for fut in dask_completed(futures):
+                    done += 1
+                    arrived(fut.result(), done)
     elif workers <= 1 or len(todo) <= 1:
-        for done, task in enumerate(todo, start=1):
+        for task in todo:
+            done += 1
             arrived(solve_point(task), done)
     else:
+        _problem(base, opts)  # built before the fork, so every worker inherits it
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(solve_point, t) for t in todo]
-            for done, fut in enumerate(as_completed(futures), start=1):
-                arrived(fut.result(), done)
+            for wave in todo_waves:
+                futures = [pool.submit(solve_point, t) for t in wave]
+                for fut in as_completed(futures):
+                    done += 1
+                    arrived(fut.result(), done)
     ordered = [records[k] for k in keys]
     atomic_write_text(out / "sweep.csv", sweep_csv(ordered))
     return ordered

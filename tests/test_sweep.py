@@ -46,7 +46,7 @@ def test_an_interrupted_sweep_resumes_and_ends_with_the_same_csv(swept, capsys):
     again = run_sweep(Params(), [0.38, 0.7], [0.1], [0.4], FAST, out, progress=stream)
     assert "1 of 2 points loaded" in stream.getvalue()
     assert stream.getvalue().count("] 1/1 ") == 1  # only the missing point was solved
-    strip = lambda text: [",".join(r.split(",")[:8]) for r in text.splitlines()]  # noqa: E731
+    strip = lambda text: [",".join(r.split(",")[:16]) for r in text.splitlines()]  # noqa: E731
     assert strip((out / "sweep.csv").read_text()) == strip(before)  # all but the wall time
     assert again[0]["J"] == records[0]["J"]
 
@@ -55,6 +55,15 @@ def test_the_command_fails_only_when_every_point_failed(tmp_path, capsys):
     assert main(["sweep", "--W", "0.7,0.8", "--out", str(tmp_path), "--schedules", "paper"]) == 1
     err_out = capsys.readouterr().out
     assert "0 of 2 points solved" in err_out and "unreachable" in err_out
+
+
+def test_continuation_waves_go_outward_from_the_centre():
+    from ocp.sweep import waves
+    order, neighbour = waves((5, 3, 1))
+    assert order[0] == [7]  # the centre (2, 1, 0)
+    assert neighbour[7] is None
+    assert all(neighbour[i] in order[0] for i in order[1])
+    assert sorted(i for w in order for i in w) == list(range(15))
 
 
 def test_dask_local_cluster_gives_the_local_results(swept, tmp_path):
