@@ -170,7 +170,7 @@ def cmd_sweep(args) -> int:
           f"{'Dask at ' + args.scheduler if args.scheduler else f'{args.workers} worker(s)'}",
           file=sys.stderr)
     records = run_sweep(Params(), Ws, hs, Hs, opts, Path(args.out), args.workers,
-                        args.scheduler, args.overwrite, continuation=not args.cold)
+                        args.scheduler, args.overwrite, continuation=args.continuation)
     plot_sweep(records, Path(args.out), "-".join(PAPER_PASSIVE))
     ok = [r for r in records if r["status"] == "ok"]
     print(f"{len(ok)} of {len(records)} points solved; wrote sweep.csv, maps.png, records/ "
@@ -256,8 +256,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="search (32 schedules + relaxation per point) or paper (one solve)")
     p.add_argument("--point-time-limit", type=float, default=1800.0,
                    help="wall seconds per point (default 1800)")
-    p.add_argument("--cold", action="store_true",
-                   help="no continuation: every point from the consistent baseline")
+    p.add_argument("--continuation", action="store_true",
+                   help="warm-start each point from its nearest solved neighbour (in waves "
+                        "from the grid's centre); off by default, see scripts/bench_sweep.py")
     p.set_defaults(run=cmd_sweep)
 
     p = sub.add_parser("verify", help="replay trajectory files in MuJoCo and compare")

@@ -216,12 +216,14 @@ def sweep_csv(records: list[dict]) -> str:
 
 def run_sweep(base: Params, Ws, hs, Hs, opts: SweepOptions, out: Path, workers: int = 1,
               scheduler: str | None = None, overwrite: bool = False,
-              progress=True, continuation: bool = True) -> list[dict]:
+              progress=True, continuation: bool = False) -> list[dict]:
     """Solve every (W, h, H) point not yet recorded; return the records in point order.
 
     With `continuation`, points are solved in waves outward from the grid's centre, each
     warm-started from its nearest point of an earlier wave (`waves`); the neighbour is
     fixed by the grid, not by timing, so results do not depend on the worker count.
+    It is off by default: measured in scripts/bench_sweep.py it saves 2 % of the
+    iterations, and the waves cost more parallelism than that.
     The CSV has a stable row order (W, then h, then H).
     """
     out = Path(out)
