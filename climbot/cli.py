@@ -169,8 +169,14 @@ def cmd_sweep(args) -> int:
           f"schedules: {args.schedules}, N = {args.N}, "
           f"{'Dask at ' + args.scheduler if args.scheduler else f'{args.workers} worker(s)'}",
           file=sys.stderr)
-    records = run_sweep(Params(), Ws, hs, Hs, opts, Path(args.out), args.workers,
-                        args.scheduler, args.overwrite, continuation=args.continuation)
+    try:
+        records = run_sweep(Params(), Ws, hs, Hs, opts, Path(args.out), args.workers,
+                            args.scheduler, args.overwrite, continuation=args.continuation)
+    except KeyboardInterrupt:
+        done = len(list((Path(args.out) / "records").glob("*.json")))
+        print(f"\nclimbot sweep: interrupted; {done} point records are in {args.out}; the "
+              f"same command resumes", file=sys.stderr)
+        return 130
     plot_sweep(records, Path(args.out), "-".join(PAPER_PASSIVE))
     ok = [r for r in records if r["status"] == "ok"]
     print(f"{len(ok)} of {len(records)} points solved; wrote sweep.csv, maps.png, records/ "

@@ -288,12 +288,19 @@ def run_sweep(base: Params, Ws, hs, Hs, opts: SweepOptions, out: Path, workers: 
             arrived(solve_point(task), done)
     else:
         _problem(base, opts)  # built before the fork, so every worker inherits it
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        pool = ProcessPoolExecutor(max_workers=workers)
+        try:
             for wave in todo_waves:
                 futures = [pool.submit(solve_point, t) for t in wave]
                 for fut in as_completed(futures):
                     done += 1
                     arrived(fut.result(), done)
+        except KeyboardInterrupt:  # stop at once; what landed stays, a rerun resumes
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()  # a worker mid-solve would otherwise finish its queue
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown()
     ordered = [records[k] for k in keys]
     atomic_write_text(out / "sweep.csv", sweep_csv(ordered))
     return ordered
