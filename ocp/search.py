@@ -166,17 +166,18 @@ def search(params: Params, opts: OCPOptions, steps: tuple, schedules: list[tuple
                 x_relax = payload["x"]
             say(f"relaxation: {record['status']}, J = {record['J']:.5f}, "
                 f"{record['iterations']} iterations, {record['solve_time_s']:.2f} s")
-    todo = []
+    todo, loaded = [], 0
     for s in schedules:
         if s in results:
             continue
         hit = cached(s)
         if hit is not None:
             results[s] = hit
+            loaded += 1
         else:
             todo.append(s)
-    if len(todo) < len(schedules):
-        say(f"{len(schedules) - len(todo)} of {len(schedules)} candidates loaded from {folder}")
+    if loaded:
+        say(f"{loaded} of {len(schedules)} candidates loaded from {folder}")
     tasks = [{**base, "schedule": s, "x0": None if x_relax is None else x_relax.tolist()}
              for s in todo]
     done = 0

@@ -184,3 +184,15 @@ def test_cycle_closes_at_the_raised_home_pose_at_rest_between_steps():
             assert np.abs(pos - sites[limb]).max() < 1e-9, (seg.step, limb)
     literal = trajectory_effort(plan_baseline(PARAMS, BaselineOptions("literal")))
     assert trajectory_effort(res.trajectory)["J"] < 0.6 * literal["J"]
+
+
+def test_extended_step_search_solves_five_candidates_and_keeps_the_relaxation(tmp_path):
+    from ocp.run import optimise
+    summary = optimise(PARAMS, OCPOptions(N=40, design_space="extended"), tmp_path, step=2,
+                       progress=False, animate=False)
+    labels = sorted(c["label"] for c in summary["candidates"])
+    assert labels == sorted(["tau_e", "tau_f", "F_b", "F_c", "all"])
+    assert all(c["valid"] for c in summary["candidates"])
+    best = summary["best"]
+    assert best["label"] == "all"
+    assert best["J"] == min(c["J"] for c in summary["candidates"])
