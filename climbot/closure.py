@@ -23,10 +23,10 @@ import math
 
 import numpy as np
 
-from .dynamics import (RobotModel, SingularActiveSet, model_for, moving_limb, normalise_pair,
+from .dynamics import (RobotModel, SingularActiveSet, model_for, normalise_pair,
                        normalise_passive)
 from .kinematics import EFFORT_COORDINATE, NQ, MOTOR_OF, jack_index, motor_index
-from .params import LIMBS, VERTEX_ANGLES, Params, Truss
+from .params import VERTEX_ANGLES, Params, Truss
 
 
 class UnreachableError(ValueError):
@@ -207,4 +207,4 @@ def paper_coordinates(q) -> np.ndarray:
 
 
 __all__ = ["UnreachableError", "close_chain_closed_form", "close_chain_newton", "home_pose",
-           "home_anchors", "paper_coordinates", "dependent_indices", "LIMBS", "moving_limb"]
+           "home_anchors", "paper_coordinates", "dependent_indices"]

@@ -104,7 +104,8 @@ class RobotModel:
         gravity(q) -> g (9x1)
         energy(q, qd) -> T, V (J; V measured from y = 0)
         grippers(q) -> P (2x3), columns a, b, c
-        bodies(q) -> P (3x7): x, y, angle of chassis, cylinder_k, piston_k
+        bodies(q) -> P (3x7): x, y, angle of each body, columns named by body_names
+            (chassis, cylinder_a, piston_a, cylinder_b, ...)
     """
 
     def __init__(self, robot: RobotParams | None = None, limits: Limits | None = None):

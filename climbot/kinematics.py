@@ -26,7 +26,6 @@ EFFORTS = ("F_a", "F_b", "F_c", "tau_d", "tau_e", "tau_f")
 
 MOTOR_OF = {"a": "tau_d", "b": "tau_e", "c": "tau_f"}
 JACK_OF = {"a": "F_a", "b": "F_b", "c": "F_c"}
-LIMB_OF_EFFORT = {**{v: k for k, v in MOTOR_OF.items()}, **{v: k for k, v in JACK_OF.items()}}
 
 EFFORT_COORDINATE = {
     "F_a": 3, "F_b": 4, "F_c": 5, "tau_d": 6, "tau_e": 7, "tau_f": 8,
@@ -75,7 +74,6 @@ class Kinematics:
         centroid = ca.vertcat(x, y)
         rot = ca.vertcat(ca.horzcat(ca.cos(psi), -ca.sin(psi)),
                          ca.horzcat(ca.sin(psi), ca.cos(psi)))
-        self.rotation = rot
         self.vertex, self.gripper, self.limb_angle = {}, {}, {}
         bodies = [BodyPoint("chassis", robot.m_chassis, robot.I_chassis, centroid, psi)]
         r = robot.vertex_radius

@@ -10,6 +10,7 @@ import casadi as ca
 import numpy as np
 
 from .files import atomic_write_json, atomic_write_text, step_summaries, write_trajectory
+from .gait import PAPER_PASSIVE
 from .kinematics import EFFORTS
 from .params import Params, params_to_dict
 from .trajectory import Trajectory, trajectory_effort
@@ -64,8 +65,7 @@ def table2_markdown(summary: dict, label: str) -> str:
             cells += [f"{paper:g}", f"{ours:.2f}{mark}"]
         rows.append(f"| {name} | " + " | ".join(cells) + " |")
     passive = "| passive | " + " | ".join(
-        f"{p} | {s['passive']}" for p, s in zip(("tau_e", "tau_f", "tau_f", "tau_e", "tau_e"),
-                                                 steps)) + " |"
+        f"{PAPER_PASSIVE[s['step'] - 1]} | {s['passive']}" for s in steps) + " |"
     return "\n".join([head, rule, *rows, passive]) + "\n"
 
 
@@ -169,7 +169,6 @@ def comparison_rows(params: Params, baselines: dict, optimised: Trajectory, step
            "consistent baseline": trajectory_effort(baselines["consistent"], params.limits),
            "optimised": trajectory_effort(optimised, params.limits)}
     opt_by_step = {s.step: e for s, e in zip(optimised.segments, eff["optimised"]["steps"])}
-    paper_passive = ("tau_e", "tau_f", "tau_f", "tau_e", "tau_e")
     rows = []
     for k in steps:
         base = {name: eff[name]["steps"][k - 1] for name in ("literal baseline",
@@ -182,9 +181,9 @@ def comparison_rows(params: Params, baselines: dict, optimised: Trajectory, step
         for q in ("J", "work"):
             rows.append({"step": k, "quantity": q, "paper Table II": None,
                          **{n: base[n][q] for n in base}, "optimised": opt_by_step[k][q]})
-        rows.append({"step": k, "quantity": "passive", "paper Table II": paper_passive[k - 1],
-                     "literal baseline": paper_passive[k - 1],
-                     "consistent baseline": paper_passive[k - 1],
+        rows.append({"step": k, "quantity": "passive", "paper Table II": PAPER_PASSIVE[k - 1],
+                     "literal baseline": PAPER_PASSIVE[k - 1],
+                     "consistent baseline": PAPER_PASSIVE[k - 1],
                      "optimised": chosen[list(steps).index(k)] or "none (all active)"})
     for q in ("J", "work"):
         total = {n: sum(eff[n]["steps"][k - 1][q] for k in steps)
