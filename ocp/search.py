@@ -60,14 +60,27 @@ def _record(result, schedule) -> dict:
     return {"schedule": list(schedule), "label": schedule_label(schedule), **result.stats()}
 
 
-def _save(folder: Path, key: str, record: dict, traj: Trajectory) -> None:
-    folder.mkdir(parents=True, exist_ok=True)
-    arrays = {}
-    for i, seg in enumerate(traj.segments):
-        for name in ("t", "q", "qd", "qdd", "u"):
-            arrays[f"{i}_{name}"] = getattr(seg, name)
+ARRAYS = ("t", "q", "qd", "qdd", "u")
+
+
+def pack(traj: Trajectory) -> tuple[dict, list]:
+    """Plain data of a trajectory: named arrays and per-segment metadata."""
+    arrays = {f"{i}_{n}": getattr(seg, n) for i, seg in enumerate(traj.segments) for n in ARRAYS}
     meta = [{"step": s.step, "grasping": s.grasping, "moving": s.moving, "passive": s.passive}
             for s in traj.segments]
+    return arrays, meta
+
+
+def unpack(arrays, meta: list) -> Trajectory:
+    """Inverse of pack (arrays may be a dict or an opened .npz)."""
+    return Trajectory(tuple(Segment(m["step"], m["grasping"], m["moving"], m["passive"],
+                                    *(arrays[f"{i}_{n}"] for n in ARRAYS))
+                            for i, m in enumerate(meta)))
+
+
+def _save(folder: Path, key: str, record: dict, traj: Trajectory) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    arrays, meta = pack(traj)
     tmp = folder / f".{key}.npz.tmp"
     with open(tmp, "wb") as fh:
         np.savez(fh, **arrays)
@@ -81,11 +94,7 @@ def _load(folder: Path, key: str) -> tuple[dict, Trajectory] | None:
         return None
     record = json.loads(rec_path.read_text())
     meta = record.pop("segments")
-    data = np.load(arr_path)
-    segs = [Segment(m["step"], m["grasping"], m["moving"], m["passive"],
-                    *(data[f"{i}_{n}"] for n in ("t", "q", "qd", "qdd", "u")))
-            for i, m in enumerate(meta)]
-    return record, Trajectory(tuple(segs))
+    return record, unpack(np.load(arr_path), meta)
 
 
 def _solve_one(task: dict) -> tuple[dict, dict]:
@@ -95,20 +104,13 @@ def _solve_one(task: dict) -> tuple[dict, dict]:
     problem = gait_problem(params, tuple(task["steps"]), opts)
     x0 = None if task["x0"] is None else np.asarray(task["x0"])
     res = problem.solve(tuple(task["schedule"]), params, x0)
-    traj = res.trajectory
-    arrays = {f"{i}_{n}": getattr(s, n) for i, s in enumerate(traj.segments)
-              for n in ("t", "q", "qd", "qdd", "u")}
-    meta = [{"step": s.step, "grasping": s.grasping, "moving": s.moving, "passive": s.passive}
-            for s in traj.segments]
+    arrays, meta = pack(res.trajectory)
     return _record(res, task["schedule"]), {"arrays": arrays, "meta": meta,
                                              "x": res.x if task.get("want_x") else None}
 
 
 def _traj_from(payload: dict) -> Trajectory:
-    arr, meta = payload["arrays"], payload["meta"]
-    return Trajectory(tuple(Segment(m["step"], m["grasping"], m["moving"], m["passive"],
-                                    *(arr[f"{i}_{n}"] for n in ("t", "q", "qd", "qdd", "u")))
-                            for i, m in enumerate(meta)))
+    return unpack(payload["arrays"], payload["meta"])
 
 
 def _init_worker():
