@@ -47,6 +47,7 @@ import subprocess
 import tempfile
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import casadi as ca
@@ -134,6 +135,17 @@ def joint_bounds(limits: Limits) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
+@lru_cache(maxsize=None)
+def chain_dets(model: RobotModel, pair: str) -> ca.Function:
+    """chain_dets_<pair>(q) -> det (2x1): det A[:, (x, y, psi, phi_c)] for the pair's two
+    motors c, in the pair's order.  Zero where the active set with motor c passive is
+    singular; the singularity margin bounds them away from zero."""
+    q = ca.SX.sym("q", NQ)
+    amat = model.grasp(pair).jacobian(q)
+    dets = ca.vertcat(*[ca.det(amat[:, [0, 1, 2, motor_index(k)]]) for k in pair])
+    return ca.Function(f"chain_dets_{pair}", [q], [dets], ["q"], ["det"])
+
+
 def point_function(model: RobotModel, limits: Limits, pair: str) -> ca.Function:
     """SX Function of everything evaluated at one point of a phase grasping with `pair`.
 
@@ -149,7 +161,7 @@ def point_function(model: RobotModel, limits: Limits, pair: str) -> ca.Function:
     ratings = np.array(limits.ratings())
     resid = (model.mass_matrix(q) @ a + model.bias(q, v) - ca.DM(model.B) @ (w * ratings)
              - amat.T @ (REACTION_SCALE * r))
-    dets = ca.vertcat(*[ca.det(amat[:, [0, 1, 2, motor_index(k)]]) for k in pair])
+    dets = chain_dets(model, pair)(q)
     return ca.Function(f"point_{pair}", [q, v, a, w, r],
                        [resid / DYNAMICS_SCALE, amat @ a + grasp.drift(q, v), amat @ v, dets,
                         ca.sumsqr(w)], ["q", "v", "a", "w", "r"],

@@ -15,10 +15,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from climbot.kinematics import EFFORTS, MOTOR_OF, motor_index
+from climbot.kinematics import EFFORTS, MOTOR_OF
 from climbot.trajectory import Segment, Trajectory
 
-from .collocation import REACTION_SCALE, Transcription
+from .collocation import REACTION_SCALE, Transcription, chain_dets
 
 VALID_VIOLATION = 1e-7
 """Largest constraint violation (scaled units: m, m/s, 100 N) of a valid solution."""
@@ -131,12 +131,9 @@ def det_signs(tr: Transcription, guess: Guess) -> dict:
     """Sign of each margin determinant along the guess (it must not change along it)."""
     signs = {}
     for k, ph in enumerate(tr.phases):
-        grasp = tr.model.grasp(ph.pair)
-        signs[k] = {}
-        for limb in ph.pair:
-            dep = [0, 1, 2, motor_index(limb)]
-            dets = [np.linalg.det(np.asarray(grasp.jacobian(q))[:, dep]) for q in guess.q[k]]
-            signs[k][MOTOR_OF[limb]] = 1.0 if np.median(dets) > 0 else -1.0
+        dets = np.asarray(chain_dets(tr.model, ph.pair).map(len(guess.q[k]))(guess.q[k].T))
+        signs[k] = {MOTOR_OF[limb]: 1.0 if np.median(dets[i]) > 0 else -1.0
+                    for i, limb in enumerate(ph.pair)}
     return signs
 
 

@@ -32,10 +32,10 @@ import numpy as np
 from climbot.baseline import joint_quintic_segment
 from climbot.dynamics import model_for
 from climbot.gait import boundary_configurations, grippers_after, paper_gait
-from climbot.kinematics import EFFORTS, JACK_OF, MOTOR_OF, motor_index
+from climbot.kinematics import EFFORTS, JACK_OF, MOTOR_OF
 from climbot.params import Params
 
-from .collocation import PhaseDef, Transcription
+from .collocation import PhaseDef, Transcription, chain_dets
 from .solution import (Guess, OCPResult, bounds_for, collocation_times, det_signs,
                        pack_guess, solve)
 
@@ -141,29 +141,7 @@ class GaitProblem:
 
     def guess(self, params: Params, passive: tuple) -> Guess:
         """The consistent baseline at the collocation points, efforts for `passive`."""
-        configs = boundary_configurations(params)
-        samples = 2 * self.opts.N + 1
-        g = Guess([], [], [], [], [])
-        for k, name in zip(self.steps, passive):
-            st = self.gait.steps[k - 1]
-            anchors = st.anchors(grippers_after(params, k - 1))
-            ind = self.model.independent_indices(st.passive)
-            seg = joint_quintic_segment(params, st, anchors, configs[k - 1], configs[k][ind],
-                                        0.0, samples)
-            inv = self.model.inverse_dynamics_function(st.grasping, name or ()).map(samples)
-            u, lam, cond = inv(seg.q.T, seg.qd.T, seg.qdd.T, np.zeros((3, samples)))
-            if np.min(np.asarray(cond)) < 1e-9:  # singular for this candidate: share out
-                u, lam, _ = self.model.inverse_dynamics_function(st.grasping, ()).map(
-                    samples)(seg.q.T, seg.qd.T, seg.qdd.T, np.zeros((3, samples)))
-                u = np.asarray(u)
-                if name:
-                    u[EFFORTS.index(name)] = 0.0
-            g.q.append(seg.q)
-            g.v.append(seg.qd)
-            g.a.append(seg.qdd)
-            g.u.append(np.asarray(u).T)
-            g.lam.append(np.asarray(lam).T)
-        return g
+        return baseline_guess(params, self.steps, passive, self.opts.N)
 
     def margins(self, params: Params) -> dict:
         """Minimum |det| per phase and grasping motor: a fraction of its value at the
@@ -172,10 +150,8 @@ class GaitProblem:
         configs = boundary_configurations(params)
         out = {}
         for k, ph in enumerate(self.transcription.phases):
-            amat = np.asarray(self.model.grasp(ph.pair).jacobian(configs[self.steps[k] - 1]))
-            out[k] = {MOTOR_OF[limb]: frac * abs(np.linalg.det(amat[:, [0, 1, 2,
-                                                                         motor_index(limb)]]))
-                      for limb in ph.pair}
+            dets = np.asarray(chain_dets(self.model, ph.pair)(configs[self.steps[k] - 1])).ravel()
+            out[k] = {MOTOR_OF[limb]: frac * abs(float(dets[i])) for i, limb in enumerate(ph.pair)}
         return out
 
     # --------------------------------------------------------------- solve
@@ -224,6 +200,38 @@ def gait_problem(params: Params, steps: tuple[int, ...], opts: OCPOptions) -> Ga
     parameters with their truss to `solve`.
     """
     return _gait_problem(params.robot, params.limits, tuple(steps), opts)
+
+
+def baseline_guess(params: Params, steps: tuple[int, ...], passive: tuple, N: int) -> Guess:
+    """The consistent baseline of `steps` sampled at the 2N+1 collocation points per step,
+    with efforts and reactions from inverse dynamics for each step's passive choice
+    (shared out over all six where that choice is singular along the baseline)."""
+    model = model_for(params)
+    gait = paper_gait(params)
+    configs = boundary_configurations(params)
+    samples = 2 * N + 1
+    zeros = np.zeros((3, samples))
+    g = Guess([], [], [], [], [])
+    for k, name in zip(steps, passive):
+        st = gait.steps[k - 1]
+        anchors = st.anchors(grippers_after(params, k - 1))
+        ind = model.independent_indices(st.passive)
+        seg = joint_quintic_segment(params, st, anchors, configs[k - 1], configs[k][ind],
+                                    0.0, samples)
+        states = (seg.q.T, seg.qd.T, seg.qdd.T, zeros)
+        u, lam, cond = model.inverse_dynamics_function(st.grasping, name or ()).map(samples)(
+            *states)
+        if np.min(np.asarray(cond)) < 1e-9:
+            u, lam, _ = model.inverse_dynamics_function(st.grasping, ()).map(samples)(*states)
+            u = np.asarray(u)
+            if name:
+                u[EFFORTS.index(name)] = 0.0
+        g.q.append(seg.q)
+        g.v.append(seg.qd)
+        g.a.append(seg.qdd)
+        g.u.append(np.asarray(u).T)
+        g.lam.append(np.asarray(lam).T)
+    return g
 
 
 @lru_cache(maxsize=8)

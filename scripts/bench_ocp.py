@@ -40,7 +40,7 @@ from climbot.gait import boundary_configurations
 from climbot.kinematics import EFFORTS, NQ, motor_index
 from climbot.params import Params
 from ocp.collocation import joint_bounds
-from ocp.step import GaitProblem, OCPOptions, approach_angle
+from ocp.step import GaitProblem, OCPOptions, approach_angle, baseline_guess
 
 
 def bench_climbot(params: Params, N: int, repeat: int) -> tuple[dict, object]:
@@ -63,12 +63,7 @@ def bench_rockit(params: Params, N: int, repeat: int, expand: bool, max_wall: fl
     from rockit import DirectCollocation, Ocp
     from climbot import model_for
     model = model_for(params)
-    problem = GaitProblem.__new__(GaitProblem)  # reuse only the guess machinery
-    problem.params, problem.steps, problem.opts = params, (1,), OCPOptions(N=N)
-    problem.model = model
-    from climbot.gait import paper_gait
-    problem.gait = paper_gait(params)
-    guess = problem.guess(params, ("tau_e",))
+    guess = baseline_guess(params, (1,), ("tau_e",), N)
     if start is not None:  # climbot's optimum as the initial guess
         seg = start.trajectory.segments[0]
         guess.q[0], guess.v[0], guess.a[0], guess.u[0] = seg.q, seg.qd, seg.qdd, seg.u
