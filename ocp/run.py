@@ -8,7 +8,10 @@ from climbot.baseline import BaselineOptions, plan_baseline
 from climbot.files import atomic_write_json, atomic_write_text
 from climbot.gait import PAPER_PASSIVE, paper_gait
 from climbot.params import Params
-from climbot.reports import comparison_rows, comparison_markdown, comparison_csv, run_summary
+from climbot.plots import animate_cycle, plot_efforts
+from climbot.reports import (comparison_csv, comparison_markdown, comparison_rows, run_summary,
+                             write_run)
+from climbot.trajectory import Trajectory
 
 from .search import schedule_label, schedules_for, search
 from .step import OCPOptions
@@ -79,14 +82,12 @@ def optimise(params: Params, opts: OCPOptions, out: Path, step: int | None = Non
     for s_rec in summary["steps"]:
         s_rec["solver"] = {k: best[k] for k in ("status", "iterations", "solve_time_s",
                                                  "build_time_s", "valid")}
-    from climbot.reports import write_run
     write_run(out, traj, summary)
     baselines = {v: plan_baseline(params, BaselineOptions(variant=v)) for v in
                  ("literal", "consistent")}
     rows = comparison_rows(params, baselines, traj, steps, chosen)
     atomic_write_text(out / "comparison.md", comparison_markdown(rows, summary, steps))
     atomic_write_text(out / "comparison.csv", comparison_csv(rows))
-    from climbot.plots import animate_cycle, plot_efforts
     picked = {"literal baseline": _only(baselines["literal"], steps),
               "consistent baseline": _only(baselines["consistent"], steps),
               f"optimised ({schedule_label(chosen)})": traj}
@@ -98,5 +99,4 @@ def optimise(params: Params, opts: OCPOptions, out: Path, step: int | None = Non
 
 
 def _only(traj, steps):
-    from climbot.trajectory import Trajectory
     return Trajectory(tuple(s for s in traj.segments if s.step in steps), traj.info)
