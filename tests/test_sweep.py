@@ -70,7 +70,7 @@ def test_dask_local_cluster_gives_the_local_results(swept, tmp_path):
     distributed = pytest.importorskip("distributed")
     _, local = swept
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None) as cluster:
+                                  host="127.0.0.1", dashboard_address="127.0.0.1:0") as cluster:
         remote = run_sweep(Params(), [0.38, 0.7], [0.1], [0.4], FAST, tmp_path,
                            scheduler=cluster.scheduler_address, progress=False)
     for a, b in zip(local, remote):
