@@ -81,7 +81,8 @@ class GraspFunctions:
     """Grasp constraint of one pair.
 
     constraint(q, anchors) -> phi (4x1, m); jacobian(q) -> A (4x9);
-    drift(q, qd) -> Adot qd (4x1, m/s²).
+    drift(q, qd) -> Adot qd (4x1, m/s²).  The symbolic model's versions take
+    the robot's parameters `theta` as a last input.
     """
 
     pair: str
@@ -90,40 +91,55 @@ class GraspFunctions:
     drift: ca.Function
 
 
-class RobotModel:
-    """The robot's dynamics as cached CasADi Functions.
+def bind(fn: ca.Function, values: dict) -> ca.Function:
+    """`fn` with the inputs named in `values` fixed to those numbers (the others kept).
 
-    Build one per parameter set (`model_for(params)` caches them); every
-    consumer (gait, controllers, OCPs, plots) calls these Functions and
-    derives no physics of its own.
+    The call is inlined into a new SX Function, so the bound Function costs what
+    one built from numbers would, and nothing is derived again.
+    """
+    kept = [fn.name_in(i) for i in range(fn.n_in()) if fn.name_in(i) not in values]
+    syms = {name: ca.SX.sym(name, fn.sparsity_in(name)) for name in kept}
+    args = [syms[n] if n in syms else ca.DM(values[n]) for n in fn.name_in()]
+    outs = fn(*args)
+    outs = list(outs) if isinstance(outs, (list, tuple)) else [outs]
+    return ca.Function(fn.name(), [syms[n] for n in kept], outs, kept, fn.name_out())
 
-    Always-built Functions (inputs -> outputs):
+
+class SymbolicModel:
+    """The robot's dynamics as CasADi Functions of the state AND of the robot's parameters.
+
+    Built once per process (`symbolic_model()`): every Function takes the
+    robot's parameters as the input `theta` (order `climbot.params.ROBOT_FIELDS`,
+    numbers from `RobotParams.vector()`), so one built Function or NLP serves
+    any robot of this topology.  The inverse dynamics also takes `u_ref`, the
+    six ratings that weigh the all-active effort sharing.  `RobotModel` binds
+    these to the numbers of one robot.
+
+    Always-built Functions (inputs -> outputs), each with `theta` last:
         mass_matrix(q) -> M (9x9)
         bias(q, qd) -> h (9x1) = C qd + g
         coriolis(q, qd) -> C (9x9), Christoffel form, so that Mdot - 2C is skew
         gravity(q) -> g (9x1)
         energy(q, qd) -> T, V (J; V measured from y = 0)
         grippers(q) -> P (2x3), columns a, b, c
+        vertices(q) -> P (2x3), the chassis vertex of each limb (m)
         bodies(q) -> P (3x7): x, y, angle of each body, columns named by body_names
             (chassis, cylinder_a, piston_a, cylinder_b, ...)
     """
 
-    def __init__(self, robot: RobotParams | None = None, limits: Limits | None = None):
-        self.robot = robot or RobotParams()
-        self.limits = limits or Limits()
-        kin = Kinematics(self.robot)
+    def __init__(self):
+        kin = Kinematics()
         self.kin = kin
-        q = kin.q
+        q, theta = kin.q, kin.theta
         qd = ca.SX.sym("qd", NQ)
-        self._q, self._qd = q, qd
+        self._q, self._qd, self.theta = q, qd, theta
 
         mass = ca.SX.zeros(NQ, NQ)
-        potential = 0
         for body in kin.bodies:
             jp = ca.jacobian(body.position, q)
             jr = ca.jacobian(body.angle, q)
             mass += body.mass * (jp.T @ jp) + body.inertia * (jr.T @ jr)
-            potential += body.mass * self.robot.gravity * body.position[1]
+        potential = kin.potential()
         kinetic = 0.5 * qd.T @ mass @ qd
         g = ca.gradient(potential, q)
         mdot = ca.reshape(ca.jtimes(ca.vec(mass), q, qd), NQ, NQ)
@@ -132,29 +148,32 @@ class RobotModel:
         h = coriolis @ qd + g
         self._M, self._h, self._g, self._C = mass, h, g, coriolis
 
-        self.mass_matrix = ca.Function("mass_matrix", [q], [mass], ["q"], ["M"])
-        self.bias = ca.Function("bias", [q, qd], [h], ["q", "qd"], ["h"])
-        self.coriolis = ca.Function("coriolis", [q, qd], [coriolis], ["q", "qd"], ["C"])
-        self.gravity = ca.Function("gravity", [q], [g], ["q"], ["g"])
-        self.energy = ca.Function("energy", [q, qd], [kinetic, potential],
-                                  ["q", "qd"], ["T", "V"])
-        self.grippers = ca.Function(
-            "grippers", [q], [ca.horzcat(*[kin.gripper[k] for k in LIMBS])], ["q"], ["P"])
-        self.bodies = ca.Function(
-            "bodies", [q],
-            [ca.horzcat(*[ca.vertcat(b.position, b.angle) for b in kin.bodies])], ["q"], ["P"])
+        fn = lambda name, ins, outs, names_in, names_out: ca.Function(  # noqa: E731
+            name, [*ins, theta], outs, [*names_in, "theta"], names_out)
+        self.mass_matrix = fn("mass_matrix", [q], [mass], ["q"], ["M"])
+        self.bias = fn("bias", [q, qd], [h], ["q", "qd"], ["h"])
+        self.coriolis = fn("coriolis", [q, qd], [coriolis], ["q", "qd"], ["C"])
+        self.gravity = fn("gravity", [q], [g], ["q"], ["g"])
+        self.energy = fn("energy", [q, qd], [kinetic, potential], ["q", "qd"], ["T", "V"])
+        self.grippers = fn("grippers", [q], [ca.horzcat(*[kin.gripper[k] for k in LIMBS])],
+                           ["q"], ["P"])
+        self.vertices = fn("vertices", [q], [ca.horzcat(*[kin.vertex[k] for k in LIMBS])],
+                           ["q"], ["P"])
+        self.bodies = fn("bodies", [q], [ca.horzcat(*[ca.vertcat(b.position, b.angle)
+                                                      for b in kin.bodies])], ["q"], ["P"])
         self.body_names = tuple(b.name for b in kin.bodies)
+        self._fn = fn
 
         self.B = np.zeros((NQ, len(EFFORTS)))
         for j, name in enumerate(EFFORTS):
             self.B[EFFORT_COORDINATE[name], j] = 1.0
 
-        self._grasp: dict[str, GraspFunctions] = {}
-        self._ee: dict[str, ca.Function] = {}
-        self._inverse: dict[tuple, ca.Function] = {}
-        self._forward: dict[tuple, ca.Function] = {}
-        self._reduced: dict[tuple, ca.Function] = {}
-        _smoke_test(self.mass_matrix, self.bias)
+        self._cache: dict[tuple, object] = {}
+
+    def _cached(self, key: tuple, build):
+        if key not in self._cache:
+            self._cache[key] = build()
+        return self._cache[key]
 
     # ------------------------------------------------------------------ pieces
     def _grasp_sx(self, pair: str):
@@ -169,53 +188,51 @@ class RobotModel:
     def grasp(self, grasping: str) -> GraspFunctions:
         """Grasp constraint Functions of a pair (cached)."""
         pair = normalise_pair(grasping)
-        if pair not in self._grasp:
+
+        def build():
             q, qd = self._q, self._qd
             anchors, phi, a, drift = self._grasp_sx(pair)
-            self._grasp[pair] = GraspFunctions(
+            return GraspFunctions(
                 pair,
-                ca.Function(f"grasp_{pair}", [q, anchors], [phi], ["q", "anchors"], ["phi"]),
-                ca.Function(f"grasp_jacobian_{pair}", [q], [a], ["q"], ["A"]),
-                ca.Function(f"grasp_drift_{pair}", [q, qd], [drift], ["q", "qd"], ["Adot_qd"]),
-            )
-        return self._grasp[pair]
+                self._fn(f"grasp_{pair}", [q, anchors], [phi], ["q", "anchors"], ["phi"]),
+                self._fn(f"grasp_jacobian_{pair}", [q], [a], ["q"], ["A"]),
+                self._fn(f"grasp_drift_{pair}", [q, qd], [drift], ["q", "qd"], ["Adot_qd"]))
+        return self._cached(("grasp", pair), build)
 
     def end_effector(self, limb: str) -> ca.Function:
         """ee_<limb>(q, qd) -> pose (3x1: m, m, rad), J (3x9), Jdot_qd (3x1) (cached)."""
         if limb not in LIMBS:
             raise ValueError(f"limb = {limb!r} is invalid: use one of {', '.join(LIMBS)}")
-        if limb not in self._ee:
+
+        def build():
             q, qd = self._q, self._qd
             pose = self.kin.ee_pose(limb)
             jac = ca.jacobian(pose, q)
-            self._ee[limb] = ca.Function(
-                f"ee_{limb}", [q, qd], [pose, jac, ca.jtimes(jac @ qd, q, qd)],
-                ["q", "qd"], ["pose", "J", "Jdot_qd"])
-        return self._ee[limb]
+            return self._fn(f"ee_{limb}", [q, qd], [pose, jac, ca.jtimes(jac @ qd, q, qd)],
+                            ["q", "qd"], ["pose", "J", "Jdot_qd"])
+        return self._cached(("ee", limb), build)
 
     # --------------------------------------------------------- inverse dynamics
     def inverse_dynamics_function(self, grasping: str, passive=()) -> ca.Function:
-        """inverse_dynamics_<pair>_<passive>(q, qd, qdd, F) -> u (6x1), lam (4x1).
+        """inverse_dynamics_<pair>_<passive>(q, qd, qdd, F, theta, u_ref) -> u, lam, cond.
 
         With one passive effort the five others and the four grasp reactions
         are found from the nine equations of motion exactly; the passive
         effort is exactly zero.  With none passive the actuation is
         redundant: the efforts minimising sum((u/u_ref)^2) are returned.
         `F` is the task wrench of the moving gripper (zeros for free motion).
-        The Function also returns `cond`, the reciprocal condition estimate
-        of the matrix solved for the reactions (0 at a singular active set).
+        `cond` is the reciprocal condition estimate of the matrix solved for
+        the reactions (0 at a singular active set).
         """
         pair = normalise_pair(grasping)
         names = normalise_passive(passive)
-        key = (pair, names)
-        if key not in self._inverse:
-            self._inverse[key] = self._build_inverse(pair, names)
-        return self._inverse[key]
+        return self._cached(("inverse", pair, names), lambda: self._build_inverse(pair, names))
 
     def _build_inverse(self, pair: str, passive: tuple[str, ...]) -> ca.Function:
         q, qd = self._q, self._qd
         qdd = ca.SX.sym("qdd", NQ)
         force = ca.SX.sym("F", 3)
+        u_ref = ca.SX.sym("u_ref", len(EFFORTS))
         _, _, a, _ = self._grasp_sx(pair)
         jee = ca.jacobian(self.kin.ee_pose(moving_limb(pair)), q)
         rhs = self._M @ qdd + self._h + jee.T @ force
@@ -227,12 +244,13 @@ class RobotModel:
             lam = ca.solve(a_dep, rhs[unactuated])
             conditioning = ca.fabs(ca.det(a_dep))
         else:
-            weights = np.array(self.limits.ratings()) ** -2.0
+            weights = ca.diag(u_ref[[EFFORTS.index(n) for n in EFFORTS if n not in passive]]
+                              ** -2)
             a_b = at[actuated, :]
             a_0 = at[unactuated, :]
-            kkt = ca.blockcat([[a_b.T @ ca.diag(weights) @ a_b, a_0.T],
+            kkt = ca.blockcat([[a_b.T @ weights @ a_b, a_0.T],
                                [a_0, ca.SX.zeros(3, 3)]])
-            sol = ca.solve(kkt, ca.vertcat(a_b.T @ ca.diag(weights) @ rhs[actuated],
+            sol = ca.solve(kkt, ca.vertcat(a_b.T @ weights @ rhs[actuated],
                                            rhs[unactuated]))
             lam = sol[:4]
             conditioning = ca.fabs(ca.det(kkt))
@@ -242,13 +260,13 @@ class RobotModel:
             if name not in passive:
                 u[EFFORTS.index(name)] = residual[EFFORT_COORDINATE[name]]
         tag = passive[0] if passive else "all_active"
-        return ca.Function(f"inverse_dynamics_{pair}_{tag}", [q, qd, qdd, force],
-                           [u, lam, conditioning], ["q", "qd", "qdd", "F"],
-                           ["u", "lam", "cond"])
+        return ca.Function(f"inverse_dynamics_{pair}_{tag}",
+                           [q, qd, qdd, force, self.theta, u_ref], [u, lam, conditioning],
+                           ["q", "qd", "qdd", "F", "theta", "u_ref"], ["u", "lam", "cond"])
 
     # --------------------------------------------------------- forward dynamics
     def forward_dynamics_function(self, grasping: str, passive=None) -> ca.Function:
-        """forward_dynamics_<pair>[_<passive>](q, qd, u, F) -> qdd (9x1) (cached).
+        """forward_dynamics_<pair>[_<passive>](q, qd, u, F, theta) -> qdd (9x1) (cached).
 
         Solves the constrained equations of motion with both grasps rigid
         (an index-1 DAE: the constraint holds at acceleration level).
@@ -262,10 +280,7 @@ class RobotModel:
         """
         pair = normalise_pair(grasping)
         names = None if passive is None else normalise_passive(passive)
-        key = (pair, names)
-        if key not in self._forward:
-            self._forward[key] = self._build_forward(pair, names)
-        return self._forward[key]
+        return self._cached(("forward", pair, names), lambda: self._build_forward(pair, names))
 
     def _build_forward(self, pair: str, passive) -> ca.Function:
         q, qd = self._q, self._qd
@@ -277,8 +292,8 @@ class RobotModel:
         if passive is None:
             kkt = ca.blockcat([[self._M, -a.T], [a, ca.SX.zeros(4, 4)]])
             sol = ca.solve(kkt, ca.vertcat(applied, -drift))
-            return ca.Function(f"forward_dynamics_{pair}", [q, qd, u, force],
-                               [sol[:NQ], sol[NQ:]], ["q", "qd", "u", "F"], ["qdd", "lam"])
+            return self._fn(f"forward_dynamics_{pair}", [q, qd, u, force],
+                            [sol[:NQ], sol[NQ:]], ["q", "qd", "u", "F"], ["qdd", "lam"])
         if len(passive) != 1:
             raise ValueError("the partitioned forward dynamics needs exactly one passive effort")
         gmat, dep = self._null_basis(a, passive)
@@ -286,12 +301,12 @@ class RobotModel:
         w[dep] = ca.solve(a[:, dep], -drift)
         reduced_mass = gmat.T @ self._M @ gmat
         qddn = ca.solve(reduced_mass, gmat.T @ (applied - self._M @ w))
-        return ca.Function(f"forward_dynamics_{pair}_{passive[0]}", [q, qd, u, force],
-                           [gmat @ qddn + w], ["q", "qd", "u", "F"], ["qdd"])
+        return self._fn(f"forward_dynamics_{pair}_{passive[0]}", [q, qd, u, force],
+                        [gmat @ qddn + w], ["q", "qd", "u", "F"], ["qdd"])
 
     def _null_basis(self, a: ca.SX, passive: tuple[str, ...]):
         """G (9x5) with A G = 0 and identity rows at the active coordinates; dependent indices."""
-        ind = self.independent_indices(passive)
+        ind = independent_indices(passive)
         dep = [0, 1, 2, EFFORT_COORDINATE[passive[0]]]
         gmat = ca.SX.zeros(NQ, len(ind))
         dep_block = -ca.solve(a[:, dep], a[:, ind])
@@ -305,7 +320,7 @@ class RobotModel:
     def reduced_function(self, grasping: str, passive) -> ca.Function:
         """The paper's reduced model (Eq. 5-6) in the five active joint coordinates.
 
-        reduced_<pair>_<passive>(q, qd) -> D (5x5), C (5x5), g (5x1), G (9x5),
+        reduced_<pair>_<passive>(q, qd, theta) -> D (5x5), C (5x5), g (5x1), G (9x5),
         J (3x5), Gdot_qdn (9x1).  The independent coordinates q_n are the
         coordinates of the five active efforts, in the order of EFFORTS;
         qd = G q̇_n and qdd = G q̈_n + Gdot_qdn.  Then
@@ -320,20 +335,12 @@ class RobotModel:
                 f"passive = {passive!r}: the reduced model needs exactly one passive effort "
                 f"so that the five active joints are the independent coordinates"
             )
-        key = (pair, names)
-        if key not in self._reduced:
-            self._reduced[key] = self._build_reduced(pair, names)
-        return self._reduced[key]
-
-    def independent_indices(self, passive) -> list[int]:
-        """Indices in q of the active joints' coordinates (the paper's IGCs)."""
-        names = normalise_passive(passive)
-        return [EFFORT_COORDINATE[n] for n in EFFORTS if n not in names]
+        return self._cached(("reduced", pair, names), lambda: self._build_reduced(pair, names))
 
     def _build_reduced(self, pair: str, passive: tuple[str, ...]) -> ca.Function:
         q, qd = self._q, self._qd
         _, _, a, _ = self._grasp_sx(pair)
-        ind = self.independent_indices(passive)
+        ind = independent_indices(passive)
         gmat, _ = self._null_basis(a, passive)
         qdn = qd[ind]
         gdot = ca.reshape(ca.jtimes(ca.vec(gmat), q, qd), NQ, len(ind))
@@ -341,9 +348,83 @@ class RobotModel:
         c = gmat.T @ (self._M @ gdot + self._C @ gmat)
         g = gmat.T @ self._g
         jee = ca.jacobian(self.kin.ee_pose(moving_limb(pair)), q) @ gmat
-        return ca.Function(
+        return self._fn(
             f"reduced_{pair}_{passive[0]}", [q, qd], [d, c, g, gmat, jee, gdot @ qdn],
             ["q", "qd"], ["D", "C", "g", "G", "J", "Gdot_qdn"])
+
+
+def independent_indices(passive) -> list[int]:
+    """Indices in q of the active joints' coordinates (the paper's IGCs)."""
+    names = normalise_passive(passive)
+    return [EFFORT_COORDINATE[n] for n in EFFORTS if n not in names]
+
+
+class RobotModel:
+    """The dynamics of one robot: the symbolic model's Functions bound to its numbers.
+
+    Every consumer (gait, controllers, plots, MuJoCo checks) calls these
+    Functions and derives no physics of its own.  They have the symbolic
+    model's names and inputs less `theta` (and `u_ref`), which are this
+    robot's `robot.vector()` and `limits.ratings()`.  Nothing is derived
+    here: `SymbolicModel` derives once per process, and binding inlines.
+    """
+
+    def __init__(self, robot: RobotParams | None = None, limits: Limits | None = None):
+        self.robot = robot or RobotParams()
+        self.limits = limits or Limits()
+        self.symbolic = symbolic_model()
+        self.values = {"theta": self.robot.vector(), "u_ref": list(self.limits.ratings())}
+        sym = self.symbolic
+        for name in ("mass_matrix", "bias", "coriolis", "gravity", "energy", "grippers",
+                     "vertices", "bodies"):
+            setattr(self, name, bind(getattr(sym, name), self.values))
+        self.body_names = sym.body_names
+        self.B = sym.B
+        self._cache: dict[tuple, object] = {}
+        _smoke_test(self.mass_matrix, self.bias)
+
+    def _bound(self, key: tuple, build):
+        if key not in self._cache:
+            self._cache[key] = build()
+        return self._cache[key]
+
+    def grasp(self, grasping: str) -> GraspFunctions:
+        """Grasp constraint Functions of a pair (cached)."""
+        g = self.symbolic.grasp(grasping)
+        return self._bound(("grasp", g.pair), lambda: GraspFunctions(
+            g.pair, *(bind(f, self.values) for f in (g.constraint, g.jacobian, g.drift))))
+
+    def end_effector(self, limb: str) -> ca.Function:
+        """ee_<limb>(q, qd) -> pose (3x1: m, m, rad), J (3x9), Jdot_qd (3x1) (cached)."""
+        f = self.symbolic.end_effector(limb)
+        return self._bound(("ee", limb), lambda: bind(f, self.values))
+
+    def inverse_dynamics_function(self, grasping: str, passive=()) -> ca.Function:
+        """inverse_dynamics_<pair>_<passive>(q, qd, qdd, F) -> u (6x1), lam (4x1), cond.
+
+        See SymbolicModel.inverse_dynamics_function; the all-active sharing is
+        weighted by this model's limits' ratings.
+        """
+        f = self.symbolic.inverse_dynamics_function(grasping, passive)
+        return self._bound(("inverse", f.name()), lambda: bind(f, self.values))
+
+    def forward_dynamics_function(self, grasping: str, passive=None) -> ca.Function:
+        """forward_dynamics_<pair>[_<passive>](q, qd, u, F) -> qdd (9x1) [, lam] (cached).
+
+        See SymbolicModel.forward_dynamics_function.
+        """
+        f = self.symbolic.forward_dynamics_function(grasping, passive)
+        return self._bound(("forward", f.name()), lambda: bind(f, self.values))
+
+    def reduced_function(self, grasping: str, passive) -> ca.Function:
+        """reduced_<pair>_<passive>(q, qd) -> D, C, g, G, J, Gdot_qdn (Eq. 5-6; see
+        SymbolicModel.reduced_function)."""
+        f = self.symbolic.reduced_function(grasping, passive)
+        return self._bound(("reduced", f.name()), lambda: bind(f, self.values))
+
+    def independent_indices(self, passive) -> list[int]:
+        """Indices in q of the active joints' coordinates (the paper's IGCs)."""
+        return independent_indices(passive)
 
 
 def _smoke_test(mass_matrix: ca.Function, bias: ca.Function) -> None:
@@ -353,6 +434,12 @@ def _smoke_test(mass_matrix: ca.Function, bias: ca.Function) -> None:
     h = np.array(bias(q0, np.zeros(NQ)))
     if not (np.all(np.isfinite(m)) and np.all(np.isfinite(h))):
         raise RuntimeError("the dynamics Functions gave non-finite values at a test point")
+
+
+@lru_cache(maxsize=1)
+def symbolic_model() -> SymbolicModel:
+    """The process's one SymbolicModel (derived on first use)."""
+    return SymbolicModel()
 
 
 @lru_cache(maxsize=16)
@@ -369,5 +456,6 @@ def model_for(params: Params | RobotParams | None = None) -> RobotModel:
     return _model_for(params.robot, params.limits)
 
 
-__all__ = ["PAIRS", "COORDINATES", "EFFORTS", "RobotModel", "model_for", "moving_limb",
+__all__ = ["PAIRS", "COORDINATES", "EFFORTS", "RobotModel", "SymbolicModel", "bind",
+           "symbolic_model", "independent_indices", "model_for", "moving_limb",
            "normalise_pair", "normalise_passive", "SingularActiveSet"]

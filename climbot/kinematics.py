@@ -12,11 +12,12 @@ x, y: chassis centroid (m); psi: chassis angle (rad); d_k: jack extension
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import casadi as ca
 
-from .params import LIMBS, VERTEX_ANGLES, RobotParams
+from .params import LIMBS, ROBOT_FIELDS, VERTEX_ANGLES
 
 COORDINATES = ("x", "y", "psi", "d_a", "d_b", "d_c", "phi_a", "phi_b", "phi_c")
 """Names of the nine canonical coordinates, in order."""
@@ -47,42 +48,48 @@ def motor_index(limb: str) -> int:
 
 @dataclass(frozen=True)
 class BodyPoint:
-    """A rigid body's centre of mass and absolute angle, as SX of q."""
+    """A rigid body's centre of mass and absolute angle, as SX of q and theta."""
 
     name: str
-    mass: float
-    inertia: float
+    mass: ca.SX  # kg
+    inertia: ca.SX  # kg·m² about the CM
     position: ca.SX  # 2x1, world frame, m
     angle: ca.SX  # 1x1, absolute angle, rad
 
 
 class Kinematics:
-    """Symbolic kinematics of the robot for one set of parameters.
+    """Symbolic kinematics of the robot, parametric in the robot's parameters.
 
     Attributes:
         q: the 9x1 SX symbol of canonical coordinates.
+        theta: the SX symbol of the robot's parameters, in the order of
+            `climbot.params.ROBOT_FIELDS` (b, L1, L2, masses, inertias, gravity;
+            `RobotParams.vector()` gives the numbers).
+        par: field name -> the SX element of theta.
         bodies: the seven rigid bodies (chassis, three cylinders, three pistons).
         vertex[k], gripper[k]: 2x1 SX world positions of limb k's vertex and gripper.
         limb_angle[k]: absolute direction of limb k, psi + phi_k (rad).
     """
 
-    def __init__(self, robot: RobotParams):
-        self.robot = robot
+    def __init__(self):
         q = ca.SX.sym("q", NQ)
-        self.q = q
+        theta = ca.SX.sym("theta", len(ROBOT_FIELDS))
+        self.q, self.theta = q, theta
+        robot = _Symbols({name: theta[i] for i, name in enumerate(ROBOT_FIELDS)})
+        self.par = robot.__dict__
         x, y, psi = q[0], q[1], q[2]
         centroid = ca.vertcat(x, y)
         rot = ca.vertcat(ca.horzcat(ca.cos(psi), -ca.sin(psi)),
                          ca.horzcat(ca.sin(psi), ca.cos(psi)))
         self.vertex, self.gripper, self.limb_angle = {}, {}, {}
         bodies = [BodyPoint("chassis", robot.m_chassis, robot.I_chassis, centroid, psi)]
-        r = robot.vertex_radius
+        r = robot.b / ca.sqrt(3.0)
         for k in LIMBS:
             alpha = VERTEX_ANGLES[k]
             d = q[jack_index(k)]
             theta = psi + q[motor_index(k)]
             axis = ca.vertcat(ca.cos(theta), ca.sin(theta))
-            vertex = centroid + rot @ ca.DM([r * ca.cos(alpha), r * ca.sin(alpha)])
+            vertex = centroid + rot @ (r * ca.DM([math.cos(alpha), math.sin(alpha)]))
             self.vertex[k] = vertex
             self.limb_angle[k] = theta
             self.gripper[k] = vertex + (robot.L1 + robot.L2 + d) * axis
@@ -92,6 +99,17 @@ class Kinematics:
                                     vertex + (robot.L1 + d + robot.L2 / 2) * axis, theta))
         self.bodies = tuple(bodies)
 
+    def potential(self) -> ca.SX:
+        """Gravitational potential energy (J), measured from y = 0."""
+        return sum(b.mass * self.par["gravity"] * b.position[1] for b in self.bodies)
+
     def ee_pose(self, limb: str) -> ca.SX:
         """Pose (ee_x, ee_y, ee_phi) of limb's gripper: position (m) and absolute angle (rad)."""
         return ca.vertcat(self.gripper[limb], self.limb_angle[limb])
+
+
+class _Symbols:
+    """Attribute access to the parameter symbols (robot.L1 and so on)."""
+
+    def __init__(self, values: dict):
+        self.__dict__.update(values)

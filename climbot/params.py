@@ -74,6 +74,10 @@ class RobotParams:
         """Limb length with the jack retracted, L1 + L2 (m)."""
         return self.L1 + self.L2
 
+    def vector(self) -> list[float]:
+        """The parameters in the order of ROBOT_FIELDS: the symbolic model's theta."""
+        return [float(getattr(self, name)) for name in ROBOT_FIELDS]
+
     def scaled_masses(self, factor: float) -> "RobotParams":
         """A copy with every mass and inertia multiplied by `factor` (model mismatch)."""
         if not (math.isfinite(factor) and factor > 0):
@@ -81,6 +85,10 @@ class RobotParams:
         changes = {f.name: getattr(self, f.name) * factor for f in fields(self)
                    if f.name.startswith(("m_", "I_"))}
         return RobotParams(**{**self.__dict__, **changes})
+
+
+ROBOT_FIELDS = tuple(f.name for f in fields(RobotParams))
+"""Order of the robot's parameters in the symbolic models' parameter vector theta."""
 
 
 @dataclass(frozen=True)
