@@ -51,7 +51,7 @@ import numpy as np
 
 from .closure import close_chain_closed_form, close_chain_newton, home_pose
 from .dynamics import model_for
-from .gait import Gait, Step, boundary_configurations, grippers_after, paper_gait, quintic
+from .gait import Gait, Step, boundary_configurations, paper_gait, quintic
 from .kinematics import NQ, jack_index, motor_index
 from .params import LIMBS, Params
 from .redundancy import resolver
@@ -236,10 +236,6 @@ def workspace_quintic_segment(params: Params, step: Step, anchors, q_start, delt
 
 
 # ------------------------------------------------------------------- cycles
-def _sites_before(params: Params, step: Step) -> np.ndarray:
-    return step.anchors(grippers_after(params, step.index - 1))
-
-
 def literal_cycle(params: Params, gait: Gait, opts: BaselineOptions) -> Trajectory:
     """The paper's cycle: Eq. 10 workspace quintics for steps 1-4, Eq. 11 for step 5."""
     model = model_for(params)
@@ -247,7 +243,7 @@ def literal_cycle(params: Params, gait: Gait, opts: BaselineOptions) -> Trajecto
     q = home_pose(params)
     segments = []
     for step, t0 in zip(gait.steps, gait.start_times()):
-        anchors = _sites_before(params, step)
+        anchors = step.anchors(params.truss)
         if step.index <= 4:
             seg = workspace_quintic_segment(params, step, anchors, q, deltas[step.index - 1]
                                             ["global"], t0, opts.samples, opts.metric)
@@ -270,12 +266,12 @@ def literal_cycle(params: Params, gait: Gait, opts: BaselineOptions) -> Trajecto
 def consistent_cycle(params: Params, gait: Gait, opts: BaselineOptions) -> Trajectory:
     """Joint-space quintics between the boundary configurations C0..C5."""
     model = model_for(params)
-    configs = boundary_configurations(params)
+    configs = boundary_configurations(params, gait)
     segments = []
-    for step, t0 in zip(gait.steps, gait.start_times()):
+    for k, (step, t0) in enumerate(zip(gait.steps, gait.start_times())):
         ind = model.independent_indices(step.passive)
-        start, end = configs[step.index - 1], configs[step.index]
-        seg = joint_quintic_segment(params, step, _sites_before(params, step), start,
+        start, end = configs[k], configs[k + 1]
+        seg = joint_quintic_segment(params, step, step.anchors(params.truss), start,
                                     end[ind], t0, opts.samples)
         segments.append(seg)
     return Trajectory(tuple(segments), {"variant": "consistent",
@@ -306,8 +302,12 @@ def plan_baseline(params: Params | None = None, opts: BaselineOptions | None = N
     params = params or Params()
     opts = opts or BaselineOptions()
     gait = gait or paper_gait(params, opts.step_duration)
-    boundary_configurations(params)  # fails early, naming the step, on a truss out of reach
+    boundary_configurations(params, gait)  # fails early, naming the step, out of reach
     if opts.variant == "literal":
+        pairs = [st.grasping for st in gait.steps]
+        if pairs != ["ab", "bc", "ac", "ab", "ab"] or gait.cycles != 1:
+            raise ValueError(f"the literal baseline is the paper's own cycle (Eq. 10-11); this "
+                             f"gait grasps with {', '.join(pairs)}: use the consistent variant")
         return literal_cycle(params, gait, opts)
     return consistent_cycle(params, gait, opts)
 

@@ -12,20 +12,47 @@ import numpy as np
 
 from .closure import UnreachableError, home_pose
 from .dynamics import SingularActiveSet, model_for
+from .errors import InputError
 from .kinematics import COORDINATES, EFFORTS
 from .params import LIMBS, Params, Truss
 
 
+def _config_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", default=None, metavar="FILE",
+                        help="scenario TOML file (robot, limits, truss, collision, gait, "
+                             "options; `climbot config` prints the defaults); flags override it")
+
+
 def _truss_args(parser: argparse.ArgumentParser) -> None:
     t = Truss()
-    parser.add_argument("--W", type=float, default=t.W, help=f"pole spacing, m (default {t.W})")
-    parser.add_argument("--h", type=float, default=t.h, help=f"rung spacing, m (default {t.h})")
-    parser.add_argument("--H", type=float, default=t.H,
+    _config_arg(parser)
+    parser.add_argument("--W", type=float, default=None,
+                        help=f"pole spacing, m (default {t.W})")
+    parser.add_argument("--h", type=float, default=None,
+                        help=f"rung spacing, m (default {t.h})")
+    parser.add_argument("--H", type=float, default=None,
                         help=f"grasp height of gripper c in step 1, m (default {t.H})")
 
 
+def _scenario(args):
+    """The scenario of a command: its --config file (or the defaults), flags on top."""
+    from .scenario import Scenario, load, override
+    scenario = load(args.config) if getattr(args, "config", None) else Scenario()
+    collisions = getattr(args, "collisions", None)
+    return override(scenario, W=getattr(args, "W", None), h=getattr(args, "h", None),
+                    H=getattr(args, "H", None), N=getattr(args, "N", None),
+                    design_space=getattr(args, "design_space", None),
+                    cycles=getattr(args, "cycles", None),
+                    collisions=None if collisions is None else collisions == "on")
+
+
 def _params(args) -> Params:
-    return Params(truss=Truss(W=args.W, h=args.h, H=args.H))
+    return _scenario(args).params
+
+
+def _truss_text(params: Params) -> str:
+    t = params.truss
+    return f"W = {t.W} m, h = {t.h} m, H = {t.H} m"
 
 
 def home_report(params: Params) -> dict:
@@ -59,7 +86,8 @@ def cmd_model(args) -> int:
     report = home_report(_params(args))
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=2))
-    print(f"Home pose on a truss W = {args.W} m (grippers a, b grasp at (0, 0), (W, 0)):")
+    print(f"Home pose on a truss W = {report['truss']['W']} m (grippers a, b grasp at (0, 0), "
+          f"(W, 0)):")
     for name, value in report["home"].items():
         shown = f"{math.degrees(value):9.3f}°" if name.startswith(("psi", "phi")) \
             else f"{value:9.4f} m"
@@ -76,12 +104,13 @@ def cmd_model(args) -> int:
 def cmd_baseline(args) -> int:
     from .baseline import BaselineOptions, limit_violations, paper_pull_up, plan_baseline
     from .reports import run_summary, write_baseline_report
-    params = _params(args)
+    scenario = _scenario(args)
+    params = scenario.params
     opts = BaselineOptions(variant=args.variant, samples=args.samples, metric=args.metric)
     out = Path(args.out)
-    print(f"climbot baseline: planning the {opts.variant} cycle on W = {args.W} m, "
-          f"h = {args.h} m, H = {args.H} m ...", file=sys.stderr)
-    traj = plan_baseline(params, opts)
+    print(f"climbot baseline: planning the {opts.variant} cycle on {_truss_text(params)} ...",
+          file=sys.stderr)
+    traj = plan_baseline(params, opts, scenario.gait())
     static = home_report(params)["static_efforts"]["tau_e"]["efforts"]
     summary = run_summary(traj, params, "baseline", {
         "variant": opts.variant, "metric": opts.metric, "samples_per_step": opts.samples,
@@ -106,28 +135,78 @@ def _print_steps(summary: dict) -> None:
 
 def cmd_optimise(args) -> int:
     from ocp.run import NoValidSolution, optimise
+    from ocp.search import check_schedule
     from ocp.step import OCPOptions
-    params = _params(args)
-    opts = OCPOptions(N=args.N, design_space=args.design_space)
-    what = f"step {args.step}" if args.step else "the five-step cycle"
-    print(f"climbot optimise: {what} on W = {args.W} m, h = {args.h} m, H = {args.H} m, "
-          f"N = {args.N}, {opts.design_space} design space, {args.workers} worker(s)",
-          file=sys.stderr)
+    scenario = _scenario(args)
+    params, o = scenario.params, scenario.options
+    opts = OCPOptions(N=o.N, design_space=o.design_space,
+                      singularity_margin=o.singularity_margin)
+    gait = scenario.climb()
+    n = len(gait.steps)
+    if args.step is not None and not 1 <= args.step <= n:
+        raise InputError(f"--step {args.step} is invalid: this gait has steps 1..{n}")
+    if args.workers < 1:
+        raise InputError(f"--workers {args.workers} is invalid: use an integer >= 1")
+    span = (args.step - 1, args.step - 1) if args.step else (0, n - 1)
+    schedule = None
+    if args.passive is not None and args.schedule is not None:
+        raise InputError("give --passive (with --step) or --schedule, not both")
+    if args.passive is not None:
+        if args.step is None:
+            raise InputError("--passive fixes one step's passive joint: give --step too, or "
+                             "--schedule for every step")
+        schedule = check_schedule(gait, span, (args.passive,))
+    elif args.schedule is not None:
+        schedule = check_schedule(gait, span, tuple(p.strip() for p in args.schedule.split(",")))
+    what = (f"step {args.step}" if args.step else
+            f"{o.cycles} cycle(s) of {n // o.cycles} steps")
+    print(f"climbot optimise: {what} on {_truss_text(params)}, N = {o.N}, {o.design_space} "
+          f"design space, collisions {'on' if params.collision.enabled else 'off'}, "
+          f"{args.workers} worker(s)", file=sys.stderr)
     try:
-        summary = optimise(params, opts, Path(args.out), step=args.step, passive=args.passive,
-                           workers=args.workers, animate=not args.no_animation)
+        summary = optimise(params, gait, opts, Path(args.out), step=args.step,
+                           schedule=schedule, workers=args.workers, policy=args.policy,
+                           animate=not args.no_animation)
     except NoValidSolution as exc:
         print(f"climbot optimise: {exc}", file=sys.stderr)
         return 1
     _print_steps(summary)
     best = summary["best"]
-    print(f"passive joints chosen: {', '.join(p or 'none' for p in best['schedule'])} "
-          f"(paper: {', '.join(summary['paper_schedule'])})")
-    text = (Path(args.out) / "comparison.md").read_text().splitlines()
-    for line in text[2:4]:
-        print(line)
-    print(f"wrote trajectory.csv, summary.json, comparison.md, comparison.csv, efforts.png"
+    paper = summary["paper_schedule"]
+    print(f"passive joints chosen: {', '.join(p or 'none' for p in best['schedule'])}"
+          + (f" (paper: {', '.join(paper)})" if paper else ""))
+    srch = summary["search"]
+    print(f"search: {srch['policy']}, {srch['solves']} solves, {srch['loaded']} loaded, of "
+          f"{srch['schedules_in_space']} schedules; gap to the relaxation "
+          + ("n/a" if summary["relaxation_gap"] is None else f"{summary['relaxation_gap']:.5f}"))
+    clear = summary["clearance"]
+    print(f"smallest limb-limb distance {clear['min_limb_limb_m']:.4f} m (required "
+          f"{clear['required_limb_limb_m']:.3f} m with collisions on)")
+    comparison = Path(args.out) / "comparison.md"
+    if comparison.is_file():
+        for line in comparison.read_text().splitlines()[2:4]:
+            print(line)
+    print(f"wrote trajectory.csv, summary.json, "
+          f"{'comparison.md, comparison.csv, ' if comparison.is_file() else ''}efforts.png"
           f"{'' if args.no_animation else ', cycle.gif'} and candidates/ to {args.out}")
+    return 0
+
+
+def cmd_config(args) -> int:
+    from .files import atomic_write_text
+    from .scenario import Scenario, load, to_toml
+    scenario = load(args.config) if args.config else Scenario()
+    text = to_toml(scenario, explicit_gait=False)
+    if scenario.steps is None:
+        text += ("\n# No [[gait.steps]]: the paper's five-step cycle on this truss. To write "
+                 "a gait,\n# give one table per step, e.g. (see scenarios/paper.toml):\n"
+                 "# [[gait.steps]]\n# grasping = \"ab\"\n# target = \"1:0.4\"\n"
+                 "# duration = 1.0\n# passive = \"tau_e\"\n")
+    if args.out:
+        atomic_write_text(Path(args.out), text)
+        print(f"wrote {args.out}", file=sys.stderr)
+    else:
+        sys.stdout.write(text)
     return 0
 
 
@@ -135,10 +214,11 @@ def cmd_manipulate(args) -> int:
     from .control import Gains
     from .manipulation import run_study
     from .simulate import Scenario
+    params = _params(args)
     scenario = Scenario(T=args.T, dt=args.dt, mismatch=args.mismatch, gains=Gains())
     print(f"climbot manipulate: FBL and adaptive control for {args.T} s, plant masses "
           f"{100 * args.mismatch:+.0f} % off the model ...", file=sys.stderr)
-    summary = run_study(Params(), scenario, Path(args.out), compiled=not args.interpreted)
+    summary = run_study(params, scenario, Path(args.out), compiled=not args.interpreted)
     for name, t in summary["tracking"].items():
         print(f"{name:9s} end-point error: RMS {t['rms_m']:.3e} m, max {t['max_m']:.3e} m")
     print("estimate within 10 % of the load's peak after (s): "
@@ -194,7 +274,9 @@ def cmd_verify(args) -> int:
         rep = verify_file(path, tol=args.tol)
         verdict = "PASS" if rep.passed else "FAIL"
         print(f"{verdict} {path}: {rep.samples} samples, max relative difference "
-              f"{rep.max_relative:.2e} (tol {rep.tol:g})")
+              f"{rep.max_relative:.2e} (tol {rep.tol:g}); smallest limb-limb distance "
+              f"{rep.clearance['min_limb_limb_m']:.4f} m"
+              + (" (capsules overlap)" if rep.clearance["capsules_overlap"] else ""))
         print("  per joint max |Δq̈|: " + ", ".join(f"{k} {v:.1e}"
                                                     for k, v in rep.per_joint.items()))
         failed += not rep.passed
@@ -205,6 +287,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="climbot", description="Design, optimal control and simulation of a truss climber.")
     sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("config", help="print the default scenario (or --config FILE's, "
+                                      "checked) as a TOML file")
+    _config_arg(p)
+    p.add_argument("--out", default=None, help="write it to this file instead of stdout")
+    p.set_defaults(run=cmd_config)
+
     p = sub.add_parser("model", help="print the home pose and its static efforts")
     _truss_args(p)
     p.add_argument("--json", help="also write the report to this JSON file")
@@ -225,19 +313,29 @@ def build_parser() -> argparse.ArgumentParser:
                                         "effort, with the passive joints chosen")
     _truss_args(p)
     p.add_argument("--out", default="results/optimised", help="output folder")
-    p.add_argument("--N", type=int, default=40, help="collocation intervals per step (40)")
-    p.add_argument("--design-space", default="paper",
+    p.add_argument("--N", type=int, default=None, help="collocation intervals per step (40)")
+    p.add_argument("--design-space", default=None, choices=("paper", "extended"),
                    help="paper (a grasping motor passive; default) or extended (any grasping "
                         "actuator passive, or all six active)")
+    p.add_argument("--cycles", type=int, default=None,
+                   help="optimise this many repeats of the cycle as one climb (default 1)")
+    p.add_argument("--collisions", default=None, choices=("on", "off"),
+                   help="keep the limbs apart (default on, from the scenario)")
+    p.add_argument("--policy", default=None, choices=("enumerate", "neighbourhood"),
+                   help="schedule search (default: enumerate up to 64 schedules, else "
+                        "neighbourhood)")
     p.add_argument("--workers", type=int, default=1, help="processes for the candidate solves")
-    p.add_argument("--step", type=int, default=None, help="solve this step (1-5) alone")
+    p.add_argument("--step", type=int, default=None, help="solve this step alone (1-based)")
     p.add_argument("--passive", default=None,
-                   help="fix the passive effort (e.g. tau_e, or none) instead of searching")
+                   help="with --step: fix its passive effort (e.g. tau_e, or none)")
+    p.add_argument("--schedule", default=None,
+                   help="fix every step's passive effort, e.g. tau_e,tau_f,tau_f,tau_e,tau_e")
     p.add_argument("--no-animation", action="store_true", help="skip cycle.gif")
     p.set_defaults(run=cmd_optimise)
 
     p = sub.add_parser("manipulate", help="feedback linearisation against adaptive force "
                                           "control under the paper's unknown load")
+    _truss_args(p)
     p.add_argument("--out", default="results/manipulation", help="output folder")
     p.add_argument("--T", type=float, default=3.0, help="horizon, s (default 3)")
     p.add_argument("--dt", type=float, default=1e-3, help="RK4 step and control period, s")
@@ -280,7 +378,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.run(args)
-    except (UnreachableError, SingularActiveSet, ValueError, FileNotFoundError,
+    except (InputError, UnreachableError, SingularActiveSet, ValueError, FileNotFoundError,
             ImportError) as exc:
         print(f"climbot {args.command}: error: {exc}", file=sys.stderr)
         return 2

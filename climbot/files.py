@@ -1,7 +1,7 @@
 """The files on disk of MODEL.md: trajectory CSV and per-step summary JSON.
 
 Trajectory CSV columns, one row per sample:
-    t, step, grasping, moving, passive,
+    t, step, cycle, grasping, moving, passive,
     x, y, psi, d_a, d_b, d_c, phi_a, phi_b, phi_c,   (the same with _dot, _ddot)
     F_a, F_b, F_c, tau_d, tau_e, tau_f
     [ee_x, ee_y, ee_phi, ee_x_ref, ee_y_ref, ee_phi_ref, Fx, Fy, Mz, Fx_hat, Fy_hat, Mz_hat]
@@ -26,7 +26,10 @@ from .trajectory import Segment, Trajectory
 
 STATE_COLUMNS = (list(COORDINATES) + [f"{c}_dot" for c in COORDINATES]
                  + [f"{c}_ddot" for c in COORDINATES])
-BASE_COLUMNS = ["t", "step", "grasping", "moving", "passive", *STATE_COLUMNS, *EFFORTS]
+BASE_COLUMNS = ["t", "step", "cycle", "grasping", "moving", "passive", *STATE_COLUMNS,
+                *EFFORTS]
+OPTIONAL_COLUMNS = ("cycle",)
+"""Columns a reader does without (files of MODEL.md's first edition have no `cycle`)."""
 LOAD_COLUMNS = ["ee_x", "ee_y", "ee_phi", "ee_x_ref", "ee_y_ref", "ee_phi_ref",
                 "Fx", "Fy", "Mz", "Fx_hat", "Fy_hat", "Mz_hat"]
 
@@ -74,7 +77,7 @@ def trajectory_csv_text(traj: Trajectory) -> str:
     writer.writerow(columns)
     for seg in traj.segments:
         for k in range(len(seg.t)):
-            row = [seg.t[k], seg.step, seg.grasping, seg.moving, seg.passive,
+            row = [seg.t[k], seg.step, seg.cycle, seg.grasping, seg.moving, seg.passive,
                    *seg.q[k], *seg.qd[k], *seg.qdd[k], *seg.u[k]]
             if with_load:
                 row += [seg.extra[c][k] if c in seg.extra else None for c in LOAD_COLUMNS]
@@ -99,7 +102,7 @@ def read_trajectory(path: Path) -> Trajectory:
     with open(path, newline="") as fh:
         reader = csv.DictReader(fh)
         header = reader.fieldnames or []
-        missing = [c for c in BASE_COLUMNS if c not in header]
+        missing = [c for c in BASE_COLUMNS if c not in header and c not in OPTIONAL_COLUMNS]
         if missing:
             raise TrajectoryFileError(f"{path}: missing columns {', '.join(missing)}")
         has_load = all(c in header for c in LOAD_COLUMNS)
@@ -109,7 +112,8 @@ def read_trajectory(path: Path) -> Trajectory:
     numeric = ["t", *STATE_COLUMNS, *EFFORTS]
     groups: list[list] = []
     for n, row in enumerate(rows, start=2):
-        key = (row["step"], row["grasping"], row["moving"], row["passive"])
+        key = (row["step"], row.get("cycle") or "1", row["grasping"], row["moving"],
+               row["passive"])
         if row["grasping"] not in ("ab", "bc", "ac"):
             raise TrajectoryFileError(f"{path}, row {n}: grasping = {row['grasping']!r} is not "
                                       f"one of ab, bc, ac")
@@ -129,17 +133,18 @@ def read_trajectory(path: Path) -> Trajectory:
             groups.append([key, []])
         groups[-1][1].append(values)
     segments = []
-    for (step, grasping, moving, passive), samples in groups:
+    for (step, cycle, grasping, moving, passive), samples in groups:
         arr = lambda cols: np.array([[s[c] for c in cols] for s in samples])  # noqa: E731
         try:
-            step_no = int(step)
+            step_no, cycle_no = int(step), int(cycle)
         except ValueError:
-            raise TrajectoryFileError(f"{path}: step = {step!r} is not an integer") from None
+            raise TrajectoryFileError(f"{path}: step = {step!r} or cycle = {cycle!r} is not an "
+                                      f"integer") from None
         extra = {c: arr([c])[:, 0] for c in LOAD_COLUMNS} if has_load else {}
         segments.append(Segment(step_no, grasping, moving, passive, arr(["t"])[:, 0],
                                 arr(COORDINATES), arr([f"{c}_dot" for c in COORDINATES]),
                                 arr([f"{c}_ddot" for c in COORDINATES]), arr(EFFORTS),
-                                extra=extra))
+                                extra=extra, cycle=cycle_no))
     return Trajectory(tuple(segments))
 
 
@@ -147,7 +152,7 @@ def step_summaries(traj: Trajectory, efforts: dict) -> list[dict]:
     """MODEL.md's per-step summary records: grasp, moving, passive, peaks, J, work, info."""
     out = []
     for seg, eff in zip(traj.segments, efforts["steps"]):
-        out.append({"step": seg.step, "grasping": seg.grasping, "moving": seg.moving,
+        out.append({"step": seg.step, "cycle": seg.cycle, "grasping": seg.grasping, "moving": seg.moving,
                     "passive": seg.passive, "t_start": float(seg.t[0]),
                     "t_end": float(seg.t[-1]), "peak_abs": eff["peak_abs"],
                     "peak_signed": eff["peak_signed"], "J": eff["J"], "work": eff["work"],

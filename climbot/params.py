@@ -166,24 +166,99 @@ class Truss:
 
 
 @dataclass(frozen=True)
+class Obstacle:
+    """A convex polygon in the robot's plane that no limb may enter.
+
+    Attributes:
+        name: for messages and plots, e.g. "clamp".
+        vertices: ((x, y), ...) world frame, m; at least three, convex, any order
+            of winding.
+    """
+
+    name: str
+    vertices: tuple
+
+    def __post_init__(self):
+        try:
+            pts = tuple((float(x), float(y)) for x, y in self.vertices)
+        except (TypeError, ValueError):
+            raise ValueError(f"obstacle {self.name!r}: vertices = {self.vertices!r} is invalid: "
+                             f"give a list of [x, y] pairs in m") from None
+        if len(pts) < 3 or not all(math.isfinite(v) for p in pts for v in p):
+            raise ValueError(f"obstacle {self.name!r}: give at least three finite [x, y] "
+                             f"vertices (m), got {len(pts)}")
+        object.__setattr__(self, "vertices", pts)
+
+
+@dataclass(frozen=True)
+class CollisionModel:
+    """How the limbs are kept apart (MODEL.md, "Collisions").
+
+    Each limb is a capsule about its axis (chassis vertex to gripper).
+
+    Attributes:
+        enabled: impose the constraints in the OCPs (off reproduces the
+            collision-free optimum of earlier releases).
+        limb_radius: capsule radius, m.
+        clearance: extra gap between two capsules, or a capsule and an obstacle, m.
+        planar: the three limbs share one plane, so no limb may pass another.
+        obstacles: convex polygons no limb may enter.
+    """
+
+    enabled: bool = True
+    limb_radius: float = 0.02
+    clearance: float = 0.01
+    planar: bool = True
+    obstacles: tuple = ()
+
+    def __post_init__(self):
+        for name in ("enabled", "planar"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"CollisionModel.{name} = {getattr(self, name)!r} is invalid: "
+                                 f"use true or false")
+        _check_nonnegative(self, "limb_radius")
+        _check_nonnegative(self, "clearance")
+        obstacles = tuple(o if isinstance(o, Obstacle) else Obstacle(**o)
+                          for o in self.obstacles)
+        object.__setattr__(self, "obstacles", obstacles)
+
+    @property
+    def limb_gap(self) -> float:
+        """Smallest distance between two limb axes, m: 2 radius + clearance."""
+        return 2 * self.limb_radius + self.clearance
+
+    @property
+    def obstacle_gap(self) -> float:
+        """Smallest distance between a limb axis and an obstacle, m: radius + clearance."""
+        return self.limb_radius + self.clearance
+
+
+@dataclass(frozen=True)
 class Params:
     """Everything the model needs, in one immutable object."""
 
     robot: RobotParams = field(default_factory=RobotParams)
     limits: Limits = field(default_factory=Limits)
     truss: Truss = field(default_factory=Truss)
+    collision: CollisionModel = field(default_factory=CollisionModel)
+
+
+SECTIONS = {"robot": RobotParams, "limits": Limits, "truss": Truss, "collision": CollisionModel}
+"""The parameter sections, by the names that files and the Python API share."""
 
 
 def params_to_dict(params: Params) -> dict:
     """Plain-data form of a parameter set (for summaries and cache keys)."""
-    return {"robot": dict(params.robot.__dict__), "limits": dict(params.limits.__dict__),
-            "truss": dict(params.truss.__dict__)}
+    out = {key: dict(getattr(params, key).__dict__) for key in SECTIONS}
+    out["collision"]["obstacles"] = [{"name": o.name, "vertices": [list(v) for v in o.vertices]}
+                                     for o in params.collision.obstacles]
+    return out
 
 
 def params_from_dict(data: dict) -> Params:
     """Inverse of params_to_dict; unknown keys raise a ValueError naming them."""
     parts = {}
-    for key, cls in (("robot", RobotParams), ("limits", Limits), ("truss", Truss)):
+    for key, cls in SECTIONS.items():
         values = dict(data.get(key, {}))
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - known)

@@ -117,7 +117,8 @@ def animate_cycle(traj: Trajectory, params, path: Path, frames_per_step: int = 1
         idx = np.linspace(0, len(seg.t) - 1, frames_per_step).round().astype(int)
         samples += [(seg, i) for i in idx]
     fig, ax = plt.subplots(figsize=(4.5, 6))
-    top = t.H + 3 * t.h + 0.3
+    top = max(t.H + 3 * t.h, max(float(np.asarray(model.grippers(s.q[i]))[1].max())
+                                 for s, i in samples) + 2 * t.h) + 0.3
     ax.set_xlim(-0.25, t.W + 0.25)
     ax.set_ylim(-0.15, top)
     ax.set_aspect("equal")
@@ -126,6 +127,8 @@ def animate_cycle(traj: Trajectory, params, path: Path, frames_per_step: int = 1
     for y in np.arange(0.0, top, t.h):
         ax.plot([-0.02, 0.02], [y, y], color="0.5", lw=1)
         ax.plot([t.W - 0.02, t.W + 0.02], [y, y], color="0.5", lw=1)
+    for ob in params.collision.obstacles:
+        ax.add_patch(plt.Polygon(ob.vertices, closed=True, color="tab:gray", alpha=0.6))
     chassis, = ax.plot([], [], color="tab:blue", lw=2)
     limbs = [ax.plot([], [], lw=3, solid_capstyle="round")[0] for _ in LIMBS]
     grips = ax.scatter([0, 0, 0], [0, 0, 0], s=30, color="k", zorder=3)
@@ -139,6 +142,8 @@ def animate_cycle(traj: Trajectory, params, path: Path, frames_per_step: int = 1
                  for a in np.radians([210, 330, 90, 210])]
         chassis.set_data(*np.array(verts).T)
         g = np.asarray(model.grippers(q))
+        for k, line in enumerate(limbs):
+            line.set_linewidth(3)
         for k, line in enumerate(limbs):
             line.set_data([verts[k][0], g[0, k]], [verts[k][1], g[1, k]])
         grips.set_offsets(g.T)

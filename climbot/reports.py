@@ -171,22 +171,23 @@ def comparison_rows(params: Params, baselines: dict, optimised: Trajectory, step
     opt_by_step = {s.step: e for s, e in zip(optimised.segments, eff["optimised"]["steps"])}
     rows = []
     for k in steps:
-        base = {name: eff[name]["steps"][k - 1] for name in ("literal baseline",
-                                                               "consistent baseline")}
+        k0 = (k - 1) % len(PAPER_PASSIVE)  # a later cycle repeats the baselines' cycle
+        base = {name: eff[name]["steps"][k0] for name in ("literal baseline",
+                                                          "consistent baseline")}
         for joint in EFFORTS:
             rows.append({"step": k, "quantity": f"peak |{joint}|",
-                         "paper Table II": abs(PAPER_TABLE_II[joint][k - 1]),
+                         "paper Table II": abs(PAPER_TABLE_II[joint][k0]),
                          **{n: base[n]["peak_abs"][joint] for n in base},
                          "optimised": opt_by_step[k]["peak_abs"][joint]})
         for q in ("J", "work"):
             rows.append({"step": k, "quantity": q, "paper Table II": None,
                          **{n: base[n][q] for n in base}, "optimised": opt_by_step[k][q]})
-        rows.append({"step": k, "quantity": "passive", "paper Table II": PAPER_PASSIVE[k - 1],
-                     "literal baseline": PAPER_PASSIVE[k - 1],
-                     "consistent baseline": PAPER_PASSIVE[k - 1],
+        rows.append({"step": k, "quantity": "passive", "paper Table II": PAPER_PASSIVE[k0],
+                     "literal baseline": PAPER_PASSIVE[k0],
+                     "consistent baseline": PAPER_PASSIVE[k0],
                      "optimised": chosen[list(steps).index(k)] or "none (all active)"})
     for q in ("J", "work"):
-        total = {n: sum(eff[n]["steps"][k - 1][q] for k in steps)
+        total = {n: sum(eff[n]["steps"][(k - 1) % len(PAPER_PASSIVE)][q] for k in steps)
                  for n in ("literal baseline", "consistent baseline")}
         rows.append({"step": "total", "quantity": q, "paper Table II": None, **total,
                      "optimised": sum(opt_by_step[k][q] for k in steps)})

@@ -32,6 +32,7 @@ class Segment:
         u: (n, 6) efforts.
         extra: optional named (n,) columns (task load, end-point references).
         info: per-step metadata (solver status, planner notes), JSON-serialisable.
+        cycle: 1-based gait cycle of the step (steps count on across cycles).
     """
 
     step: int
@@ -45,6 +46,7 @@ class Segment:
     u: np.ndarray
     extra: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+    cycle: int = 1
 
     def __post_init__(self):
         n = len(self.t)
@@ -66,7 +68,8 @@ class Trajectory:
         return np.concatenate([s.t for s in self.segments])
 
 
-def _trapezoid(y: np.ndarray, t: np.ndarray) -> float:
+def trapezoid(y: np.ndarray, t: np.ndarray) -> float:
+    """∫ y dt by the trapezoidal rule on the samples."""
     return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
 
 
@@ -84,8 +87,8 @@ def segment_effort(segment: Segment, limits: Limits | None = None) -> dict:
     return {
         "peak_abs": dict(zip(EFFORTS, np.abs(u).max(axis=0).tolist())),
         "peak_signed": dict(zip(EFFORTS, u[idx, range(6)].tolist())),
-        "J": _trapezoid(np.sum((u / ratings) ** 2, axis=1), segment.t),
-        "work": _trapezoid(np.sum(np.abs(u * rates), axis=1), segment.t),
+        "J": trapezoid(np.sum((u / ratings) ** 2, axis=1), segment.t),
+        "work": trapezoid(np.sum(np.abs(u * rates), axis=1), segment.t),
     }
 
 

@@ -4,7 +4,9 @@ For every sample the file's efforts (and task load, if the file has one)
 are applied to the MuJoCo twin of the robot with the sample's grasps.  The
 rigid-pin accelerations (see `climbot.mujoco_model`) are then compared with
 the file's q̈.  The file passes when the largest difference, relative to the
-largest |q̈| in the file, is below the tolerance.
+largest |q̈| in the file, is below the tolerance, and no two limbs' capsules
+overlap (nor a capsule and an obstacle) at the samples or between them
+(`climbot.collision`, with the collision model in summary.json).
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .collision import clearances
+from .dynamics import model_for
 from .files import atomic_write_json, read_trajectory
 from .kinematics import COORDINATES
 from .params import Params, params_from_dict
@@ -32,6 +36,7 @@ class VerifyReport:
         per_joint: coordinate name -> max |difference| (m/s² or rad/s²).
         samples: number of samples replayed.
         tol: the tolerance used.
+        clearance: climbot.collision.Clearances.as_dict() of the file.
     """
 
     path: Path
@@ -40,6 +45,7 @@ class VerifyReport:
     per_joint: dict
     samples: int
     tol: float
+    clearance: dict
 
 
 def params_beside(path: Path) -> Params:
@@ -74,10 +80,13 @@ def verify_file(path: Path, tol: float = 1e-6, plot: bool = True) -> VerifyRepor
     diff = np.abs(ours_a - theirs_a)
     scale = max(float(np.abs(ours_a).max()), 1e-12)
     max_rel = float(diff.max() / scale)
-    report = VerifyReport(path, max_rel < tol, max_rel,
-                          dict(zip(COORDINATES, diff.max(axis=0).tolist())), len(ours), tol)
+    clear = clearances(model_for(params), traj, params.collision)
+    report = VerifyReport(path, max_rel < tol and not clear.crossing(), max_rel,
+                          dict(zip(COORDINATES, diff.max(axis=0).tolist())), len(ours), tol,
+                          clear.as_dict())
     atomic_write_json(path.with_name("verify.json"), {
         "file": path.name, "passed": report.passed, "max_relative": max_rel, "tol": tol,
+        "clearance": report.clearance,
         "per_joint_max_abs": report.per_joint, "samples": report.samples,
         "method": "MuJoCo rigid-pin KKT from mj_fullM, qfrc_bias, efc_J, mj_jacDot"})
     if plot:

@@ -5,67 +5,78 @@ from __future__ import annotations
 from pathlib import Path
 
 from climbot.baseline import BaselineOptions, plan_baseline
+from climbot.collision import clearances
+from climbot.dynamics import model_for
 from climbot.files import atomic_write_json, atomic_write_text
-from climbot.gait import PAPER_PASSIVE, paper_gait
+from climbot.gait import PAPER_PASSIVE, Gait
 from climbot.params import Params
 from climbot.plots import animate_cycle, plot_efforts
 from climbot.reports import (comparison_csv, comparison_markdown, comparison_rows, run_summary,
                              write_run)
 from climbot.trajectory import Trajectory
 
-from .search import schedule_label, schedules_for, search
+from .search import gait_to_dict, run_search, schedule_label, schedules_for
 from .step import OCPOptions
+
+ENUMERATION_LIMIT = 64
+"""Spans with more schedules than this are searched by the neighbourhood policy."""
 
 
 class NoValidSolution(RuntimeError):
-    """Every candidate failed; the records say how."""
+    """Every candidate failed, or the best one breaks a check; the records say how."""
 
 
-def optimise(params: Params, opts: OCPOptions, out: Path, step: int | None = None,
-             passive: str | None = None, workers: int = 1, progress=True,
-             animate: bool = True) -> dict:
-    """Optimise one step or the whole cycle and write MODEL.md files and comparisons.
+def is_paper_cycle(gait: Gait) -> bool:
+    """The gait's cycle has the paper's structure (pairs and reference passive joints)."""
+    n = len(gait.steps) // gait.cycles
+    return n == 5 and all(st.grasping == pair and st.passive == passive
+                          for st, pair, passive in zip(gait.steps[:5], ("ab", "bc", "ac", "ab",
+                                                                        "ab"), PAPER_PASSIVE))
+
+
+def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int | None = None,
+             schedule: tuple | None = None, workers: int = 1, policy: str | None = None,
+             progress=True, animate: bool = True) -> dict:
+    """Optimise one step or the whole gait and write MODEL.md files and comparisons.
 
     Args:
-        step: None for the whole cycle, else 1..5 for that step alone.
-        passive: fix the passive effort ("" or "none" for all six active) instead of searching.
+        gait: the gait on params.truss (possibly several cycles: `Gait.repeat`).
+        step: None for the whole gait, else a 1-based step number for that step alone.
+        schedule: fix the passive effort of every step ("" for all six active) instead
+            of searching.
         workers: processes for the candidate solves.
+        policy: "enumerate" or "neighbourhood"; default: enumerate up to
+            ENUMERATION_LIMIT schedules, else the neighbourhood search.
 
     Returns the summary dict written to summary.json.
 
     Raises:
         NoValidSolution: no candidate gave a valid solution (the candidates'
-            records are still written, with their statuses).
+            records are still written, with their statuses), or the best one's
+            limbs come closer than the collision model allows between samples.
     """
     out = Path(out)
-    steps = (step,) if step is not None else (1, 2, 3, 4, 5)
-    if step is not None and not 1 <= step <= 5:
-        raise ValueError(f"step = {step!r} is invalid: use 1..5")
-    if passive in ("none", "all"):
-        passive = ""
-    gait = paper_gait(params)
-    if opts.design_space == "extended" and passive is None and len(steps) > 1:
-        # 5^5 schedules, but each one's feasible set lies inside the all-active one: the
-        # relaxation is the extended optimum.  The paper's 32 are solved for comparison.
-        schedules = schedules_for(steps, "paper", gait) + [tuple("" for _ in steps)]
-        how = ("extended: the all-active relaxation contains every one of the 5^5 schedules, "
-               "so it is their optimum (up to local optimality); the 32 paper-space "
-               "schedules are solved beside it")
-    else:
-        schedules = schedules_for(steps, opts.design_space, gait, passive)
-        how = ("enumeration on one built NLP" if passive is None else
-               f"fixed passive {passive or 'none'}")
-    found = search(params, opts, steps, schedules, out / "candidates", workers,
-                   relaxation=(passive is None), progress=progress)
+    n = len(gait.steps)
+    if step is not None and not 1 <= step <= n:
+        raise ValueError(f"step = {step!r} is invalid: this gait has steps 1..{n}")
+    span = (step - 1, step - 1) if step is not None else (0, n - 1)
+    if policy is None:
+        policy = ("enumerate" if len(schedules_for(gait, span, opts.design_space))
+                  <= ENUMERATION_LIMIT else "neighbourhood")
+    found = run_search(params, gait, opts, span, out / "candidates", workers, policy,
+                       fixed=schedule, progress=progress)
     best = found["best"]
     cands = found["candidates"]
+    steps = [st.index for st in gait.steps[span[0]:span[1] + 1]]
+    relax = found["relaxation"]
     summary_extra = {
-        "steps_optimised": list(steps), "options": {"N": opts.N,
-                                                    "design_space": opts.design_space,
-                                                    "singularity_margin":
-                                                        opts.singularity_margin},
-        "search": how,
-        "candidates": cands, "relaxation": found["relaxation"],
+        "steps_optimised": steps, "cycles": gait.cycles, "gait": gait_to_dict(gait),
+        "options": {"N": opts.N, "design_space": opts.design_space,
+                    "singularity_margin": opts.singularity_margin},
+        "search": {"policy": found["policy"], "solves": found["solves"],
+                   "loaded": found["loaded"], "schedules_in_space":
+                       len(schedules_for(gait, span, opts.design_space))},
+        "candidates": cands, "relaxation": relax,
     }
     if best is None:
         atomic_write_json(out / "candidates.json", summary_extra)
@@ -73,24 +84,37 @@ def optimise(params: Params, opts: OCPOptions, out: Path, step: int | None = Non
         raise NoValidSolution(f"no candidate gave a valid solution ({statuses}); "
                               f"records in {out / 'candidates.json'}")
     traj = found["best_trajectory"]
+    clear = clearances(model_for(params), traj, params.collision)
+    if params.collision.enabled and clear.crossing():
+        atomic_write_json(out / "candidates.json", summary_extra)
+        raise NoValidSolution(f"the best schedule {best['label']} has overlapping capsules "
+                              f"between collocation points ({clear.as_dict()}); nothing "
+                              f"written but {out / 'candidates.json'}")
     chosen = tuple(best["schedule"])
+    per_cycle = {}
     summary = run_summary(traj, params, "optimise", {
         **summary_extra, "best": best, "schedule": list(chosen),
-        "paper_schedule": [PAPER_PASSIVE[k - 1] for k in steps],
-        "relaxation_gap": (best["J"] - found["relaxation"]["J"]
-                           if found["relaxation"] and found["relaxation"]["valid"] else None)})
+        "paper_schedule": ([PAPER_PASSIVE[(k - 1) % 5] for k in steps]
+                           if is_paper_cycle(gait) else None),
+        "relaxation_gap": (best["J"] - relax["J"] if relax and relax["valid"] else None),
+        "clearance": clear.as_dict()})
     for s_rec in summary["steps"]:
         s_rec["solver"] = {k: best[k] for k in ("status", "iterations", "solve_time_s",
                                                  "build_time_s", "valid")}
+        per_cycle[s_rec["cycle"]] = per_cycle.get(s_rec["cycle"], 0.0) + s_rec["J"]
+    summary["cycle_J"] = {str(k): v for k, v in per_cycle.items()}
     write_run(out, traj, summary)
-    baselines = {v: plan_baseline(params, BaselineOptions(variant=v)) for v in
-                 ("literal", "consistent")}
-    rows = comparison_rows(params, baselines, traj, steps, chosen)
-    atomic_write_text(out / "comparison.md", comparison_markdown(rows, summary, steps))
-    atomic_write_text(out / "comparison.csv", comparison_csv(rows))
-    picked = {"literal baseline": _only(baselines["literal"], steps),
-              "consistent baseline": _only(baselines["consistent"], steps),
-              f"optimised ({schedule_label(chosen)})": traj}
+    base_gait = gait.base()
+    variants = ("literal", "consistent") if is_paper_cycle(gait) else ("consistent",)
+    baselines = {v: plan_baseline(params, BaselineOptions(variant=v), base_gait)
+                 for v in variants}
+    if is_paper_cycle(gait):
+        rows = comparison_rows(params, baselines, traj, steps, chosen)
+        atomic_write_text(out / "comparison.md", comparison_markdown(rows, summary, steps))
+        atomic_write_text(out / "comparison.csv", comparison_csv(rows))
+    picked = {f"{v} baseline": _only(baselines[v], [((k - 1) % len(base_gait.steps)) + 1
+                                                   for k in steps]) for v in variants}
+    picked[f"optimised ({schedule_label(chosen)})"] = traj
     plot_efforts(picked, out / "efforts.png", "Efforts: baselines against the optimised "
                                               "motion (zero where passive)")
     if animate:

@@ -1,24 +1,30 @@
-"""Search over passive choices: per step, and per cycle (2^5 schedules in the paper's space).
+"""The one search policy over passive schedules, for optimise, sweep and (later) plan.
 
-How the cycle search finds the best schedule: by enumeration.  Every schedule
-is solved on the *same* built NLP (the passive effort is a bound), so the
-enumeration costs solves, not builds.  Each schedule starts from one fixed
-warm start, so results do not depend on the order, the worker count or the
-timing:
-  * the "relaxation": all six efforts active in every step.  Its feasible set
-    contains that of every schedule, so its J is a lower bound for all of
-    them (up to local optimality), and the gap of the best schedule to it is
-    reported.  It is solved from the consistent baseline;
-  * each schedule: from the relaxation's solution (its passive efforts
-    clipped to zero by their bounds), or from the baseline when the
-    relaxation failed.
-No decomposition by steps is claimed to be exact: the switch configurations
-couple the steps, so the choice in one step can change what is best in another.
+Every schedule of a gait span is solved on the *same* built NLP (the passive
+effort is a bound), so a search costs solves, not builds.  Two policies:
+
+  * "enumerate": every combination of each step's candidates.  Exact over the
+    design space; 2^5 = 32 schedules for the paper's cycle.
+  * "neighbourhood": for spans where enumeration does not scale (a K-cycle
+    climb has 2^(5K) schedules).  Round the relaxation: per step, the
+    candidate motor that carries less of the relaxation's effort
+    (∫ (u/u_ref)² dt) becomes passive.  Then improve by one-step flips: solve
+    every schedule that differs from the incumbent in one step, move to the
+    best if it is better, and repeat until no flip improves.  Every solve is
+    warm-started from the relaxation, so the result does not depend on
+    order, worker count or timing.
+
+Both first solve the "relaxation": all six efforts active in every step.  Its
+feasible set contains that of every schedule, so its J is a lower bound for
+all of them (up to local optimality), and the gap of the best schedule to it
+is reported.  It is solved from the consistent baseline.  No decomposition by
+steps is claimed to be exact: the switch configurations couple the steps.
 
 Every candidate's outcome is written as it finishes, to
 `DIR/candidates/<key>.json` plus an `.npz` of its trajectory, with atomic
-writes.  The key hashes the parameters, the options, the schedule and the
-code version.  A rerun loads what exists and solves only the rest.
+writes.  The key hashes the parameters, the gait, the options, the schedule
+and the source of the modules that determine a result (`code_digest`).  A
+rerun loads what exists and solves only the rest.
 """
 
 from __future__ import annotations
@@ -29,30 +35,59 @@ import json
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict
+from functools import lru_cache
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 from climbot.files import atomic_write_json
-from climbot.params import Params, params_from_dict, params_to_dict
-from climbot.trajectory import Segment, Trajectory
+from climbot.gait import Gait
+from climbot.kinematics import EFFORTS, MOTOR_OF
+from climbot.params import Params, params_to_dict
+from climbot.trajectory import Segment, Trajectory, trapezoid
 
-from .step import OCPOptions, candidates, gait_problem
+from .step import OCPOptions, gait_problem, step_candidates
 
-CODE_VERSION = "ocp-1"
-"""Bump when a change to the transcription changes results, so caches are not reused."""
+POLICIES = ("enumerate", "neighbourhood")
+RESULT_MODULES = ("climbot/params.py", "climbot/kinematics.py", "climbot/dynamics.py",
+                  "climbot/closure.py", "climbot/gait.py", "climbot/baseline.py",
+                  "climbot/collision.py", "ocp/collocation.py", "ocp/solution.py",
+                  "ocp/step.py")
+"""The sources whose text determines a solve's outcome (with casadi's version)."""
+
+
+@lru_cache(maxsize=1)
+def code_digest() -> str:
+    """Hash of RESULT_MODULES and the casadi version: part of every record key, so a
+    change to the transcription or the physics can never reuse an old record."""
+    root = Path(__file__).resolve().parent.parent
+    h = hashlib.sha256(ca.__version__.encode())
+    for rel in RESULT_MODULES:
+        h.update((root / rel).read_bytes())
+    return h.hexdigest()[:16]
 
 
 def schedule_label(schedule: tuple) -> str:
     return "-".join(s or "all" for s in schedule)
 
 
-def candidate_key(params: Params, opts: OCPOptions, steps: tuple, schedule: tuple) -> str:
-    blob = json.dumps({"params": params_to_dict(params), "opts": asdict(opts),
-                       "steps": list(steps), "schedule": list(schedule),
-                       "code": CODE_VERSION}, sort_keys=True)
+def gait_to_dict(gait: Gait) -> dict:
+    """Plain data of a gait (for keys and summaries): sites as POLE:HEIGHT."""
+    return {"rise": gait.rise, "cycles": gait.cycles, "steps": [
+        {"step": st.index, "cycle": st.cycle, "grasping": st.grasping,
+         "holds": {k: str(site) for k, site in st.holds},
+         "target": None if st.target is None else str(st.target), "duration": st.duration,
+         "passive": st.passive, "candidates": list(st.candidates)} for st in gait.steps]}
+
+
+def candidate_key(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
+                  schedule: tuple) -> str:
+    blob = json.dumps({"params": params_to_dict(params), "gait": gait_to_dict(gait),
+                       "opts": asdict(opts), "span": list(span), "schedule": list(schedule),
+                       "code": code_digest()}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -66,15 +101,16 @@ ARRAYS = ("t", "q", "qd", "qdd", "u")
 def pack(traj: Trajectory) -> tuple[dict, list]:
     """Plain data of a trajectory: named arrays and per-segment metadata."""
     arrays = {f"{i}_{n}": getattr(seg, n) for i, seg in enumerate(traj.segments) for n in ARRAYS}
-    meta = [{"step": s.step, "grasping": s.grasping, "moving": s.moving, "passive": s.passive}
-            for s in traj.segments]
+    meta = [{"step": s.step, "cycle": s.cycle, "grasping": s.grasping, "moving": s.moving,
+             "passive": s.passive} for s in traj.segments]
     return arrays, meta
 
 
 def unpack(arrays, meta: list) -> Trajectory:
     """Inverse of pack (arrays may be a dict or an opened .npz)."""
     return Trajectory(tuple(Segment(m["step"], m["grasping"], m["moving"], m["passive"],
-                                    *(arrays[f"{i}_{n}"] for n in ARRAYS))
+                                    *(arrays[f"{i}_{n}"] for n in ARRAYS),
+                                    cycle=m.get("cycle", 1))
                             for i, m in enumerate(meta)))
 
 
@@ -98,12 +134,12 @@ def _load(folder: Path, key: str) -> tuple[dict, Trajectory] | None:
 
 
 def _solve_one(task: dict) -> tuple[dict, dict]:
-    """Worker: build (or reuse) the problem from plain data, solve one schedule."""
-    params = params_from_dict(task["params"])
-    opts = OCPOptions(**task["opts"])
-    problem = gait_problem(params, tuple(task["steps"]), opts)
+    """Worker: build (or reuse) the problem, solve one schedule; plain data back."""
+    params, gait, opts = task["params"], task["gait"], task["opts"]
+    first, last = task["span"]
+    problem = gait_problem(gait, first, last, opts, params.collision)
     x0 = None if task["x0"] is None else np.asarray(task["x0"])
-    res = problem.solve(tuple(task["schedule"]), params, x0)
+    res = problem.solve(tuple(task["schedule"]), params, gait, x0)
     arrays, meta = pack(res.trajectory)
     return _record(res, task["schedule"]), {"arrays": arrays, "meta": meta,
                                              "x": res.x if task.get("want_x") else None}
@@ -118,120 +154,226 @@ def _init_worker():
         os.environ[var] = "1"
 
 
-def search(params: Params, opts: OCPOptions, steps: tuple, schedules: list[tuple],
-           folder: Path | None, workers: int = 1, relaxation: bool = True,
-           progress=True) -> dict:
-    """Solve `schedules` (and the relaxation) for `steps`; return records and the best.
+class Search:
+    """One search over the schedules of a gait span: records, cache, pool, progress.
 
-    `progress`: True for the current sys.stderr, False or None for silence, or a stream.
-
-    Returns a dict with "candidates" (records in schedule order), "relaxation"
-    (its record or None), "best" (the valid record of least J or None) and
-    "best_trajectory".
+    Args:
+        params, gait, opts: the scenario and the OCP options.
+        span: (first, last) 0-based step indices.
+        folder: where candidate records go (None: nothing on disk).
+        workers: processes for batches of solves.
+        progress: True for sys.stderr, False or None for silence, or a stream.
     """
-    folder = Path(folder) if folder is not None else None
-    base = {"params": params_to_dict(params), "opts": asdict(opts), "steps": list(steps)}
-    results: dict[tuple, tuple[dict, Trajectory]] = {}
-    t_start = time.perf_counter()
 
-    stream = sys.stderr if progress is True else (progress or None)
+    def __init__(self, params: Params, gait: Gait, opts: OCPOptions, span: tuple,
+                 folder: Path | None, workers: int = 1, progress=True):
+        self.params, self.gait, self.opts, self.span = params, gait, opts, tuple(span)
+        self.folder = Path(folder) if folder is not None else None
+        self.workers = workers
+        self.results: dict[tuple, tuple[dict, Trajectory]] = {}
+        self.solved, self.loaded = 0, 0
+        self.t_start = time.perf_counter()
+        self.stream = sys.stderr if progress is True else (progress or None)
+        self.steps = gait.steps[span[0]:span[1] + 1]
+        self.x_relax = None
+        self.relaxation = None
 
-    def say(msg):
-        if stream is not None:
-            print(f"[{time.perf_counter() - t_start:7.1f} s] {msg}", file=stream, flush=True)
+    def say(self, msg: str) -> None:
+        if self.stream is not None:
+            print(f"[{time.perf_counter() - self.t_start:7.1f} s] {msg}", file=self.stream,
+                  flush=True)
 
-    def cached(schedule):
-        if folder is None:
-            return None
-        return _load(folder, candidate_key(params, opts, steps, schedule))
+    def _key(self, schedule) -> str:
+        return candidate_key(self.params, self.gait, self.opts, self.span, schedule)
 
-    def store(schedule, record, traj):
-        results[schedule] = (record, traj)
-        if folder is not None:
-            _save(folder, candidate_key(params, opts, steps, schedule), record, traj)
+    def _cached(self, schedule):
+        return None if self.folder is None else _load(self.folder, self._key(schedule))
 
-    relax_record, x_relax = None, None
-    all_active = tuple("" for _ in steps)
-    if relaxation:
-        hit = cached(all_active)
-        need_x = any(cached(s) is None for s in schedules if s != all_active)
+    def _store(self, schedule, record, traj) -> None:
+        self.results[schedule] = (record, traj)
+        if self.folder is not None:
+            _save(self.folder, self._key(schedule), record, traj)
+
+    def _task(self, schedule, x0, want_x=False) -> dict:
+        return {"params": self.params, "gait": self.gait, "opts": self.opts,
+                "span": self.span, "schedule": schedule, "x0": x0, "want_x": want_x}
+
+    def solve_relaxation(self, need_x: bool) -> dict:
+        """All six active in every step, from the baseline; its x seeds every other solve."""
+        all_active = tuple("" for _ in self.steps)
+        hit = self._cached(all_active)
         if hit is not None and not need_x:
-            relax_record = hit[0]
-            say(f"relaxation (all active): loaded, J = {relax_record['J']:.5f}")
-        else:
-            say("relaxation (all six efforts active in every step): building and solving ...")
-            record, payload = _solve_one({**base, "schedule": all_active, "x0": None,
-                                          "want_x": True})
-            store(all_active, record, _traj_from(payload))
-            relax_record = record
-            if record["valid"]:
-                x_relax = payload["x"]
-            say(f"relaxation: {record['status']}, J = {record['J']:.5f}, "
-                f"{record['iterations']} iterations, {record['solve_time_s']:.2f} s")
-    todo, loaded = [], 0
-    for s in schedules:
-        if s in results:
-            continue
-        hit = cached(s)
-        if hit is not None:
-            results[s] = hit
-            loaded += 1
-        else:
-            todo.append(s)
-    if loaded:
-        say(f"{loaded} of {len(schedules)} candidates loaded from {folder}")
-    tasks = [{**base, "schedule": s, "x0": None if x_relax is None else x_relax.tolist()}
-             for s in todo]
-    done = 0
+            self.results[all_active] = hit
+            self.relaxation = hit[0]
+            self.loaded += 1
+            self.say(f"relaxation (all active): loaded, J = {hit[0]['J']:.5f}")
+            return hit[0]
+        self.say("relaxation (all six efforts active in every step): building and solving ...")
+        record, payload = _solve_one(self._task(all_active, None, want_x=True))
+        self.solved += 1
+        self._store(all_active, record, _traj_from(payload))
+        self.relaxation = record
+        if record["valid"]:
+            self.x_relax = payload["x"]
+        self.say(f"relaxation: {record['status']}, J = {record['J']:.5f}, "
+                 f"{record['iterations']} iterations, {record['solve_time_s']:.2f} s")
+        return record
 
-    def report(record):
-        nonlocal done
-        done += 1
-        elapsed = time.perf_counter() - t_start
-        eta = elapsed / done * (len(tasks) - done)
-        flag = "" if record["valid"] else "  (not valid)"
-        say(f"[{done}/{len(tasks)}] {record['label']}: {record['status']}, "
-            f"J = {record['J']:.5f}, {record['iterations']} it, {record['solve_time_s']:.2f} s"
-            f"{flag}; ETA {eta:.0f} s")
+    def solve_batch(self, schedules: list[tuple]) -> list[dict]:
+        """Records of `schedules` (loaded, or solved warm from the relaxation)."""
+        todo = []
+        for s in schedules:
+            if s in self.results:
+                continue
+            hit = self._cached(s)
+            if hit is not None:
+                self.results[s] = hit
+                self.loaded += 1
+            else:
+                todo.append(s)
+        x0 = None if self.x_relax is None else self.x_relax.tolist()
+        tasks = [self._task(s, x0) for s in todo]
+        t_batch, done = time.perf_counter(), 0
 
-    if workers <= 1 or len(tasks) <= 1:
-        for task in tasks:
-            record, payload = _solve_one(task)
-            store(tuple(task["schedule"]), record, _traj_from(payload))
-            report(record)
-    else:
-        with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker) as pool:
-            futures = {pool.submit(_solve_one, t): tuple(t["schedule"]) for t in tasks}
-            from concurrent.futures import as_completed
-            for fut in as_completed(futures):
-                record, payload = fut.result()
-                store(futures[fut], record, _traj_from(payload))
+        def report(record):
+            nonlocal done
+            done += 1
+            self.solved += 1
+            eta = (time.perf_counter() - t_batch) / done * (len(tasks) - done)
+            flag = "" if record["valid"] else "  (not valid)"
+            self.say(f"[{done}/{len(tasks)}] {record['label']}: {record['status']}, "
+                     f"J = {record['J']:.5f}, {record['iterations']} it, "
+                     f"{record['solve_time_s']:.2f} s{flag}; ETA {eta:.0f} s")
+
+        if self.workers <= 1 or len(tasks) <= 1:
+            for task in tasks:
+                record, payload = _solve_one(task)
+                self._store(tuple(task["schedule"]), record, _traj_from(payload))
                 report(record)
-    records = [results[s][0] for s in schedules]
+        else:
+            with ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)),
+                                     initializer=_init_worker) as pool:
+                futures = {pool.submit(_solve_one, t): tuple(t["schedule"]) for t in tasks}
+                for fut in as_completed(futures):
+                    record, payload = fut.result()
+                    self._store(futures[fut], record, _traj_from(payload))
+                    report(record)
+        return [self.results[s][0] for s in schedules]
+
+    def best(self, schedules=None):
+        """(record, trajectory) of the valid schedule of least J among those solved."""
+        pool = [(r["J"], s) for s, (r, _) in self.results.items()
+                if r["valid"] and any(s) and (schedules is None or s in schedules)]
+        if not pool:
+            return None, None
+        _, s = min(pool)
+        return self.results[s]
+
+    def rounding(self) -> tuple:
+        """Per step, the candidate motor that carries less of the relaxation's effort."""
+        _, traj = self.results[tuple("" for _ in self.steps)]
+        out = []
+        for st, seg in zip(self.steps, traj.segments):
+            cands = [c for c in step_candidates(st, self.opts.design_space) if c]
+            ratings = np.array(self.params.limits.ratings())
+            load = {c: trapezoid((seg.u[:, EFFORTS.index(c)] / ratings[EFFORTS.index(c)]) ** 2,
+                                 seg.t) for c in cands}
+            out.append(min(cands, key=lambda c: (load[c], cands.index(c))))
+        return tuple(out)
+
+
+def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
+               folder: Path | None, workers: int = 1, policy: str = "enumerate",
+               fixed: tuple | None = None, progress=True) -> dict:
+    """The search policy: every command that chooses passive schedules calls this.
+
+    Args:
+        span: (first, last) 0-based indices of the steps optimised together.
+        policy: "enumerate" or "neighbourhood" (see the module doc).
+        fixed: a schedule to solve alone (no relaxation, no search).
+
+    Returns a dict with "candidates" (records of every schedule solved, in the order
+    solved), "relaxation" (its record or None), "best" (the valid record of least J or
+    None), "best_trajectory", "policy", "solves" (solved in this run) and "loaded".
+    """
+    if policy not in POLICIES:
+        raise ValueError(f"policy = {policy!r} is invalid: use one of {', '.join(POLICIES)}")
+    search = Search(params, gait, opts, span, folder, workers, progress)
+    steps = search.steps
+    per_step = [step_candidates(st, opts.design_space) for st in steps]
+    if fixed is not None:
+        order = [tuple(fixed)]
+        search.solve_batch(order)
+    elif policy == "enumerate":
+        if opts.design_space == "extended" and len(steps) > 1:
+            # 5^K schedules, but each one's feasible set lies inside the all-active one: the
+            # relaxation is the extended optimum.  The paper-space schedules go beside it.
+            per_step = [step_candidates(st, "paper") for st in steps]
+        order = [s for s in itertools.product(*per_step) if any(s)]
+        need_x = any(search._cached(s) is None for s in order)
+        search.solve_relaxation(need_x)
+        search.solve_batch(order)
+        if opts.design_space == "extended":
+            order.append(tuple("" for _ in steps))
+    else:
+        search.solve_relaxation(True)
+        if not search.relaxation["valid"]:
+            raise RuntimeError(f"the relaxation failed ({search.relaxation['status']}); the "
+                               f"neighbourhood search needs it")
+        incumbent = search.rounding()
+        order = [incumbent]
+        search.solve_batch([incumbent])
+        search.say(f"rounded relaxation: {schedule_label(incumbent)}")
+        while True:
+            flips = [incumbent[:k] + (c,) + incumbent[k + 1:]
+                     for k, cands in enumerate(per_step) for c in cands
+                     if c != incumbent[k] and (c or any(incumbent[:k] + incumbent[k + 1:]))]
+            flips = [f for f in flips if f not in order]
+            if not flips:
+                break
+            order += flips
+            search.solve_batch(flips)
+            rec, _ = search.best(order)
+            if rec is None or tuple(rec["schedule"]) == incumbent:
+                break
+            incumbent = tuple(rec["schedule"])
+            search.say(f"moved to {schedule_label(incumbent)}, J = {rec['J']:.5f}")
+    records = [search.results[s][0] for s in order]
     valid = [(r["J"], i) for i, r in enumerate(records) if r["valid"]]
-    best = None
-    best_traj = None
+    best, best_traj = None, None
     if valid:
         _, i = min(valid)
         best = records[i]
-        best_traj = results[schedules[i]][1]
-    return {"candidates": records, "relaxation": relax_record, "best": best,
-            "best_trajectory": best_traj}
+        best_traj = search.results[order[i]][1]
+    return {"candidates": records, "relaxation": search.relaxation, "best": best,
+            "best_trajectory": best_traj, "policy": "fixed" if fixed is not None else policy,
+            "solves": search.solved, "loaded": search.loaded}
 
 
-def schedules_for(steps: tuple, design_space: str, gait, fixed: str | None = None
-                  ) -> list[tuple]:
-    """Candidate schedules: every combination of each step's candidates (or one fixed)."""
-    per_step = []
-    for k in steps:
-        st = gait.steps[k - 1]
-        if fixed is not None:
-            if fixed not in candidates(st.grasping, "extended") and fixed != "":
-                raise ValueError(
-                    f"step {k}: --passive {fixed!r} is not an actuator of the grasping limbs "
-                    f"{st.grasping}; choose from "
-                    f"{', '.join(c for c in candidates(st.grasping, 'extended') if c)}")
-            per_step.append([fixed])
-        else:
-            per_step.append(candidates(st.grasping, design_space))
-    return list(itertools.product(*per_step))
+def schedules_for(gait: Gait, span: tuple, design_space: str) -> list[tuple]:
+    """Every schedule of a span: the product of each step's candidates."""
+    steps = gait.steps[span[0]:span[1] + 1]
+    return list(itertools.product(*[step_candidates(st, design_space) for st in steps]))
+
+
+def check_schedule(gait: Gait, span: tuple, schedule: tuple) -> tuple:
+    """A fixed schedule, checked: one actuator of the grasping limbs (or "") per step."""
+    from .step import candidates
+    steps = gait.steps[span[0]:span[1] + 1]
+    if len(schedule) != len(steps):
+        raise ValueError(f"schedule {','.join(s or 'none' for s in schedule)} has "
+                         f"{len(schedule)} entries: give one per step ({len(steps)})")
+    out = []
+    for st, name in zip(steps, schedule):
+        name = "" if name in ("none", "all") else name
+        allowed = candidates(st.grasping, "extended")
+        if name not in allowed:
+            raise ValueError(f"step {st.index}: passive {name!r} is not an actuator of the "
+                             f"grasping limbs {st.grasping}; choose from "
+                             f"{', '.join(c or 'none' for c in allowed)}")
+        out.append(name)
+    return tuple(out)
+
+
+__all__ = ["run_search", "Search", "schedules_for", "check_schedule", "candidate_key",
+           "code_digest", "schedule_label", "gait_to_dict", "POLICIES", "MOTOR_OF"]

@@ -15,10 +15,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from climbot.collision import (LIMB_PAIRS, limb_axes, segment_distance,
+                               segment_polygon_distance, separating_line)
+from climbot.dynamics import RobotModel
 from climbot.kinematics import EFFORTS, MOTOR_OF
+from climbot.params import LIMBS, CollisionModel, Limits
 from climbot.trajectory import Segment, Trajectory
 
-from .collocation import REACTION_SCALE, Transcription, chain_dets
+from .collocation import REACTION_SCALE, Transcription, chain_dets, joint_bounds
 
 VALID_VIOLATION = 1e-7
 """Largest constraint violation (scaled units: m, m/s, 100 N) of a valid solution."""
@@ -81,11 +85,12 @@ class OCPResult:
                 "passive": list(self.passive)}
 
 
-def bounds_for(tr: Transcription, passive: tuple, fixed_q: dict, end_angle: dict,
-               margin: dict, signs: dict) -> tuple[np.ndarray, ...]:
+def bounds_for(tr: Transcription, limits: Limits, passive: tuple, fixed_q: dict,
+               end_angle: dict, margin: dict, signs: dict) -> tuple[np.ndarray, ...]:
     """Bounds of one candidate.
 
     Args:
+        limits: strokes, motor ranges, effort limits and ratings.
         passive: per phase, the passive effort name or "" (all active).
         fixed_q: state index -> configuration (9,) to fix there.
         end_angle: phase index -> required absolute angle of the moving limb (rad).
@@ -93,6 +98,13 @@ def bounds_for(tr: Transcription, passive: tuple, fixed_q: dict, end_angle: dict
         signs: phase index -> {motor: +1 or -1}, the det's sign along the guess.
     """
     lbx, ubx, lbg, ubg = tr.lbx.copy(), tr.ubx.copy(), tr.lbg.copy(), tr.ubg.copy()
+    lo, hi = joint_bounds(limits)
+    for sl in tr.q:
+        lbx[sl], ubx[sl] = lo, hi
+    w_max = np.array(limits.effort_limits()) / np.array(limits.ratings())
+    for pv in tr.vars:
+        for sl in pv.w_sl:
+            lbx[sl], ubx[sl] = -w_max, w_max
     for k, name in enumerate(passive):
         if name:
             j = EFFORTS.index(name)
@@ -114,32 +126,58 @@ def bounds_for(tr: Transcription, passive: tuple, fixed_q: dict, end_angle: dict
     return lbx, ubx, lbg, ubg
 
 
-def pack_guess(tr: Transcription, guess: Guess) -> np.ndarray:
-    """The decision vector of a guess (shared switch points take the later phase's value)."""
+def pack_guess(tr: Transcription, guess: Guess, model: RobotModel, limits: Limits,
+               collision: CollisionModel) -> np.ndarray:
+    """The decision vector of a guess (shared switch points take the later phase's value).
+
+    Each separating line starts halfway between its two bodies' closest points."""
     x0 = np.zeros(tr.lbx.size)
+    ratings = np.array(limits.ratings())
     for k, pv in enumerate(tr.vars):
         for j, s in enumerate(tr.state_points(k)):
             x0[tr.q[s]] = guess.q[k][j]
             x0[tr.v[s]] = guess.v[k][j]
             x0[pv.a_sl[j]] = guess.a[k][j]
-            x0[pv.w_sl[j]] = guess.u[k][j] / tr.ratings
+            x0[pv.w_sl[j]] = guess.u[k][j] / ratings
             x0[pv.r_sl[j]] = guess.lam[k][j] / REACTION_SCALE
+            if tr.collision.n_lines:
+                x0[tr.lines[s]] = initial_lines(tr, model, collision, guess.q[k][j])
     return np.clip(x0, tr.lbx, tr.ubx)
 
 
-def det_signs(tr: Transcription, guess: Guess) -> dict:
+def initial_lines(tr: Transcription, model: RobotModel, collision: CollisionModel, q
+                  ) -> np.ndarray:
+    """Separating lines (angle, offset per line) of configuration q, in the NLP's order."""
+    axes = limb_axes(model, q)
+    out = []
+    if tr.collision.limb_pairs:
+        for i, j in LIMB_PAIRS:
+            _, pi, pj = segment_distance(*axes[i], *axes[j])
+            out += separating_line(pi, pj)
+    for ob in collision.obstacles:
+        for k in LIMBS:
+            _, pk, po = segment_polygon_distance(*axes[k], ob.vertices)
+            out += separating_line(po, pk)
+    return np.array(out)
+
+
+def det_signs(tr: Transcription, model: RobotModel, guess: Guess) -> dict:
     """Sign of each margin determinant along the guess (it must not change along it)."""
     signs = {}
     for k, ph in enumerate(tr.phases):
-        dets = np.asarray(chain_dets(tr.model, ph.pair).map(len(guess.q[k]))(guess.q[k].T))
+        dets = np.asarray(chain_dets(model, ph.pair).map(len(guess.q[k]))(guess.q[k].T))
         signs[k] = {MOTOR_OF[limb]: 1.0 if np.median(dets[i]) > 0 else -1.0
                     for i, limb in enumerate(ph.pair)}
     return signs
 
 
-def solve(tr: Transcription, p: np.ndarray, bounds, x0: np.ndarray, times: list,
-          passive: tuple, steps: tuple, config: dict) -> OCPResult:
-    """Run IPOPT and wrap the outcome in an OCPResult (never raises on failure)."""
+def solve(tr: Transcription, model: RobotModel, limits: Limits, p: np.ndarray, bounds,
+          x0: np.ndarray, times: list, passive: tuple, steps: tuple, cycles: tuple,
+          config: dict) -> OCPResult:
+    """Run IPOPT and wrap the outcome in an OCPResult (never raises on failure).
+
+    `model` and `limits` are the robot p describes: the result's efforts and
+    residuals are recomputed with them."""
     lbx, ubx, lbg, ubg = bounds
     t0 = time.perf_counter()
     sol = tr.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
@@ -151,7 +189,7 @@ def solve(tr: Transcription, p: np.ndarray, bounds, x0: np.ndarray, times: list,
                      np.max(np.maximum(g - ubg, 0.0), initial=0.0),
                      np.max(np.maximum(lbx - x, 0.0), initial=0.0),
                      np.max(np.maximum(x - ubx, 0.0), initial=0.0)))
-    traj, dyn_res = extract(tr, x, times, passive, steps)
+    traj, dyn_res = extract(tr, model, limits, x, times, passive, steps, cycles)
     valid = bool(stats["success"]) and viol < VALID_VIOLATION and dyn_res < VALID_DYNAMICS
     return OCPResult(bool(stats["success"]), stats["return_status"], valid,
                      float(sol["f"]), int(stats["iter_count"]), solve_time, tr.build_time,
@@ -159,29 +197,31 @@ def solve(tr: Transcription, p: np.ndarray, bounds, x0: np.ndarray, times: list,
                      np.asarray(sol["lam_g"]).ravel(), config)
 
 
-def extract(tr: Transcription, x: np.ndarray, times: list, passive: tuple, steps: tuple
-            ) -> tuple[Trajectory, float]:
+def extract(tr: Transcription, model: RobotModel, limits: Limits, x: np.ndarray, times: list,
+            passive: tuple, steps: tuple, cycles: tuple) -> tuple[Trajectory, float]:
     """Segments of the solution and the largest dynamics residual, recomputed by climbot."""
     segments = []
     worst = 0.0
-    B = tr.model.B
+    B = model.B
+    ratings = np.array(limits.ratings())
     for k, (ph, pv) in enumerate(zip(tr.phases, tr.vars)):
         idx = list(tr.state_points(k))
         q = np.array([x[tr.q[s]] for s in idx])
         v = np.array([x[tr.v[s]] for s in idx])
         a = np.array([x[sl] for sl in pv.a_sl])
-        u = np.array([x[sl] for sl in pv.w_sl]) * tr.ratings
+        u = np.array([x[sl] for sl in pv.w_sl]) * ratings
         lam = np.array([x[sl] for sl in pv.r_sl]) * REACTION_SCALE
         if passive[k]:
             u[:, EFFORTS.index(passive[k])] = 0.0  # exactly, as the bound says
-        grasp = tr.model.grasp(ph.pair)
-        for j in range(len(idx)):
-            res = (np.asarray(tr.model.mass_matrix(q[j])) @ a[j]
-                   + np.asarray(tr.model.bias(q[j], v[j])).ravel() - B @ u[j]
-                   - np.asarray(grasp.jacobian(q[j])).T @ lam[j])
-            worst = max(worst, float(np.abs(res).max()))
+        n = len(idx)
+        res = (np.asarray(model.mass_matrix.map(n)(q.T)).reshape(9, 9, n, order="F")
+               .transpose(2, 0, 1) @ a[:, :, None])[:, :, 0]
+        res += np.asarray(model.bias.map(n)(q.T, v.T)).T - u @ B.T
+        jac = np.asarray(model.grasp(ph.pair).jacobian.map(n)(q.T)).reshape(4, 9, n, order="F")
+        res -= np.einsum("rin,nr->ni", jac, lam)
+        worst = max(worst, float(np.abs(res).max()))
         segments.append(Segment(steps[k], ph.pair, ph.moving, passive[k], np.asarray(times[k]),
-                                q, v, a, u))
+                                q, v, a, u, cycle=cycles[k]))
     return Trajectory(tuple(segments)), worst
 
 

@@ -1,20 +1,27 @@
-"""The step OCP and the cycle OCP: the paper's gait as collocation phases.
+"""Gait problems: any run of consecutive gait steps as collocation phases.
 
-`GaitProblem(params, steps, N)` builds one Transcription for a run of
-consecutive gait steps: one step (`--step K`) or the whole cycle.  It is
-solved once per passive candidate by changing bounds only.
+`GaitProblem(gait, first, last, opts, collision)` builds one Transcription
+from the *structure* of the steps first..last of a gait (their grasping
+pairs, which have targets, the reference passive joints), N and the
+collision model's shape.  Everything else is data given at solve time
+(`GaitProblem.solve(passive, params, gait)`): the robot's parameters, the
+ratings, limits, sites, durations and collision gaps.  A problem built once
+therefore serves every robot of this topology, every truss and every
+schedule; `gait_problem` caches them per structure.
 
 Boundary conditions:
-  * the first configuration is fixed: home for step 1, otherwise the boundary
-    pose C_{K-1} (`climbot.gait.boundary_configurations`);
-  * steps 1-3 end with the moving gripper on its grasp site at rest.  Step 1
-    solved alone (the benchmark problem) also fixes limb c at the paper's
-    approach angle (atan2 from the home vertex of c to the site: 15° on the
-    default truss, as Eq. 10).  In the cycle that angle is free, like every
-    intermediate configuration;
-  * step 5 ends at home + (0, h), fixed.  When step 4 is solved alone it ends
-    at C4 (it has no grasp target); inside the cycle its end is free;
-  * every step switch is at rest; configurations at the switches are free.
+  * the first configuration is fixed: home for the gait's first step,
+    otherwise the boundary pose before the first step
+    (`climbot.gait.boundary_configurations`);
+  * a step with a target ends with the moving gripper on it, at rest.  The
+    gait's first step solved alone (the benchmark problem) also fixes the
+    moving limb at the approach angle from its home vertex to the target
+    (15° on the default truss, as Eq. 10).  In longer problems that angle is
+    free, like every intermediate configuration;
+  * a run ending with a step without target ends at that step's boundary pose
+    (for a gait's last step, home raised by the climb).  Inside a run, switch
+    configurations are free;
+  * every step switch is at rest.
 
 Initial guesses are the consistent baseline sampled at the collocation
 points, with efforts and reactions recomputed for each candidate's passive
@@ -25,25 +32,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
 from climbot.baseline import joint_quintic_segment
 from climbot.dynamics import model_for
-from climbot.gait import boundary_configurations, grippers_after, paper_gait
+from climbot.gait import Gait, boundary_configurations
 from climbot.kinematics import EFFORTS, JACK_OF, MOTOR_OF
-from climbot.params import Params
+from climbot.params import LIMBS, CollisionModel, Params
 
-from .collocation import PhaseDef, Transcription, chain_dets
+from .collocation import CollisionStructure, PhaseDef, Transcription, chain_dets
 from .solution import (Guess, OCPResult, bounds_for, collocation_times, det_signs,
                        pack_guess, solve)
 
 DESIGN_SPACES = ("paper", "extended")
-SITE_AFTER = {1: ("c", "c1"), 2: ("a", "a1"), 3: ("b", "b1")}
-SITES_BEFORE = {1: {"a": "a0", "b": "b0"}, 2: {"b": "b0", "c": "c1"},
-                3: {"a": "a1", "c": "c1"}, 4: {"a": "a1", "b": "b1"},
-                5: {"a": "a1", "b": "b1"}}
 
 
 @dataclass(frozen=True)
@@ -56,7 +58,7 @@ class OCPOptions:
             "extended" (any one of the grasping limbs' four actuators passive,
             or all six active).
         singularity_margin: minimum |det A[:, (x, y, psi, phi_c)]| for both
-            grasping motors c, as a fraction of its value at home (0 disables).
+            grasping motors c, as a fraction of its value at the step's start.
         backend: "sx", "mx" or "compiled" (see ocp.collocation.Transcription).
         ipopt: extra IPOPT options, as (name, value) pairs.
     """
@@ -68,12 +70,13 @@ class OCPOptions:
     ipopt: tuple = ()
 
     def __post_init__(self):
-        if not (isinstance(self.N, int) and self.N >= 2):
+        if not (isinstance(self.N, int) and not isinstance(self.N, bool) and self.N >= 2):
             raise ValueError(f"N = {self.N!r} is invalid: use an integer >= 2")
         if self.design_space not in DESIGN_SPACES:
             raise ValueError(f"design_space = {self.design_space!r} is invalid: use one of "
                              f"{', '.join(DESIGN_SPACES)}")
-        if not (0.0 <= self.singularity_margin < 1.0):
+        if not (isinstance(self.singularity_margin, (int, float))
+                and 0.0 <= self.singularity_margin < 1.0):
             raise ValueError(f"singularity_margin = {self.singularity_margin!r} is invalid: "
                              f"use a fraction in [0, 1)")
 
@@ -86,138 +89,203 @@ def candidates(grasping: str, design_space: str) -> list[str]:
     return motors + [JACK_OF[k] for k in grasping] + [""]
 
 
-def approach_angle(params: Params) -> float:
-    """Absolute angle of limb c at its step-1 grasp: from c's home vertex to (W, H), rad."""
-    model = model_for(params)
-    q0 = boundary_configurations(params)[0]
-    vertex = np.asarray(model.bodies(q0))[:2, 0] + np.array([0.0, params.robot.vertex_radius])
-    t = params.truss
-    return math.atan2(t.H - vertex[1], t.W - vertex[0])
+def step_candidates(step, design_space: str) -> list[str]:
+    """A step's own candidates if its gait names them, else the design space's."""
+    return list(step.candidates) if step.candidates else candidates(step.grasping, design_space)
+
+
+def approach_angle(params: Params, gait: Gait, k: int = 0) -> float:
+    """Absolute angle (rad) of the moving limb of step k at its grasp: from that limb's
+    vertex in the step's start pose to its target."""
+    st = gait.steps[k]
+    q0 = boundary_configurations(params, gait)[k]
+    vertex = np.asarray(model_for(params).vertices(q0))[:, LIMBS.index(st.moving)]
+    x, y = st.target.position(params.truss)
+    return math.atan2(y - vertex[1], x - vertex[0])
+
+
+def phase_structure(gait: Gait, first: int, last: int) -> tuple[tuple[PhaseDef, ...], int]:
+    """The PhaseDefs of steps first..last (0-based, inclusive) and the number of site slots.
+
+    Slots are numbered in order of appearance: per step its two holds, then its target."""
+    phases, slot = [], 0
+    single_first = first == last == 0
+    for st in gait.steps[first:last + 1]:
+        sites = tuple((limb, slot + i) for i, (limb, _) in enumerate(st.holds))
+        slot += 2
+        end_sites = ()
+        if st.target is not None:
+            end_sites = ((st.moving, slot),)
+            slot += 1
+        partition = st.passive if st.passive in (MOTOR_OF[k] for k in st.grasping) else ""
+        phases.append(PhaseDef(st.grasping, sites, end_sites,
+                               end_angle=single_first and st.target is not None,
+                               partition=partition))
+    return tuple(phases), slot
 
 
 class GaitProblem:
-    """Collocation problem of consecutive gait steps, built once.
+    """Collocation problem of the consecutive steps first..last of a gait, built once.
 
     Args:
-        params: parameters; the truss only sets default values of p.
-        steps: the 1-based step numbers, consecutive (e.g. (1,) or (1, 2, 3, 4, 5)).
-        opts: OCPOptions (N and the margin are structural; the design space is not).
+        gait: any gait with this structure (its numbers are defaults only).
+        first, last: 0-based indices of the first and last step (inclusive).
+        opts: OCPOptions (N and the backend are structural; the design space is not).
+        collision: the collision model; only its shape (planar, obstacle vertex
+            counts, enabled) is structural.
     """
 
-    def __init__(self, params: Params, steps: tuple[int, ...], opts: OCPOptions):
-        if not steps or list(steps) != list(range(steps[0], steps[0] + len(steps))) \
-                or steps[0] < 1 or steps[-1] > 5:
-            raise ValueError(f"steps = {steps!r} is invalid: give consecutive steps within 1..5")
-        self.params, self.steps, self.opts = params, tuple(steps), opts
-        self.model = model_for(params)
-        self.gait = paper_gait(params)
-        phases = []
-        for k in steps:
-            st = self.gait.steps[k - 1]
-            end_sites = (SITE_AFTER[k],) if k in SITE_AFTER else ()
-            phases.append(PhaseDef(st.grasping, tuple(SITES_BEFORE[k].items()), end_sites,
-                                   end_angle=(k == 1 and len(steps) == 1),
-                                   partition=st.passive))
+    def __init__(self, gait: Gait, first: int, last: int, opts: OCPOptions,
+                 collision: CollisionModel):
+        n = len(gait.steps)
+        if not (0 <= first <= last < n):
+            raise ValueError(f"steps {first + 1}..{last + 1} are invalid: the gait has "
+                             f"steps 1..{n}")
+        self.first, self.last, self.opts = first, last, opts
+        self.structure = CollisionStructure.of(collision)
+        phases, n_slots = phase_structure(gait, first, last)
+        self.signature = _signature(gait, first, last)
         n_state = len(phases) * 2 * opts.N + 1
         fixed = [0]
-        if steps[-1] in (4, 5):
+        if gait.steps[last].target is None:
             fixed.append(n_state - 1)
-        self.transcription = Transcription(self.model, params.limits, phases, opts.N,
-                                           tuple(fixed), dict(opts.ipopt), opts.backend)
+        self.transcription = Transcription(phases, opts.N, n_slots, tuple(fixed),
+                                           self.structure, dict(opts.ipopt), opts.backend)
         self.fixed = tuple(fixed)
 
-    # -------------------------------------------------------------- pieces
-    def _p(self, params: Params) -> np.ndarray:
-        t = params.truss
-        return np.array([t.W, t.h, t.H] + [self.gait.steps[k - 1].duration for k in self.steps])
+    @property
+    def n_steps(self) -> int:
+        return self.last - self.first + 1
 
-    def _fixed_q(self, params: Params) -> dict:
-        configs = boundary_configurations(params)
+    # -------------------------------------------------------------- pieces
+    def _steps(self, gait: Gait):
+        if _signature(gait, self.first, self.last) != self.signature:
+            raise ValueError("this problem was built for another gait structure (grasping "
+                             "pairs, targets, reference passive joints); build a new one")
+        return gait.steps[self.first:self.last + 1]
+
+    def p(self, params: Params, gait: Gait) -> np.ndarray:
+        """The NLP's parameter vector for a robot, its collision model and a gait."""
+        truss, col = params.truss, params.collision
+        sites = []
+        for st in self._steps(gait):
+            sites += [site.position(truss) for _, site in st.holds]
+            if st.target is not None:
+                sites.append(st.target.position(truss))
+        obstacles = [v for ob in col.obstacles for v in ob.vertices]
+        if self.structure != CollisionStructure.of(col):
+            raise ValueError("this problem was built for another collision model shape "
+                             "(planar, obstacles or on/off); build a new one")
+        return self.transcription.layout.pack(
+            theta=params.robot.vector(), u_ref=params.limits.ratings(),
+            durations=[st.duration for st in self._steps(gait)],
+            sites=np.array(sites).T.ravel(order="F") if sites else [],
+            limb_gap=col.limb_gap, obstacle_gap=col.obstacle_gap,
+            obstacles=np.array(obstacles).ravel() if obstacles else [])
+
+    def _fixed_q(self, configs) -> dict:
         tr = self.transcription
-        out = {0: configs[self.steps[0] - 1]}
+        out = {0: configs[self.first]}
         if len(self.fixed) > 1:
-            out[tr.n_state - 1] = configs[self.steps[-1]]
+            out[tr.n_state - 1] = configs[self.last + 1]
         return out
 
-    def guess(self, params: Params, passive: tuple) -> Guess:
-        """The consistent baseline at the collocation points, efforts for `passive`."""
-        return baseline_guess(params, self.steps, passive, self.opts.N)
-
-    def margins(self, params: Params) -> dict:
+    def margins(self, params: Params, configs) -> dict:
         """Minimum |det| per phase and grasping motor: a fraction of its value at the
         phase's start pose (the boundary pose before the step)."""
         frac = self.opts.singularity_margin
-        configs = boundary_configurations(params)
+        model = model_for(params)
         out = {}
         for k, ph in enumerate(self.transcription.phases):
-            dets = np.asarray(chain_dets(self.model, ph.pair)(configs[self.steps[k] - 1])).ravel()
+            dets = np.asarray(chain_dets(model, ph.pair)(configs[self.first + k])).ravel()
             out[k] = {MOTOR_OF[limb]: frac * abs(float(dets[i])) for i, limb in enumerate(ph.pair)}
         return out
 
     # --------------------------------------------------------------- solve
-    def solve(self, passive: tuple, params: Params | None = None,
+    def solve(self, passive: tuple, params: Params, gait: Gait,
               x0: np.ndarray | None = None) -> OCPResult:
-        """Solve for one passive schedule (one name or "" per step).
+        """Solve for one passive schedule (one name or "" per step) on one robot and gait.
 
         Args:
             passive: per step, the passive effort or "" (all six active).
-            params: a parameter set with the same robot and limits (the truss may differ).
+            params: the robot, its limits, the truss and the collision model.
+            gait: the gait on params.truss (with this problem's structure).
             x0: a warm start (a previous result's x); default: the consistent baseline.
         """
-        params = params or self.params
-        if params.robot != self.params.robot or params.limits != self.params.limits:
-            raise ValueError("this problem was built for other robot parameters or limits; "
-                             "build a new GaitProblem")
-        if len(passive) != len(self.steps):
-            raise ValueError(f"passive = {passive!r}: give one entry per step {self.steps}")
-        for k, name in zip(self.steps, passive):
-            st = self.gait.steps[k - 1]
+        steps = self._steps(gait)
+        if len(passive) != len(steps):
+            raise ValueError(f"passive = {passive!r}: give one entry per step "
+                             f"({len(steps)} steps)")
+        for st, name in zip(steps, passive):
             allowed = candidates(st.grasping, "extended")
-            if name and name not in allowed:
-                raise ValueError(f"step {k}: passive = {name!r} is not an actuator of the "
-                                 f"grasping limbs {st.grasping} (choose from "
+            if name not in allowed:
+                raise ValueError(f"step {st.index}: passive = {name!r} is not an actuator of "
+                                 f"the grasping limbs {st.grasping} (choose from "
                                  f"{', '.join(c or 'none' for c in allowed)})")
         tr = self.transcription
-        guess = self.guess(params, passive)
-        end_angle = {0: approach_angle(params)} if self.steps == (1,) else {}
-        bounds = bounds_for(tr, tuple(passive), self._fixed_q(params), end_angle,
-                            self.margins(params), det_signs(tr, guess))
-        start = pack_guess(tr, guess) if x0 is None else np.clip(x0, bounds[0], bounds[1])
-        times = collocation_times(self.opts.N, [self.gait.steps[k - 1].duration
-                                                for k in self.steps],
-                                  self.gait.start_times()[self.steps[0] - 1])
-        config = {"steps": list(self.steps), "N": self.opts.N,
+        model = model_for(params)
+        configs = boundary_configurations(params, gait)
+        guess = baseline_guess(params, gait, self.first, self.last, passive, self.opts.N)
+        end_angle = {0: approach_angle(params, gait)} if tr.phases[0].end_angle else {}
+        bounds = bounds_for(tr, params.limits, tuple(passive), self._fixed_q(configs),
+                            end_angle, self.margins(params, configs),
+                            det_signs(tr, model, guess))
+        start = (pack_guess(tr, guess, model, params.limits, params.collision) if x0 is None
+                 else np.clip(x0, bounds[0], bounds[1]))
+        times = collocation_times(self.opts.N, [st.duration for st in steps],
+                                  gait.start_times()[self.first])
+        config = {"steps": [st.index for st in steps], "N": self.opts.N,
                   "singularity_margin": self.opts.singularity_margin,
-                  "nlp_size": list(tr.nlp_size)}
-        return solve(tr, self._p(params), bounds, start, times, tuple(passive), self.steps,
-                     config)
+                  "collisions": params.collision.enabled, "nlp_size": list(tr.nlp_size)}
+        return solve(tr, model, params.limits, self.p(params, gait), bounds, start, times,
+                     tuple(passive), tuple(st.index for st in steps),
+                     tuple(st.cycle for st in steps), config)
 
 
-def gait_problem(params: Params, steps: tuple[int, ...], opts: OCPOptions) -> GaitProblem:
-    """Cached GaitProblem, built once per robot, limits, steps and options.
+def _signature(gait: Gait, first: int, last: int) -> tuple:
+    return tuple((st.grasping, st.target is not None, st.passive)
+                 for st in gait.steps[first:last + 1]) + ((first == 0),)
 
-    The truss is not part of the key: it enters the NLP through p, so pass the
-    parameters with their truss to `solve`.
+
+def gait_problem(gait: Gait, first: int, last: int, opts: OCPOptions,
+                 collision: CollisionModel) -> GaitProblem:
+    """Cached GaitProblem, built once per gait structure, options and collision shape.
+
+    Robot parameters, limits, truss, sites and durations are not part of the
+    key: they enter the NLP through p and the bounds at solve time.
     """
-    return _gait_problem(params.robot, params.limits, tuple(steps), opts)
+    return _gait_problem(_signature(gait, first, last), first, last, opts,
+                         CollisionStructure.of(collision), gait, collision)
 
 
-def baseline_guess(params: Params, steps: tuple[int, ...], passive: tuple, N: int) -> Guess:
-    """The consistent baseline of `steps` sampled at the 2N+1 collocation points per step,
-    with efforts and reactions from inverse dynamics for each step's passive choice
-    (shared out over all six where that choice is singular along the baseline)."""
+_PROBLEMS: dict = {}
+"""Built problems by structure key, oldest first (at most 8 kept)."""
+
+
+def _gait_problem(signature, first, last, opts, structure, gait, collision) -> GaitProblem:
+    key = (signature, first, last, opts, structure)
+    if key not in _PROBLEMS:
+        if len(_PROBLEMS) >= 8:
+            _PROBLEMS.pop(next(iter(_PROBLEMS)))
+        _PROBLEMS[key] = GaitProblem(gait, first, last, opts, collision)
+    return _PROBLEMS[key]
+
+
+def baseline_guess(params: Params, gait: Gait, first: int, last: int, passive: tuple,
+                   N: int) -> Guess:
+    """The consistent baseline of steps first..last sampled at the 2N+1 collocation points
+    per step, with efforts and reactions from inverse dynamics for each step's passive
+    choice (shared out over all six where that choice is singular along the baseline)."""
     model = model_for(params)
-    gait = paper_gait(params)
-    configs = boundary_configurations(params)
+    configs = boundary_configurations(params, gait)
     samples = 2 * N + 1
     zeros = np.zeros((3, samples))
     g = Guess([], [], [], [], [])
-    for k, name in zip(steps, passive):
-        st = gait.steps[k - 1]
-        anchors = st.anchors(grippers_after(params, k - 1))
+    for k, name in zip(range(first, last + 1), passive):
+        st = gait.steps[k]
         ind = model.independent_indices(st.passive)
-        seg = joint_quintic_segment(params, st, anchors, configs[k - 1], configs[k][ind],
-                                    0.0, samples)
+        seg = joint_quintic_segment(params, st, st.anchors(params.truss), configs[k],
+                                    configs[k + 1][ind], 0.0, samples)
         states = (seg.q.T, seg.qd.T, seg.qdd.T, zeros)
         u, lam, cond = model.inverse_dynamics_function(st.grasping, name or ()).map(samples)(
             *states)
@@ -232,8 +300,3 @@ def baseline_guess(params: Params, steps: tuple[int, ...], passive: tuple, N: in
         g.u.append(np.asarray(u).T)
         g.lam.append(np.asarray(lam).T)
     return g
-
-
-@lru_cache(maxsize=8)
-def _gait_problem(robot, limits, steps, opts) -> GaitProblem:
-    return GaitProblem(Params(robot=robot, limits=limits), steps, opts)
