@@ -236,34 +236,47 @@ def cmd_manipulate(args) -> int:
 
 def cmd_sweep(args) -> int:
     from ocp.step import OCPOptions
-    from ocp.sweep import SweepOptions, parse_axis, run_sweep
+    from ocp.sweep import SweepOptions, parse_axis, parse_vary, run_sweep
     from .gait import PAPER_PASSIVE
     from .plots import plot_sweep
-    t = Truss()
-    Ws = parse_axis("W", args.W) if args.W else [t.W]
-    hs = parse_axis("h", args.h) if args.h else [t.h]
-    Hs = parse_axis("H", args.H) if args.H else [t.H]
-    opts = SweepOptions(OCPOptions(N=args.N, design_space=args.design_space), args.schedules,
-                        args.point_time_limit)
-    print(f"climbot sweep: {len(Ws) * len(hs) * len(Hs)} points (W {Ws}, h {hs}, H {Hs}), "
-          f"schedules: {args.schedules}, N = {args.N}, "
+    if args.workers < 1:
+        raise InputError(f"--workers {args.workers} is invalid: use an integer >= 1")
+    scenario = _scenario(args)
+    axes = {}
+    for name in ("W", "h", "H"):
+        text = getattr(args, f"{name}_axis")
+        if text is not None:
+            axes[f"truss.{name}"] = parse_axis(name, text)
+    for text in args.vary or ():
+        key, values = parse_vary(text)
+        if key in axes:
+            raise InputError(f"--vary {text!r}: {key} is already an axis")
+        axes[key] = values
+    if not axes:
+        axes["truss.W"] = [scenario.params.truss.W]
+    opts = SweepOptions(OCPOptions(), args.schedules, args.point_time_limit)
+    size = int(np.prod([len(v) for v in axes.values()]))
+    print(f"climbot sweep: {size} points ("
+          + ", ".join(f"{k} {v}" for k, v in axes.items()) + f"), schedules: {args.schedules}, "
+          f"N = {scenario.options.N}, "
           f"{'Dask at ' + args.scheduler if args.scheduler else f'{args.workers} worker(s)'}",
           file=sys.stderr)
     try:
-        records = run_sweep(Params(), Ws, hs, Hs, opts, Path(args.out), args.workers,
+        records = run_sweep(scenario, axes, opts, Path(args.out), args.workers,
                             args.scheduler, args.overwrite, continuation=args.continuation)
     except KeyboardInterrupt:
         done = len(list((Path(args.out) / "records").glob("*.json")))
         print(f"\nclimbot sweep: interrupted; {done} point records are in {args.out}; the "
               f"same command resumes", file=sys.stderr)
         return 130
-    plot_sweep(records, Path(args.out), "-".join(PAPER_PASSIVE))
+    plot_sweep(records, list(axes), Path(args.out), "-".join(PAPER_PASSIVE))
     ok = [r for r in records if r["status"] == "ok"]
     print(f"{len(ok)} of {len(records)} points solved; wrote sweep.csv, maps.png, records/ "
           f"and points/ to {args.out}")
     for r in records:
         if r["status"] != "ok":
-            print(f"  W={r['W']} h={r['h']} H={r['H']}: {r['status']}: {r['reason'][:160]}")
+            where = " ".join(f"{k}={r[k]}" for k in axes)
+            print(f"  {where}: {r['status']}: {r['reason'][:160]}")
     return 0 if ok else 1
 
 
@@ -345,17 +358,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help="do not compile the horizon (no C compiler needed)")
     p.set_defaults(run=cmd_manipulate)
 
-    p = sub.add_parser("sweep", help="cycle optimisation over a grid of truss geometries")
-    p.add_argument("--W", help="pole spacings: START:STOP:NUM or a,b,c (m)")
-    p.add_argument("--h", help="rung spacings: START:STOP:NUM or a,b,c (m)")
-    p.add_argument("--H", help="grasp heights: START:STOP:NUM or a,b,c (m)")
+    p = sub.add_parser("sweep", help="cycle optimisation over a grid of scenario values")
+    _config_arg(p)
+    p.add_argument("--W", dest="W_axis", help="pole spacings: START:STOP:NUM or a,b,c (m)")
+    p.add_argument("--h", dest="h_axis", help="rung spacings: START:STOP:NUM or a,b,c (m)")
+    p.add_argument("--H", dest="H_axis", help="grasp heights: START:STOP:NUM or a,b,c (m)")
+    p.add_argument("--vary", action="append", metavar="SECTION.KEY=AXIS",
+                   help="an axis over any scenario value, e.g. robot.m_piston=1:3:5 or "
+                        "limits.d_max=0.08,0.1,0.12 (repeatable)")
     p.add_argument("--out", default="results/sweep", help="output folder")
     p.add_argument("--workers", type=int, default=1, help="processes, one point each")
     p.add_argument("--scheduler", default=None,
                    help="address of a Dask distributed scheduler (tcp://host:port)")
     p.add_argument("--overwrite", action="store_true", help="redo points already recorded")
-    p.add_argument("--N", type=int, default=40, help="collocation intervals per step (40)")
-    p.add_argument("--design-space", default="paper", help="paper or extended")
+    p.add_argument("--N", type=int, default=None, help="collocation intervals per step (40)")
+    p.add_argument("--design-space", default=None, choices=("paper", "extended"),
+                   help="paper or extended")
+    p.add_argument("--collisions", default=None, choices=("on", "off"),
+                   help="keep the limbs apart (default on, from the scenario)")
     p.add_argument("--schedules", default="search",
                    help="search (32 schedules + relaxation per point) or paper (one solve)")
     p.add_argument("--point-time-limit", type=float, default=1800.0,

@@ -217,20 +217,25 @@ def plot_manipulation(results: dict, out: Path) -> list[Path]:
     return paths
 
 
-def plot_sweep(records: list[dict], out: Path, paper_schedule: str) -> list[Path]:
-    """Maps over (W, h) for the first H: J, peak F_a, peak tau_f, status, schedule change."""
+def plot_sweep(records: list[dict], axes: list[str], out: Path, paper_schedule: str
+               ) -> list[Path]:
+    """Maps over the first two axes (the others at their first value): J, peak F_a,
+    peak tau_f, status and schedule change; one axis gives line plots."""
     out = Path(out)
-    Hs = sorted({r["H"] for r in records})
-    rows = [r for r in records if r["H"] == Hs[0]]
-    Ws = sorted({r["W"] for r in rows})
-    hs = sorted({r["h"] for r in rows})
+    xname = axes[0]
+    yname = axes[1] if len(axes) > 1 else None
+    rest = {a: records[0][a] for a in axes[2:]}
+    rows = [r for r in records if all(r[a] == v for a, v in rest.items())]
+    xs = sorted({r[xname] for r in rows})
+    ys = sorted({r[yname] for r in rows}) if yname else [0.0]
     statuses = sorted({r["status"] for r in rows})
 
     def grid(value):
-        g = np.full((len(hs), len(Ws)), np.nan)
+        g = np.full((len(ys), len(xs)), np.nan)
         for r in rows:
             v = value(r)
-            g[hs.index(r["h"]), Ws.index(r["W"])] = np.nan if v is None else v
+            g[ys.index(r[yname]) if yname else 0, xs.index(r[xname])] = (
+                np.nan if v is None else v)
         return g
 
     panels = [("J = ∫Σ(u/u_ref)² dt", grid(lambda r: r["J"]), "viridis"),
@@ -241,16 +246,23 @@ def plot_sweep(records: list[dict], out: Path, paper_schedule: str) -> list[Path
               ("schedule differs from the paper's (1) or not (0)",
                grid(lambda r: None if not r["schedule"] else
                     float(r["schedule"] != paper_schedule)), "coolwarm")]
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.8))
-    extent = [min(Ws), max(Ws), min(hs), max(hs)]
-    for ax, (title, g, cmap) in zip(axes, panels):
-        im = ax.imshow(g, origin="lower", aspect="auto", cmap=cmap,
-                       extent=extent if len(Ws) > 1 and len(hs) > 1 else None)
+    fig, axs = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.8))
+    for ax, (title, g, cmap) in zip(axs, panels):
+        if yname is None:
+            ax.plot(xs, g[0], "o-")
+        else:
+            extent = [min(xs), max(xs), min(ys), max(ys)] if len(xs) > 1 and len(ys) > 1 \
+                else None
+            im = ax.imshow(g, origin="lower", aspect="auto", cmap=cmap, extent=extent)
+            if extent is None:
+                ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])
+                ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
+            ax.set_ylabel(yname)
+            fig.colorbar(im, ax=ax, shrink=0.8)
         ax.set_title(title, fontsize=9)
-        ax.set_xlabel("W (m)")
-        ax.set_ylabel("h (m)")
-        fig.colorbar(im, ax=ax, shrink=0.8)
-    fig.suptitle(f"Sweep over truss geometry at H = {Hs[0]} m")
+        ax.set_xlabel(xname)
+    fig.suptitle("Sweep" + (" at " + ", ".join(f"{k} = {v:g}" for k, v in rest.items())
+                            if rest else ""))
     fig.tight_layout()
     path = out / "maps.png"
     fig.savefig(path, dpi=100)

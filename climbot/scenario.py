@@ -88,13 +88,17 @@ class Scenario:
         """The gait repeated options.cycles times."""
         return self.gait().repeat(self.options.cycles)
 
-    def with_values(self, overrides: dict) -> "Scenario":
-        """A copy with `section.key` values replaced, checked like a file's."""
+    def with_values(self, overrides: dict, reach: bool = True) -> "Scenario":
+        """A copy with `section.key` values replaced, checked like a file's (with
+        `reach=False`, keys, types and ranges only: not the gait's reach, see `check`)."""
         data = scenario_to_dict(self)
         for dotted, value in overrides.items():
             section, _, key = dotted.partition(".")
-            data.setdefault(section, {})[key] = value
-        return from_dict(data, self.source)
+            if section not in data or not isinstance(data[section], dict):
+                raise ScenarioError(f"{dotted}: unknown table [{section}]; valid tables are "
+                                    f"{', '.join(sorted(set(SECTIONS) | {'options'}))}")
+            data[section][key] = value
+        return from_dict(data, self.source, reach)
 
 
 def _type_name(kind) -> str:
@@ -143,7 +147,7 @@ def _section(data: dict, name: str, cls, source: str):
         raise ScenarioError(f"{source}[{name}]: {exc}") from None
 
 
-def from_dict(data: dict, source: str = "") -> Scenario:
+def from_dict(data: dict, source: str = "", reach: bool = True) -> Scenario:
     """A Scenario from the plain data of a TOML file (see the module doc).
 
     Raises:
@@ -185,7 +189,8 @@ def from_dict(data: dict, source: str = "") -> Scenario:
     if "steps" in gait:
         steps = tuple(_step_spec(i, s, params, where) for i, s in enumerate(gait["steps"], 1))
     scenario = Scenario(params, steps, duration, options, source)
-    check(scenario)
+    if reach:
+        check(scenario)
     return scenario
 
 

@@ -177,6 +177,8 @@ class Search:
         self.steps = gait.steps[span[0]:span[1] + 1]
         self.x_relax = None
         self.relaxation = None
+        self.seed = None
+        self.last_x = None
 
     def say(self, msg: str) -> None:
         if self.stream is not None:
@@ -209,7 +211,8 @@ class Search:
             self.say(f"relaxation (all active): loaded, J = {hit[0]['J']:.5f}")
             return hit[0]
         self.say("relaxation (all six efforts active in every step): building and solving ...")
-        record, payload = _solve_one(self._task(all_active, None, want_x=True))
+        seed = None if self.seed is None else self.seed.tolist()
+        record, payload = _solve_one(self._task(all_active, seed, want_x=True))
         self.solved += 1
         self._store(all_active, record, _traj_from(payload))
         self.relaxation = record
@@ -219,7 +222,7 @@ class Search:
                  f"{record['iterations']} iterations, {record['solve_time_s']:.2f} s")
         return record
 
-    def solve_batch(self, schedules: list[tuple]) -> list[dict]:
+    def solve_batch(self, schedules: list[tuple], want_x: bool = False) -> list[dict]:
         """Records of `schedules` (loaded, or solved warm from the relaxation)."""
         todo = []
         for s in schedules:
@@ -232,7 +235,7 @@ class Search:
             else:
                 todo.append(s)
         x0 = None if self.x_relax is None else self.x_relax.tolist()
-        tasks = [self._task(s, x0) for s in todo]
+        tasks = [self._task(s, x0, want_x) for s in todo]
         t_batch, done = time.perf_counter(), 0
 
         def report(record):
@@ -249,6 +252,7 @@ class Search:
             for task in tasks:
                 record, payload = _solve_one(task)
                 self._store(tuple(task["schedule"]), record, _traj_from(payload))
+                self.last_x = payload["x"]
                 report(record)
         else:
             with ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)),
@@ -284,13 +288,15 @@ class Search:
 
 def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
                folder: Path | None, workers: int = 1, policy: str = "enumerate",
-               fixed: tuple | None = None, progress=True) -> dict:
+               fixed: tuple | None = None, progress=True, seed=None) -> dict:
     """The search policy: every command that chooses passive schedules calls this.
 
     Args:
         span: (first, last) 0-based indices of the steps optimised together.
         policy: "enumerate" or "neighbourhood" (see the module doc).
         fixed: a schedule to solve alone (no relaxation, no search).
+        seed: a decision vector to start the relaxation (or the fixed schedule) from,
+            instead of the consistent baseline (a sweep's continuation).
 
     Returns a dict with "candidates" (records of every schedule solved, in the order
     solved), "relaxation" (its record or None), "best" (the valid record of least J or
@@ -299,11 +305,13 @@ def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
     if policy not in POLICIES:
         raise ValueError(f"policy = {policy!r} is invalid: use one of {', '.join(POLICIES)}")
     search = Search(params, gait, opts, span, folder, workers, progress)
+    search.seed = None if seed is None else np.asarray(seed)
     steps = search.steps
     per_step = [step_candidates(st, opts.design_space) for st in steps]
     if fixed is not None:
         order = [tuple(fixed)]
-        search.solve_batch(order)
+        search.x_relax = search.seed
+        search.solve_batch(order, want_x=True)
     elif policy == "enumerate":
         if opts.design_space == "extended" and len(steps) > 1:
             # 5^K schedules, but each one's feasible set lies inside the all-active one: the
@@ -347,7 +355,8 @@ def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
         best_traj = search.results[order[i]][1]
     return {"candidates": records, "relaxation": search.relaxation, "best": best,
             "best_trajectory": best_traj, "policy": "fixed" if fixed is not None else policy,
-            "solves": search.solved, "loaded": search.loaded}
+            "solves": search.solved, "loaded": search.loaded,
+            "seed_x": search.x_relax if fixed is None else search.last_x}
 
 
 def schedules_for(gait: Gait, span: tuple, design_space: str) -> list[tuple]:

@@ -1,14 +1,19 @@
-"""Sweeps over truss geometry: one cycle optimisation per (W, h, H) point.
+"""Sweeps over any scenario value: one optimisation per point of a grid.
 
-Each point is a plain-data task.  A worker builds (or reuses, per process)
-the cycle NLP for the robot.  The truss enters through p, so one build serves
-every point.  It then solves the point's schedules and returns a record.
-Records are written when they arrive, with atomic writes, as
-`DIR/records/<key>.json`.  The key hashes the point's inputs, the options and
-the code version.  The point's MODEL.md files go to `DIR/points/<key>/`.
-`DIR/sweep.csv` is rewritten from the records after each point, in point
-order, so an interrupted sweep resumes by loading what exists.  A finished
-sweep's CSV does not depend on the interruption or on the worker count.
+An axis is a scenario key (`truss.W`, `robot.m_piston`, `limits.d_max`,
+`collision.clearance`, ...) with its values.  Each point is a plain-data
+task: the base scenario and the point's values.  A worker builds (or reuses,
+per process) the gait's NLP.  The robot, its limits, the truss and the
+collision gaps all enter through p and the bounds, so one build serves every
+point, on a robot-parameter axis as on a truss axis.  Each point runs the
+search policy of `climbot optimise` (`ocp.search.run_search`) and returns a
+record.  Records are written when they arrive, with atomic writes, as
+`DIR/records/<key>.json`.  The key hashes the point's scenario, the options
+and the code (`ocp.search.code_digest`).  The point's MODEL.md files go to
+`DIR/points/<key>/`.  `DIR/sweep.csv` is rewritten from the records after
+each point, in point order, so an interrupted sweep resumes by loading what
+exists.  A finished sweep's CSV does not depend on the interruption or on
+the worker count.
 
 Failures are data.  An unreachable geometry, a point whose solves all fail,
 and a point over its wall-clock limit are each recorded with the reason, and
@@ -37,21 +42,30 @@ import numpy as np
 
 from climbot.closure import UnreachableError
 from climbot.files import atomic_write_json, atomic_write_text
-from climbot.gait import PAPER_PASSIVE, BoundaryError, boundary_configurations, paper_gait
+from climbot.gait import PAPER_PASSIVE, BoundaryError, boundary_configurations
 from climbot.kinematics import EFFORTS
-from climbot.params import Params, Truss, params_from_dict, params_to_dict
+from climbot.scenario import Scenario, ScenarioError, check, scenario_to_dict
 
-from .search import CODE_VERSION, schedule_label, schedules_for
+from .search import code_digest, run_search, schedule_label
 from .step import OCPOptions, gait_problem
 
 SCHEDULES = ("search", "paper")
-CSV_COLUMNS = ["W", "h", "H", "status", "reason", "schedule", "J", "work",
-               *[f"peak_{n}" for n in EFFORTS], "iterations", "warm_start", "solve_time_s",
-               "key"]
+RESULT_COLUMNS = ["status", "reason", "schedule", "J", "work",
+                  *[f"peak_{n}" for n in EFFORTS], "iterations", "solves", "warm_start",
+                  "solve_time_s", "key"]
+
+
+def parse_vary(text: str) -> tuple[str, list[float]]:
+    """`section.key=AXIS` of --vary, e.g. robot.m_piston=1:3:5 or limits.d_max=0.08,0.1."""
+    name, sep, axis = text.partition("=")
+    if not sep or "." not in name:
+        raise ScenarioError(f"--vary {text!r} is invalid: write SECTION.KEY=AXIS, e.g. "
+                            f"robot.m_piston=1:3:5 or limits.d_max=0.08,0.1,0.12")
+    return name.strip(), parse_axis(name.strip(), axis)
 
 
 def parse_axis(name: str, text: str) -> list[float]:
-    """Values of one sweep axis: "START:STOP:NUM" (inclusive, NUM >= 1) or "a,b,c" (m).
+    """Values of one sweep axis: "START:STOP:NUM" (inclusive, NUM >= 1) or "a,b,c".
 
     Raises:
         ValueError: naming the axis, the text and the two accepted forms.
@@ -69,9 +83,9 @@ def parse_axis(name: str, text: str) -> list[float]:
         else:
             values = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise ValueError(form) from None
+        raise ScenarioError(form) from None
     if not values or not all(np.isfinite(values)) or min(values) <= 0:
-        raise ValueError(form + "; every value must be a positive number")
+        raise ScenarioError(form + "; every value must be a positive number")
     return [round(float(v), 12) for v in values]
 
 
@@ -99,80 +113,68 @@ class SweepOptions:
             raise ValueError(f"point_time_limit = {self.point_time_limit!r} s must be > 0")
 
 
-def point_key(params: Params, opts: SweepOptions) -> str:
-    blob = json.dumps({"params": params_to_dict(params), "ocp": asdict(opts.ocp),
-                       "schedules": opts.schedules, "code": CODE_VERSION}, sort_keys=True)
+def point_key(scenario: Scenario, opts: SweepOptions) -> str:
+    blob = json.dumps({"scenario": scenario_to_dict(scenario), "ocp": asdict(opts.ocp),
+                       "schedules": opts.schedules, "code": code_digest()}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def _ocp(scenario: Scenario, sweep: SweepOptions) -> OCPOptions:
+    o = scenario.options
+    return replace(sweep.ocp, N=o.N, design_space=o.design_space,
+                   singularity_margin=o.singularity_margin,
+                   ipopt=tuple(sweep.ocp.ipopt) + (
+                       ("ipopt.max_wall_time", float(sweep.point_time_limit)),))
 
 
 def solve_point(task: dict) -> dict:
     """Worker: one point from plain data; returns its record (never raises on failure)."""
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
-    params = params_from_dict(task["params"])
-    sweep = SweepOptions(OCPOptions(**task["ocp"]), task["schedules"], task["time_limit"])
-    t = params.truss
-    record = {"W": t.W, "h": t.h, "H": t.H, "key": task["key"], "status": "", "reason": "",
-              "schedule": "", "J": None, "work": None, "solve_time_s": 0.0,
+    scenario, sweep = task["scenario"], task["sweep"]
+    record = {**task["values"], "key": task["key"], "status": "", "reason": "",
+              "schedule": "", "J": None, "work": None, "solve_time_s": 0.0, "solves": 0,
               **{f"peak_{n}": None for n in EFFORTS}}
     t0 = time.perf_counter()
+    params = scenario.params
     try:
-        boundary_configurations(params)
-    except (UnreachableError, BoundaryError) as exc:
+        check(scenario)
+        gait = scenario.climb()
+        boundary_configurations(params, gait)
+    except (UnreachableError, BoundaryError, ScenarioError) as exc:
         return {**record, "status": "unreachable", "reason": str(exc)}
-    problem = _problem(params, sweep)
-    gait = paper_gait(params)
-    warm = _load_warm(task)
-    iterations = 0
-    if sweep.schedules == "paper":
-        schedules = [tuple(PAPER_PASSIVE)]
-        x0 = warm
-        seed_x = None
-    else:
-        relax = problem.solve(("",) * 5, params, warm)
-        iterations += relax.iterations
-        x0 = relax.x if relax.valid else None
-        seed_x = x0
-        schedules = schedules_for((1, 2, 3, 4, 5), "paper", gait)
-    record["warm_start"] = task.get("warm_from") or ""
-    best, statuses = None, []
-    for sched in schedules:
-        if time.perf_counter() - t0 > sweep.point_time_limit:
-            return {**record, "status": "timeout", "solve_time_s": time.perf_counter() - t0,
-                    "reason": f"over the {sweep.point_time_limit:g} s limit after "
-                              f"{len(statuses)} of {len(schedules)} schedules"}
-        res = problem.solve(sched, params, x0)
-        iterations += res.iterations
-        statuses.append(res.status)
-        if res.valid and (best is None or res.cost < best.cost):
-            best = res
+    opts = _ocp(scenario, sweep)
+    fixed = (tuple(PAPER_PASSIVE) * gait.cycles) if sweep.schedules == "paper" else None
+    found = run_search(params, gait, opts, (0, len(gait.steps) - 1), None, 1,
+                       "enumerate" if gait.cycles == 1 else "neighbourhood", fixed=fixed,
+                       progress=False, seed=_load_warm(task))
     elapsed = time.perf_counter() - t0
-    record["iterations"] = iterations
+    record["warm_start"] = task.get("warm_from") or ""
+    record["iterations"] = sum(c["iterations"] for c in found["candidates"]) + (
+        found["relaxation"]["iterations"] if found["relaxation"] else 0)
+    record["solves"] = found["solves"]
+    best = found["best"]
+    statuses = [c["status"] for c in found["candidates"]]
     if best is None:
         status = "timeout" if "Maximum_WallTime_Exceeded" in statuses else "failed"
         return {**record, "status": status, "solve_time_s": elapsed,
                 "reason": "no valid solve: " + ", ".join(sorted(set(statuses)))}
     from climbot.reports import run_summary, write_run
-    summary = run_summary(best.trajectory, params, "sweep", {"best": best.stats(),
-                                                              "schedule": list(best.passive)})
+    traj = found["best_trajectory"]
+    summary = run_summary(traj, params, "sweep", {"best": best, "schedule": best["schedule"]})
     folder = Path(task["out"]) / "points" / task["key"]
-    write_run(folder, best.trajectory, summary)
-    _save_warm(folder, seed_x if seed_x is not None else best.x)
+    write_run(folder, traj, summary)
+    _save_warm(folder, found["seed_x"])
     peaks = summary["cycle"]["peak_abs"]
-    return {**record, "status": "ok", "schedule": schedule_label(best.passive),
+    return {**record, "status": "ok", "schedule": schedule_label(best["schedule"]),
             "J": summary["cycle"]["J"], "work": summary["cycle"]["work"],
             "solve_time_s": elapsed, **{f"peak_{n}": peaks[n] for n in EFFORTS}}
 
 
-def _problem(params: Params, sweep: SweepOptions):
-    """The cycle problem of a sweep (cached per process; the truss is not in the key)."""
-    ocp = replace(sweep.ocp, ipopt=tuple(sweep.ocp.ipopt) + (
-        ("ipopt.max_wall_time", float(sweep.point_time_limit)),))
-    return gait_problem(params, (1, 2, 3, 4, 5), ocp)
-
-
-def _save_warm(folder: Path, x: np.ndarray) -> None:
+def _save_warm(folder: Path, x) -> None:
     """The decision vector a neighbour can start from (atomic write)."""
+    if x is None:
+        return
     tmp = folder / ".warm.npy.tmp"
     with open(tmp, "wb") as fh:
         np.save(fh, x)
@@ -203,36 +205,45 @@ def waves(shape: tuple[int, ...]) -> tuple[list[list[int]], dict[int, int | None
     return order, neighbour
 
 
-def sweep_csv(records: list[dict]) -> str:
+def sweep_csv(records: list[dict], axes: list[str]) -> str:
     buf = io.StringIO()
-    w = csv.DictWriter(buf, CSV_COLUMNS, lineterminator="\n")
+    w = csv.DictWriter(buf, axes + RESULT_COLUMNS, lineterminator="\n", extrasaction="ignore")
     w.writeheader()
     for r in records:
         w.writerow({c: ("" if r.get(c) is None else
                         repr(r[c]) if isinstance(r.get(c), float) else r.get(c))
-                    for c in CSV_COLUMNS})
+                    for c in axes + RESULT_COLUMNS})
     return buf.getvalue()
 
 
-def run_sweep(base: Params, Ws, hs, Hs, opts: SweepOptions, out: Path, workers: int = 1,
+def run_sweep(base: Scenario, axes: dict, opts: SweepOptions, out: Path, workers: int = 1,
               scheduler: str | None = None, overwrite: bool = False,
               progress=True, continuation: bool = False) -> list[dict]:
-    """Solve every (W, h, H) point not yet recorded; return the records in point order.
+    """Solve every point of the grid not yet recorded; return the records in point order.
+
+    Args:
+        base: the scenario every point starts from.
+        axes: scenario key ("truss.W", "robot.m_piston", ...) -> values, in grid order.
 
     With `continuation`, points are solved in waves outward from the grid's centre, each
     warm-started from its nearest point of an earlier wave (`waves`); the neighbour is
     fixed by the grid, not by timing, so results do not depend on the worker count.
     It is off by default: measured in scripts/bench_sweep.py it saves 2 % of the
     iterations, and the waves cost more parallelism than that.
-    The CSV has a stable row order (W, then h, then H).
+    The CSV has a stable row order (the first axis slowest).
+
+    Raises:
+        ScenarioError: an axis names an unknown key or a value is invalid there
+            (checked for every point before any solve).
     """
     out = Path(out)
-    (out / "records").mkdir(parents=True, exist_ok=True)
     stream = sys.stderr if progress is True else (progress or None)
-    points = [replace(base, truss=Truss(W=W, h=h, H=H))
-              for W, h, H in itertools.product(Ws, hs, Hs)]
+    names = list(axes)
+    grid = [dict(zip(names, vals)) for vals in itertools.product(*axes.values())]
+    points = [base.with_values(values, reach=False) for values in grid]  # bad keys: at once
     keys = [point_key(p, opts) for p in points]
-    order, neighbour = waves((len(Ws), len(hs), len(Hs))) if continuation else (
+    (out / "records").mkdir(parents=True, exist_ok=True)
+    order, neighbour = waves(tuple(len(v) for v in axes.values())) if continuation else (
         [list(range(len(points)))], {i: None for i in range(len(points))})
     records: dict[str, dict] = {}
     todo_waves = []
@@ -246,9 +257,8 @@ def run_sweep(base: Params, Ws, hs, Hs, opts: SweepOptions, out: Path, workers: 
                 continue
             n = neighbour[i]
             todo_waves[-1].append({
-                "params": params_to_dict(points[i]), "ocp": asdict(opts.ocp),
-                "schedules": opts.schedules, "time_limit": opts.point_time_limit,
-                "key": key, "out": str(out), "warm_from": None if n is None else keys[n]})
+                "scenario": points[i], "values": grid[i], "sweep": opts, "key": key,
+                "out": str(out), "warm_from": None if n is None else keys[n]})
     todo = [t for w in todo_waves for t in w]
     t_start = time.perf_counter()
 
@@ -263,12 +273,12 @@ def run_sweep(base: Params, Ws, hs, Hs, opts: SweepOptions, out: Path, workers: 
         records[record["key"]] = record
         atomic_write_json(out / "records" / f"{record['key']}.json", record)
         atomic_write_text(out / "sweep.csv", sweep_csv([records[k] for k in keys
-                                                        if k in records]))
+                                                        if k in records], names))
         elapsed = time.perf_counter() - t_start
         eta = elapsed / done * (len(todo) - done)
         bar = "#" * int(20 * done / len(todo))
-        say(f"[{bar:20s}] {done}/{len(todo)} W={record['W']:.3f} h={record['h']:.3f} "
-            f"H={record['H']:.3f}: {record['status']}"
+        where = " ".join(f"{n}={record[n]:g}" for n in names)
+        say(f"[{bar:20s}] {done}/{len(todo)} {where}: {record['status']}"
             + (f", J = {record['J']:.4f} ({record['schedule']})" if record["J"] else
                f" ({record['reason'][:80]})") + f"; ETA {eta:.0f} s")
 
@@ -287,8 +297,12 @@ def run_sweep(base: Params, Ws, hs, Hs, opts: SweepOptions, out: Path, workers: 
             done += 1
             arrived(solve_point(task), done)
     else:
-        _problem(base, opts)  # built before the fork, so every worker inherits it
-        pool = ProcessPoolExecutor(max_workers=workers)
+        try:  # built before the fork, so every worker inherits it
+            gait = base.climb()
+            gait_problem(gait, 0, len(gait.steps) - 1, _ocp(base, opts), base.params.collision)
+        except ScenarioError:
+            pass  # the base point itself may be unreachable; its record will say so
+        pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)))
         try:
             for wave in todo_waves:
                 futures = [pool.submit(solve_point, t) for t in wave]
@@ -302,5 +316,5 @@ def run_sweep(base: Params, Ws, hs, Hs, opts: SweepOptions, out: Path, workers: 
             raise
         pool.shutdown()
     ordered = [records[k] for k in keys]
-    atomic_write_text(out / "sweep.csv", sweep_csv(ordered))
+    atomic_write_text(out / "sweep.csv", sweep_csv(ordered, names))
     return ordered

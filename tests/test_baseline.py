@@ -9,7 +9,7 @@ import climbot
 from climbot.baseline import (BaselineOptions, limit_violations, paper_delta_p, paper_pull_up,
                               plan_baseline)
 from climbot.closure import UnreachableError
-from climbot.gait import BoundaryError, grippers_after, paper_gait, quintic
+from climbot.gait import BoundaryError, paper_gait, quintic
 from climbot.kinematics import EFFORTS
 from climbot.params import Params, Truss
 from climbot.trajectory import trajectory_effort
@@ -57,8 +57,9 @@ def test_eq_11_increments():
 def test_grasped_grippers_stay_put_and_passive_efforts_are_zero(cycles, variant):
     model = climbot.model_for()
     params = Params()
+    gait = paper_gait(params)
     for seg in cycles[variant].segments:
-        sites = grippers_after(params, seg.step - 1)
+        sites = {k: site.position(params.truss) for k, site in gait.steps[seg.step - 1].holds}
         for k in seg.grasping:
             pos = np.array([np.asarray(model.grippers(q))[:, "abc".index(k)] for q in seg.q])
             assert np.abs(pos - np.array(sites[k])).max() < 1e-9, (variant, seg.step, k)
@@ -76,7 +77,7 @@ def test_moving_gripper_reaches_its_site_at_rest(cycles, variant):
         ee = model.end_effector(seg.moving)
         pose, jac, jdot_qd = (np.asarray(v).ravel() if i != 1 else np.asarray(v)
                               for i, v in enumerate(ee(seg.q[-1], seg.qd[-1])))
-        target = grippers_after(params, seg.step)[seg.moving]
+        target = paper_gait(params).steps[seg.step - 1].target.position(params.truss)
         assert np.allclose(pose[:2], target, atol=1e-9), (variant, seg.step)
         assert np.abs(jac @ seg.qd[-1]).max() < 1e-12
         assert np.abs(jac @ seg.qdd[-1] + jdot_qd).max() < 1e-9
@@ -131,8 +132,8 @@ def test_a_truss_too_wide_is_refused():
 
 
 def test_a_grasp_height_out_of_reach_names_step_1():
-    with pytest.raises(BoundaryError, match=r"step 1: no pose puts the grippers at .*'c': "
-                                            r"\(0\.4, 0\.7\).* H = 0\.7 m \(IPOPT: Infeasible"):
+    with pytest.raises(BoundaryError, match=r"step 1: no pose puts the grippers a at 0:0, b at "
+                                            r"1:0, c at 1:0.7 within .*\(IPOPT: Infeasible"):
         plan_baseline(Params(truss=Truss(H=0.7)), BaselineOptions("consistent"))
 
 

@@ -86,7 +86,8 @@ def plan_and_write(tmp_path):
 def test_cli_reports_bad_input_in_one_line(capsys):
     assert main(["baseline", "--W", "1.0", "--out", "/nonexistent/never"]) == 2
     err = capsys.readouterr().err
-    assert "climbot baseline: error: home pose" in err and "W = 1.0000 m is unreachable" in err
+    assert "climbot baseline: error: truss.W = 1.0: home pose" in err
+    assert "W = 1.0000 m is unreachable" in err
     assert main(["baseline", "--variant", "fancy"]) == 2
     assert "variant = 'fancy' is invalid" in capsys.readouterr().err
     assert main(["verify", "/nonexistent/folder"]) == 2

@@ -5,21 +5,33 @@ import pytest
 
 import climbot
 from climbot.baseline import BaselineOptions, plan_baseline
-from climbot.gait import grippers_after
+from climbot.dynamics import model_for
+from climbot.gait import paper_gait
 from climbot.kinematics import EFFORTS
-from climbot.params import Params
+from climbot.params import CollisionModel, Params
 from climbot.trajectory import trajectory_effort
-from ocp.search import schedules_for, search
+from ocp.search import check_schedule, run_search, schedules_for
 from ocp.step import GaitProblem, OCPOptions, approach_angle, gait_problem
 
 PARAMS = Params()
+GAIT = paper_gait(PARAMS)
+OFF = CollisionModel(enabled=False)
+
+
+def problem_for(steps, opts, collision=PARAMS.collision, gait=GAIT):
+    return gait_problem(gait, steps[0] - 1, steps[-1] - 1, opts, collision)
+
+
+def site(limb, step):
+    """Where gripper `limb` is held at the start of (1-based) `step` of the paper's gait."""
+    return np.array(dict(GAIT.steps[step - 1].holds)[limb].position(PARAMS.truss))
 
 
 @pytest.fixture(scope="module")
 def step1():
     """Step 1 at N = 40.  (At N <= 20 spurious optima with the chassis flipped appear.)"""
-    problem = gait_problem(PARAMS, (1,), OCPOptions(N=40))
-    return problem, problem.solve(("tau_e",))
+    problem = problem_for((1,), OCPOptions(N=40))
+    return problem, problem.solve(("tau_e",), PARAMS, GAIT)
 
 
 def test_step_solution_is_valid_and_beats_both_baselines(step1):
@@ -33,13 +45,13 @@ def test_step_solution_is_valid_and_beats_both_baselines(step1):
 
 def test_step_solution_respects_grasps_target_limits_and_passive(step1):
     problem, res = step1
-    model = problem.model
+    model = model_for(PARAMS)
     seg = res.trajectory.segments[0]
     grip = np.array([np.asarray(model.grippers(q)) for q in seg.q])
     assert np.abs(grip[:, :, 0] - [0.0, 0.0]).max() < 1e-9
     assert np.abs(grip[:, :, 1] - [PARAMS.truss.W, 0.0]).max() < 1e-9
-    assert np.abs(grip[-1, :, 2] - grippers_after(PARAMS, 1)["c"]).max() < 1e-9
-    assert seg.q[-1, 2] + seg.q[-1, 8] == pytest.approx(approach_angle(PARAMS), abs=1e-9)
+    assert np.abs(grip[-1, :, 2] - [PARAMS.truss.W, PARAMS.truss.H]).max() < 1e-9
+    assert seg.q[-1, 2] + seg.q[-1, 8] == pytest.approx(approach_angle(PARAMS, GAIT), abs=1e-9)
     assert np.all(seg.qd[0] == 0) and np.all(seg.qd[-1] == 0)
     lim = PARAMS.limits
     assert seg.q[:, 3:6].min() >= lim.d_min - 1e-9 and seg.q[:, 3:6].max() <= lim.d_max + 1e-9
@@ -59,7 +71,7 @@ def test_efforts_are_the_inverse_dynamics_of_the_states(step1):
 
 def _interval_replay_error(problem, seg, N):
     """Integrate each interval from its node with the HS-interpolated efforts (RK4)."""
-    fd = problem.model.forward_dynamics_function(seg.grasping)
+    fd = model_for(PARAMS).forward_dynamics_function(seg.grasping)
     worst = 0.0
     for i in range(N):
         t0, h = seg.t[2 * i], seg.t[2 * i + 2] - seg.t[2 * i]
@@ -87,8 +99,8 @@ def test_grid_refinement_converges_in_j_and_at_fifth_order_locally(step1):
     """J changes < 1 % from N to 2N; the efforts replayed through climbot's forward
     dynamics reproduce each interval, with an error shrinking at HS's fifth order."""
     fine_problem, fine = step1
-    coarse_problem = gait_problem(PARAMS, (1,), OCPOptions(N=20))
-    coarse = coarse_problem.solve(("tau_e",))
+    coarse_problem = problem_for((1,), OCPOptions(N=20))
+    coarse = coarse_problem.solve(("tau_e",), PARAMS, GAIT)
     assert abs(fine.cost - coarse.cost) / fine.cost < 0.01
     e20 = _interval_replay_error(coarse_problem, coarse.trajectory.segments[0], 20)
     e40 = _interval_replay_error(fine_problem, fine.trajectory.segments[0], 40)
@@ -97,8 +109,9 @@ def test_grid_refinement_converges_in_j_and_at_fifth_order_locally(step1):
 
 
 def test_sx_and_mx_backends_build_the_same_nlp():
-    sx = gait_problem(PARAMS, (1,), OCPOptions(N=20)).solve(("tau_e",))
-    mx = GaitProblem(PARAMS, (1,), OCPOptions(N=20, backend="mx")).solve(("tau_e",))
+    sx = problem_for((1,), OCPOptions(N=20)).solve(("tau_e",), PARAMS, GAIT)
+    mx = GaitProblem(GAIT, 0, 0, OCPOptions(N=20, backend="mx"), PARAMS.collision).solve(
+        ("tau_e",), PARAMS, GAIT)
     assert sx.valid and mx.valid
     assert mx.cost == pytest.approx(sx.cost, rel=1e-7)
     assert np.allclose(mx.x, sx.x, atol=1e-6)
@@ -106,8 +119,8 @@ def test_sx_and_mx_backends_build_the_same_nlp():
 
 def test_all_active_is_a_lower_bound_for_each_passive_choice(step1):
     problem, res = step1
-    relaxed = problem.solve(("",))
-    others = [problem.solve((c,)) for c in ("tau_d", "F_a", "F_b")]
+    relaxed = problem.solve(("",), PARAMS, GAIT)
+    others = [problem.solve((c,), PARAMS, GAIT) for c in ("tau_d", "F_a", "F_b")]
     assert relaxed.valid
     for r in [res, *others]:
         assert r.valid
@@ -116,14 +129,13 @@ def test_all_active_is_a_lower_bound_for_each_passive_choice(step1):
 
 def test_solves_are_deterministic(step1):
     problem, res = step1
-    again = problem.solve(("tau_e",))
+    again = problem.solve(("tau_e",), PARAMS, GAIT)
     assert np.array_equal(again.x, res.x)
 
 
 def test_a_failed_solve_is_recorded_not_passed_off(tmp_path):
     opts = OCPOptions(N=20, ipopt=(("ipopt.max_iter", 3),))
-    found = search(PARAMS, opts, (1,), [("tau_e",), ("tau_d",)], tmp_path, relaxation=False,
-                   progress=None)
+    found = run_search(PARAMS, GAIT, opts, (0, 0), tmp_path, fixed=("tau_e",), progress=None)
     assert found["best"] is None and found["best_trajectory"] is None
     for record in found["candidates"]:
         assert record["status"] == "Maximum_Iterations_Exceeded"
@@ -132,12 +144,12 @@ def test_a_failed_solve_is_recorded_not_passed_off(tmp_path):
 
 def test_search_resumes_from_its_records(tmp_path):
     opts = OCPOptions(N=40)
-    first = search(PARAMS, opts, (1,), [("tau_e",)], tmp_path, relaxation=False, progress=None)
-    assert first["best"]["valid"]
+    first = run_search(PARAMS, GAIT, opts, (0, 0), tmp_path, fixed=("tau_e",), progress=None)
+    assert first["best"]["valid"] and first["solves"] == 1
     files = sorted(p.name for p in tmp_path.iterdir())
     assert len(files) == 2  # one record and its trajectory arrays
-    second = search(PARAMS, opts, (1,), [("tau_e",)], tmp_path, relaxation=False,
-                    progress=None)
+    second = run_search(PARAMS, GAIT, opts, (0, 0), tmp_path, fixed=("tau_e",), progress=None)
+    assert second["solves"] == 0 and second["loaded"] == 1
     assert second["best"] == first["best"]  # loaded, same solve time and all
     assert np.array_equal(second["best_trajectory"].segments[0].u,
                           first["best_trajectory"].segments[0].u)
@@ -148,28 +160,29 @@ def test_bad_choices_get_clear_errors():
         OCPOptions(N=1)
     with pytest.raises(ValueError, match=r"design_space = 'huge' is invalid"):
         OCPOptions(design_space="huge")
-    from climbot.gait import paper_gait
-    with pytest.raises(ValueError, match=r"step 1: --passive 'tau_f' is not an actuator of the "
-                                         r"grasping limbs ab; choose from tau_d, tau_e, F_a, F_b"):
-        schedules_for((1,), "paper", paper_gait(PARAMS), "tau_f")
-    problem = gait_problem(PARAMS, (1,), OCPOptions(N=40))
+    with pytest.raises(ValueError, match=r"step 1: passive 'tau_f' is not an actuator of the "
+                                         r"grasping limbs ab; choose from tau_d, tau_e, F_a, "
+                                         r"F_b, none"):
+        check_schedule(GAIT, (0, 0), ("tau_f",))
+    with pytest.raises(ValueError, match=r"has 2 entries: give one per step \(5\)"):
+        check_schedule(GAIT, (0, 4), ("tau_e", "tau_f"))
+    problem = problem_for((1,), OCPOptions(N=40))
     with pytest.raises(ValueError, match=r"step 1: passive = 'tau_x' is not an actuator"):
-        problem.solve(("tau_x",))
+        problem.solve(("tau_x",), PARAMS, GAIT)
 
 
 def test_schedules_in_the_paper_space_are_the_32_combinations():
-    from climbot.gait import paper_gait
-    schedules = schedules_for((1, 2, 3, 4, 5), "paper", paper_gait(PARAMS))
+    schedules = schedules_for(GAIT, (0, 4), "paper")
     assert len(schedules) == 32 and len(set(schedules)) == 32
     assert ("tau_e", "tau_f", "tau_f", "tau_e", "tau_e") in schedules
 
 
 def test_cycle_closes_at_the_raised_home_pose_at_rest_between_steps():
-    problem = gait_problem(PARAMS, (1, 2, 3, 4, 5), OCPOptions(N=20))
-    res = problem.solve(("tau_e", "tau_f", "tau_f", "tau_e", "tau_e"))
+    problem = problem_for((1, 2, 3, 4, 5), OCPOptions(N=20))
+    res = problem.solve(("tau_e", "tau_f", "tau_f", "tau_e", "tau_e"), PARAMS, GAIT)
     assert res.valid, res.status
     segs = res.trajectory.segments
-    model = problem.model
+    model = model_for(PARAMS)
     assert np.array_equal(segs[0].q[0], climbot.home_pose(PARAMS))
     assert np.allclose(segs[-1].q[-1], climbot.home_pose(PARAMS, lift=PARAMS.truss.h),
                        atol=1e-12)
@@ -177,22 +190,73 @@ def test_cycle_closes_at_the_raised_home_pose_at_rest_between_steps():
         assert np.array_equal(before.q[-1], after.q[0])
         assert np.all(before.qd[-1] == 0) and np.all(after.qd[0] == 0)
     for seg in segs:
-        sites = grippers_after(PARAMS, seg.step - 1)
         for limb in seg.grasping:
             pos = np.array([np.asarray(model.grippers(q))[:, "abc".index(limb)]
                             for q in seg.q])
-            assert np.abs(pos - sites[limb]).max() < 1e-9, (seg.step, limb)
+            assert np.abs(pos - site(limb, seg.step)).max() < 1e-9, (seg.step, limb)
     literal = trajectory_effort(plan_baseline(PARAMS, BaselineOptions("literal")))
     assert trajectory_effort(res.trajectory)["J"] < 0.6 * literal["J"]
 
 
 def test_extended_step_search_solves_five_candidates_and_keeps_the_relaxation(tmp_path):
     from ocp.run import optimise
-    summary = optimise(PARAMS, OCPOptions(N=40, design_space="extended"), tmp_path, step=2,
-                       progress=False, animate=False)
+    summary = optimise(PARAMS, GAIT, OCPOptions(N=40, design_space="extended"), tmp_path,
+                       step=2, progress=False, animate=False)
     labels = sorted(c["label"] for c in summary["candidates"])
     assert labels == sorted(["tau_e", "tau_f", "F_b", "F_c", "all"])
     assert all(c["valid"] for c in summary["candidates"])
     best = summary["best"]
     assert best["label"] == "all"
     assert best["J"] == min(c["J"] for c in summary["candidates"])
+
+
+def test_one_built_nlp_serves_two_robots_and_each_matches_its_own_physics():
+    """Piston mass 2 kg and 3 kg through p alone; each solution's efforts are that robot's
+    inverse dynamics, and that robot's MuJoCo twin gives the same accelerations."""
+    from dataclasses import replace
+
+    from climbot.mujoco_model import MujocoReplica
+    pytest.importorskip("mujoco")
+    problem = problem_for((1,), OCPOptions(N=40))
+    build = problem.transcription.build_time
+    costs = []
+    for mass in (2.0, 3.0):
+        params = replace(PARAMS, robot=replace(PARAMS.robot, m_piston=mass))
+        gait = paper_gait(params)
+        assert problem_for((1,), OCPOptions(N=40), gait=gait) is problem  # no rebuild
+        res = problem.solve(("tau_e",), params, gait)
+        assert res.valid, res.status
+        assert problem.transcription.build_time == build
+        seg = res.trajectory.segments[0]
+        model = model_for(params)
+        inv = model.inverse_dynamics_function("ab", "tau_e")
+        twin = MujocoReplica(params.robot, "ab")
+        for k in range(0, len(seg.t), 9):
+            u = np.asarray(inv(seg.q[k], seg.qd[k], seg.qdd[k], np.zeros(3))[0]).ravel()
+            assert np.allclose(u, seg.u[k], atol=1e-6 * np.abs(seg.u).max())
+            qdd = twin.rigid_accelerations(seg.q[k], seg.qd[k], seg.u[k], None)
+            assert np.allclose(qdd, seg.qdd[k], atol=1e-7 * max(1.0, np.abs(seg.qdd).max()))
+        costs.append(res.cost)
+    assert costs[1] > costs[0] * 1.1  # heavier pistons cost visibly more
+
+
+def test_separating_lines_keep_the_limbs_apart_at_every_point():
+    """Step 2 with a large clearance: the constraint is active and holds at the points;
+    without it the limbs come closer than that."""
+    from climbot.collision import LIMB_PAIRS, limb_axes, segment_distance
+    wide = CollisionModel(clearance=0.2)  # axes >= 0.24 m apart: binding in step 2
+    params = Params(collision=wide)
+    model = model_for(params)
+
+    def closest(res):
+        seg = res.trajectory.segments[0]
+        return min(segment_distance(*limb_axes(model, q)[i], *limb_axes(model, q)[j])[0]
+                   for q in seg.q for i, j in LIMB_PAIRS)
+
+    with_lines = problem_for((2,), OCPOptions(N=20), wide).solve(("tau_e",), params, GAIT)
+    free = problem_for((2,), OCPOptions(N=20), OFF).solve(
+        ("tau_e",), Params(collision=OFF), GAIT)
+    assert with_lines.valid and free.valid
+    assert closest(with_lines) >= wide.limb_gap - 1e-7
+    assert closest(free) < wide.limb_gap - 1e-3
+    assert with_lines.cost > free.cost

@@ -5,18 +5,20 @@ import json
 import pytest
 
 from climbot.cli import main
-from climbot.params import Params
+from climbot.scenario import Scenario
 from ocp.step import OCPOptions
 from ocp.sweep import SweepOptions, parse_axis, run_sweep
 
-FAST = SweepOptions(OCPOptions(N=20), schedules="paper")
+FAST = SweepOptions(OCPOptions(), schedules="paper")
+BASE = Scenario().with_values({"options.N": 20})
+AXES = {"truss.W": [0.38, 0.7]}
 
 
 def test_axes_parse_both_forms_and_reject_bad_text():
     assert parse_axis("W", "0.36:0.44:5") == [0.36, 0.38, 0.4, 0.42, 0.44]
     assert parse_axis("h", "0.08,0.1") == [0.08, 0.1]
-    with pytest.raises(ValueError, match=r"--W '0.3:0.4' is invalid: use START:STOP:NUM"):
-        parse_axis("W", "0.3:0.4")
+    with pytest.raises(ValueError, match=r"--truss.W '0.3:0.4' is invalid: use START:STOP:NUM"):
+        parse_axis("truss.W", "0.3:0.4")
     with pytest.raises(ValueError, match=r"every value must be a positive number"):
         parse_axis("h", "-0.1,0.1")
 
@@ -24,7 +26,7 @@ def test_axes_parse_both_forms_and_reject_bad_text():
 @pytest.fixture(scope="module")
 def swept(tmp_path_factory):
     out = tmp_path_factory.mktemp("sweep")
-    records = run_sweep(Params(), [0.38, 0.7], [0.1], [0.4], FAST, out, progress=False)
+    records = run_sweep(BASE, AXES, FAST, out, progress=False)
     return out, records
 
 
@@ -34,7 +36,7 @@ def test_an_unreachable_point_is_a_failure_with_its_reason(swept):
     assert ok["status"] == "ok" and ok["J"] > 0
     assert bad["status"] == "unreachable" and "W = 0.7000 m is unreachable" in bad["reason"]
     rows = (out / "sweep.csv").read_text().splitlines()
-    assert len(rows) == 3 and rows[0].startswith("W,h,H,status,reason,schedule,J")
+    assert len(rows) == 3 and rows[0].startswith("truss.W,status,reason,schedule,J")
     assert (out / "points" / ok["key"] / "trajectory.csv").is_file()
 
 
@@ -43,10 +45,13 @@ def test_an_interrupted_sweep_resumes_and_ends_with_the_same_csv(swept, capsys):
     before = (out / "sweep.csv").read_text()
     (out / "records" / f"{records[0]['key']}.json").unlink()  # as if killed before it landed
     stream = __import__("io").StringIO()
-    again = run_sweep(Params(), [0.38, 0.7], [0.1], [0.4], FAST, out, progress=stream)
+    again = run_sweep(BASE, AXES, FAST, out, progress=stream)
     assert "1 of 2 points loaded" in stream.getvalue()
     assert stream.getvalue().count("] 1/1 ") == 1  # only the missing point was solved
-    strip = lambda text: [",".join(r.split(",")[:16]) for r in text.splitlines()]  # noqa: E731
+    import csv
+    import io
+    strip = lambda text: [{k: v for k, v in row.items() if k != "solve_time_s"}  # noqa: E731
+                          for row in csv.DictReader(io.StringIO(text))]
     assert strip((out / "sweep.csv").read_text()) == strip(before)  # all but the wall time
     assert again[0]["J"] == records[0]["J"]
 
@@ -71,10 +76,24 @@ def test_dask_local_cluster_gives_the_local_results(swept, tmp_path):
     _, local = swept
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                                   host="127.0.0.1", dashboard_address="127.0.0.1:0") as cluster:
-        remote = run_sweep(Params(), [0.38, 0.7], [0.1], [0.4], FAST, tmp_path,
+        remote = run_sweep(BASE, AXES, FAST, tmp_path,
                            scheduler=cluster.scheduler_address, progress=False)
     for a, b in zip(local, remote):
         for field in ("status", "schedule", "J", "work", "peak_F_a", "peak_tau_f", "key"):
             assert a[field] == b[field], field
     saved = json.loads((tmp_path / "records" / f"{remote[0]['key']}.json").read_text())
     assert saved["J"] == local[0]["J"]
+
+
+def test_a_robot_parameter_axis_runs_on_the_same_machinery(tmp_path):
+    records = run_sweep(BASE, {"robot.m_piston": [2.0, 3.0]}, FAST, tmp_path, progress=False)
+    assert [r["status"] for r in records] == ["ok", "ok"]
+    assert records[1]["J"] > records[0]["J"]
+    assert records[0]["robot.m_piston"] == 2.0
+    assert (tmp_path / "sweep.csv").read_text().startswith("robot.m_piston,status")
+
+
+def test_an_unknown_axis_key_is_refused_before_any_solve(tmp_path, capsys):
+    assert main(["sweep", "--vary", "robot.m_pistn=1,2", "--out", str(tmp_path / "s")]) == 2
+    assert "robot.m_pistn: unknown key" in capsys.readouterr().err
+    assert not (tmp_path / "s").exists()

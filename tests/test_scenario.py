@@ -1,0 +1,98 @@
+"""Scenario files: round trip, defaults, and a one-line error for each kind of bad input."""
+
+import tomllib
+
+import pytest
+
+from climbot.cli import main
+from climbot.gait import Site, paper_gait
+from climbot.params import Params
+from climbot.scenario import Scenario, ScenarioError, from_dict, load, to_toml
+
+
+def test_the_default_scenario_round_trips_through_its_toml():
+    scenario = Scenario()
+    again = from_dict(tomllib.loads(to_toml(scenario)))
+    assert again.params == scenario.params
+    assert again.gait() == scenario.gait() == paper_gait(Params())
+
+
+def test_config_prints_a_file_that_loads_to_the_defaults(tmp_path, capsys):
+    assert main(["config"]) == 0
+    path = tmp_path / "default.toml"
+    path.write_text(capsys.readouterr().out)
+    assert load(path).params == Params()
+    assert load(path).gait() == paper_gait(Params())
+
+
+def test_every_example_scenario_loads():
+    from pathlib import Path
+    files = sorted((Path(__file__).parent.parent / "scenarios").glob("*.toml"))
+    assert len(files) >= 3
+    for path in files:
+        load(path).climb()
+
+
+def test_sites_parse_in_metres_and_rungs():
+    assert Site.parse("1:0.4", 0.1) == Site(1, 0.4)
+    assert Site.parse("0:r3", 0.1) == Site(0, 0.3)
+    with pytest.raises(ValueError, match=r"grasp site '2:0.1' is invalid: write POLE:HEIGHT"):
+        Site.parse("2:0.1", 0.1)
+
+
+PAPER_STEPS = [{"grasping": "ab", "target": "1:0.4"}, {"grasping": "bc", "target": "0:0.1"},
+               {"grasping": "ac", "target": "1:0.1"}, {"grasping": "ab"}, {"grasping": "ab"}]
+
+
+@pytest.mark.parametrize("data, message", [
+    ({"robot": {"m_pistn": 2.0}},
+     r"robot.m_pistn: unknown key; valid keys in \[robot\] are b, L1"),
+    ({"robot": {"m_piston": "heavy"}}, r"robot.m_piston = 'heavy' is invalid: it must be a "
+                                       r"number"),
+    ({"robot": {"m_piston": -1.0}}, r"RobotParams.m_piston = -1.0 is invalid: it must be a "
+                                    r"finite number > 0"),
+    ({"limits": {"d_min": 0.1, "d_max": 0.1}}, r"Limits.d_min = 0.1 must be below "
+                                               r"Limits.d_max = 0.1"),
+    ({"truss": {"W": 1.0}}, r"truss.W = 1.0: home pose: .* W = 1.0000 m is unreachable"),
+    ({"options": {"N": 1}}, r"options.N = 1 is invalid: use an integer >= 2"),
+    ({"gait": {"steps": [{"grasping": "bc", "target": "0:0.1"}]}},
+     r"step 1: the gait must start from the home stance"),
+    ({"gait": {"steps": [{"grasping": "ab"}, {"grasping": "bc", "target": "0:0.1"}]}},
+     r"step 2: grasps with bc, but gripper c holds no site"),
+    ({"gait": {"steps": [{"grasping": "ab", "target": "1:2.0"}] + PAPER_STEPS[1:]}},
+     r"step 1: target 1:2 is 2.040 m from the site 0:0 that gripper a holds, 1.240 m beyond "
+     r"the robot's largest gripper spacing"),
+    ({"gait": {"steps": PAPER_STEPS[:3]}}, r"the gait ends with a at 0:0.1, b at 1:0.1, c at "
+                                           r"1:0.4; it must end in the home stance raised"),
+    ({"gait": {"steps": [{"grasping": "ab", "target": "1:0.4", "passive": "tau_f"}]}},
+     r"step 1: passive = 'tau_f' is not an actuator of the grasping limbs ab"),
+    ({"collision": {"obstacles": [{"name": "clamp", "vertices": [[-0.05, -0.05],
+                                                                [0.05, -0.05], [0, 0.05]]}]}},
+     r"obstacles 'clamp' covers the grasp site 0:0 that gripper a holds"),
+    ({"dynamics": {}}, r"\[dynamics\]: unknown table"),
+])
+def test_bad_scenarios_get_one_line_errors_naming_the_key(data, message):
+    with pytest.raises(ScenarioError, match=message) as info:
+        from_dict(data, "s.toml")
+    assert "\n" not in str(info.value)
+
+
+def test_a_bad_file_exits_2_with_one_line_before_any_work(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text("[robot]\nm_piston = -2.0\n")
+    assert main(["optimise", "--config", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "m_piston = -2.0 is invalid" in err[0]
+    assert not (tmp_path / "o").exists()
+    path.write_text("[robot\n")
+    assert main(["model", "--config", str(path)]) == 2
+    assert "not valid TOML" in capsys.readouterr().err
+
+
+def test_flags_override_the_file(tmp_path, capsys):
+    path = tmp_path / "wide.toml"
+    path.write_text("[truss]\nW = 0.44\n")
+    assert main(["model", "--config", str(path), "--json", str(tmp_path / "m.json")]) == 0
+    assert "W = 0.44 m" in capsys.readouterr().out
+    assert main(["model", "--config", str(path), "--W", "0.38"]) == 0
+    assert "W = 0.38 m" in capsys.readouterr().out
