@@ -144,3 +144,29 @@ def test_two_optimise_runs_write_identical_files(tmp_path):
         return d
 
     assert strip(one) == strip(two)
+
+
+def test_clearances_find_crossing_limbs_and_pass_the_baseline(baseline_dir):
+    """A limb laid along the chassis edge into limb b is found crossing, also in a
+    trajectory that only passes through that pose; the baseline keeps its limbs apart."""
+    import climbot
+    from climbot.collision import clearances
+    from climbot.files import read_trajectory
+    from climbot.params import CollisionModel
+    from climbot.trajectory import Segment, Trajectory
+    model = climbot.model_for()
+    q0 = climbot.home_pose()
+    q1 = q0.copy()
+    q1[6] = 2 * np.pi - 0.3  # limb a swung towards vertex b
+    q1[3] = 0.1
+    col = CollisionModel()
+    crossing = clearances(model, Trajectory((Segment(
+        1, "ab", "c", "tau_e", np.array([0.0, 1.0]), np.array([q1, q1]), np.zeros((2, 9)),
+        np.zeros((2, 9)), np.zeros((2, 6))),)), col)
+    assert crossing.crossing() and crossing.limb_limb_at[1] == "ab"
+    through = np.array([q0, q1, q0])
+    assert clearances(model, Trajectory((Segment(
+        1, "ab", "c", "tau_e", np.array([0.0, 1.0, 2.0]), through, np.zeros((3, 9)),
+        np.zeros((3, 9)), np.zeros((3, 6))),)), col).crossing()
+    base = clearances(model, read_trajectory(baseline_dir / "trajectory.csv"), col)
+    assert not base.crossing() and base.limb_limb > 0.15

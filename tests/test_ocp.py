@@ -241,10 +241,10 @@ def test_one_built_nlp_serves_two_robots_and_each_matches_its_own_physics():
 
 
 def test_separating_lines_keep_the_limbs_apart_at_every_point():
-    """Step 2 with a large clearance: the constraint is active and holds at the points;
-    without it the limbs come closer than that."""
+    """Step 2 alone crosses limbs a and b without the constraint (distance 0); with the
+    default model it keeps the axes 2 r + clearance apart at every point, at a price."""
     from climbot.collision import LIMB_PAIRS, limb_axes, segment_distance
-    wide = CollisionModel(clearance=0.2)  # axes >= 0.24 m apart: binding in step 2
+    wide = CollisionModel()
     params = Params(collision=wide)
     model = model_for(params)
 
