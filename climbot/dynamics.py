@@ -171,9 +171,7 @@ class SymbolicModel:
         self._cache: dict[tuple, object] = {}
 
     def _cached(self, key: tuple, build):
-        if key not in self._cache:
-            self._cache[key] = build()
-        return self._cache[key]
+        return _memo(self._cache, key, build)
 
     # ------------------------------------------------------------------ pieces
     def _grasp_sx(self, pair: str):
@@ -380,24 +378,23 @@ class RobotModel:
             setattr(self, name, bind(getattr(sym, name), self.values))
         self.body_names = sym.body_names
         self.B = sym.B
-        self._cache: dict[tuple, object] = {}
+        self._cache: dict[str, ca.Function] = {}
         _smoke_test(self.mass_matrix, self.bias)
 
-    def _bound(self, key: tuple, build):
-        if key not in self._cache:
-            self._cache[key] = build()
-        return self._cache[key]
+    def bound(self, fn: ca.Function) -> ca.Function:
+        """A symbolic model's Function bound to this robot (cached by the Function's name,
+        which names its structure: pair, passive set, limb)."""
+        return _memo(self._cache, fn.name(), lambda: bind(fn, self.values))
 
     def grasp(self, grasping: str) -> GraspFunctions:
         """Grasp constraint Functions of a pair (cached)."""
         g = self.symbolic.grasp(grasping)
-        return self._bound(("grasp", g.pair), lambda: GraspFunctions(
-            g.pair, *(bind(f, self.values) for f in (g.constraint, g.jacobian, g.drift))))
+        return GraspFunctions(g.pair, *(self.bound(f) for f in (g.constraint, g.jacobian,
+                                                                  g.drift)))
 
     def end_effector(self, limb: str) -> ca.Function:
         """ee_<limb>(q, qd) -> pose (3x1: m, m, rad), J (3x9), Jdot_qd (3x1) (cached)."""
-        f = self.symbolic.end_effector(limb)
-        return self._bound(("ee", limb), lambda: bind(f, self.values))
+        return self.bound(self.symbolic.end_effector(limb))
 
     def inverse_dynamics_function(self, grasping: str, passive=()) -> ca.Function:
         """inverse_dynamics_<pair>_<passive>(q, qd, qdd, F) -> u (6x1), lam (4x1), cond.
@@ -405,26 +402,29 @@ class RobotModel:
         See SymbolicModel.inverse_dynamics_function; the all-active sharing is
         weighted by this model's limits' ratings.
         """
-        f = self.symbolic.inverse_dynamics_function(grasping, passive)
-        return self._bound(("inverse", f.name()), lambda: bind(f, self.values))
+        return self.bound(self.symbolic.inverse_dynamics_function(grasping, passive))
 
     def forward_dynamics_function(self, grasping: str, passive=None) -> ca.Function:
         """forward_dynamics_<pair>[_<passive>](q, qd, u, F) -> qdd (9x1) [, lam] (cached).
 
         See SymbolicModel.forward_dynamics_function.
         """
-        f = self.symbolic.forward_dynamics_function(grasping, passive)
-        return self._bound(("forward", f.name()), lambda: bind(f, self.values))
+        return self.bound(self.symbolic.forward_dynamics_function(grasping, passive))
 
     def reduced_function(self, grasping: str, passive) -> ca.Function:
         """reduced_<pair>_<passive>(q, qd) -> D, C, g, G, J, Gdot_qdn (Eq. 5-6; see
         SymbolicModel.reduced_function)."""
-        f = self.symbolic.reduced_function(grasping, passive)
-        return self._bound(("reduced", f.name()), lambda: bind(f, self.values))
+        return self.bound(self.symbolic.reduced_function(grasping, passive))
 
     def independent_indices(self, passive) -> list[int]:
         """Indices in q of the active joints' coordinates (the paper's IGCs)."""
         return independent_indices(passive)
+
+
+def _memo(cache: dict, key, build):
+    if key not in cache:
+        cache[key] = build()
+    return cache[key]
 
 
 def _smoke_test(mass_matrix: ca.Function, bias: ca.Function) -> None:

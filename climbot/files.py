@@ -152,8 +152,8 @@ def step_summaries(traj: Trajectory, efforts: dict) -> list[dict]:
     """MODEL.md's per-step summary records: grasp, moving, passive, peaks, J, work, info."""
     out = []
     for seg, eff in zip(traj.segments, efforts["steps"]):
-        out.append({"step": seg.step, "cycle": seg.cycle, "grasping": seg.grasping, "moving": seg.moving,
-                    "passive": seg.passive, "t_start": float(seg.t[0]),
+        out.append({"step": seg.step, "cycle": seg.cycle, "grasping": seg.grasping,
+                    "moving": seg.moving, "passive": seg.passive, "t_start": float(seg.t[0]),
                     "t_end": float(seg.t[-1]), "peak_abs": eff["peak_abs"],
                     "peak_signed": eff["peak_signed"], "J": eff["J"], "work": eff["work"],
                     **seg.info})

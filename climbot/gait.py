@@ -29,7 +29,7 @@ import numpy as np
 
 from .closure import home_anchors, home_pose
 from .dynamics import model_for, moving_limb, normalise_pair, normalise_passive
-from .kinematics import NQ, jack_index, motor_index
+from .kinematics import NQ, jack_index, joint_bounds, motor_index
 from .params import LIMBS, Params, Truss
 
 
@@ -337,15 +337,6 @@ def _nearest_pose_solver(params: Params):
                       "ipopt.sb": "yes", "ipopt.bound_relax_factor": 0.0})
 
 
-def _bounds(params: Params) -> tuple[np.ndarray, np.ndarray]:
-    lo, hi = np.full(NQ, -np.inf), np.full(NQ, np.inf)
-    lim = params.limits
-    for k in LIMBS:
-        lo[jack_index(k)], hi[jack_index(k)] = lim.d_min, lim.d_max
-        lo[motor_index(k)], hi[motor_index(k)] = lim.motor_range(k)
-    return lo, hi
-
-
 def boundary_configurations(params: Params | None = None, gait: Gait | None = None
                             ) -> tuple[np.ndarray, ...]:
     """C0..Cn: closed configurations at the start and end of each step of `gait`.
@@ -372,7 +363,7 @@ def boundary_configurations(params: Params | None = None, gait: Gait | None = No
 def _boundary_configurations(params: Params, gait: Gait) -> tuple[np.ndarray, ...]:
     truss = params.truss
     c0 = home_pose(params)
-    lo, hi = _bounds(params)
+    lo, hi = joint_bounds(params.limits)
     solver = _nearest_pose_solver(params)
     home_dir = {k: c0[2] + c0[motor_index(k)] for k in LIMBS}
     configs = [c0]

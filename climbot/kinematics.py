@@ -16,6 +16,7 @@ import math
 from dataclasses import dataclass
 
 import casadi as ca
+import numpy as np
 
 from .params import LIMBS, ROBOT_FIELDS, VERTEX_ANGLES
 
@@ -44,6 +45,15 @@ def jack_index(limb: str) -> int:
 def motor_index(limb: str) -> int:
     """Index of phi_limb in q."""
     return 6 + LIMBS.index(limb)
+
+
+def joint_bounds(limits) -> tuple:
+    """Lower and upper bounds (9,) of q: jack strokes and motor ranges; x, y, psi free."""
+    lo, hi = np.full(NQ, -np.inf), np.full(NQ, np.inf)
+    for k in LIMBS:
+        lo[jack_index(k)], hi[jack_index(k)] = limits.d_min, limits.d_max
+        lo[motor_index(k)], hi[motor_index(k)] = limits.motor_range(k)
+    return lo, hi
 
 
 @dataclass(frozen=True)

@@ -133,17 +133,13 @@ def animate_cycle(traj: Trajectory, params, path: Path, frames_per_step: int = 1
     limbs = [ax.plot([], [], lw=3, solid_capstyle="round")[0] for _ in LIMBS]
     grips = ax.scatter([0, 0, 0], [0, 0, 0], s=30, color="k", zorder=3)
     label = ax.text(0.02, 0.98, "", transform=ax.transAxes, va="top", fontsize=9)
-    r = params.robot.vertex_radius
 
     def draw(n):
         seg, i = samples[n]
         q = seg.q[i]
-        verts = [q[:2] + r * np.array([np.cos(q[2] + a), np.sin(q[2] + a)])
-                 for a in np.radians([210, 330, 90, 210])]
-        chassis.set_data(*np.array(verts).T)
+        verts = np.asarray(model.vertices(q)).T
+        chassis.set_data(*np.vstack([verts, verts[:1]]).T)
         g = np.asarray(model.grippers(q))
-        for k, line in enumerate(limbs):
-            line.set_linewidth(3)
         for k, line in enumerate(limbs):
             line.set_data([verts[k][0], g[0, k]], [verts[k][1], g[1, k]])
         grips.set_offsets(g.T)

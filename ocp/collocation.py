@@ -60,9 +60,9 @@ import casadi as ca
 import numpy as np
 
 from climbot.collision import LIMB_PAIRS
-from climbot.dynamics import RobotModel, bind, moving_limb, normalise_pair, symbolic_model
-from climbot.kinematics import EFFORT_COORDINATE, MOTOR_OF, NQ, jack_index, motor_index
-from climbot.params import LIMBS, ROBOT_FIELDS, Limits
+from climbot.dynamics import RobotModel, moving_limb, normalise_pair, symbolic_model
+from climbot.kinematics import EFFORT_COORDINATE, MOTOR_OF, NQ, motor_index
+from climbot.params import LIMBS, ROBOT_FIELDS
 
 DYNAMICS_SCALE = np.array([100, 100, 10, 100, 100, 100, 10, 10, 10], float)
 """Row scaling of the dynamics residual: 100 N for force rows, 10 N·m for torque rows."""
@@ -175,15 +175,6 @@ class PhaseVars:
     angle_row: int | None = None
 
 
-def joint_bounds(limits: Limits) -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper bounds of q: jack strokes and motor ranges; x, y, psi free."""
-    lo, hi = np.full(NQ, -np.inf), np.full(NQ, np.inf)
-    for k in LIMBS:
-        lo[jack_index(k)], hi[jack_index(k)] = limits.d_min, limits.d_max
-        lo[motor_index(k)], hi[motor_index(k)] = limits.motor_range(k)
-    return lo, hi
-
-
 @lru_cache(maxsize=None)
 def chain_dets_symbolic(pair: str) -> ca.Function:
     """chain_dets_<pair>(q, theta) -> det (2x1): det A[:, (x, y, psi, phi_c)] for the pair's
@@ -198,7 +189,7 @@ def chain_dets_symbolic(pair: str) -> ca.Function:
 
 def chain_dets(model: RobotModel, pair: str) -> ca.Function:
     """chain_dets_<pair>(q) -> det (2x1) of one robot (see chain_dets_symbolic)."""
-    return bind(chain_dets_symbolic(pair), model.values)
+    return model.bound(chain_dets_symbolic(pair))
 
 
 @lru_cache(maxsize=None)
@@ -477,4 +468,4 @@ def _compiled_library(solver: ca.Function) -> Path:
 BACKENDS = ("sx", "mx", "compiled")
 
 __all__ = ["Transcription", "PhaseDef", "CollisionStructure", "ParameterLayout",
-           "joint_bounds", "point_function", "separation_function", "chain_dets"]
+           "point_function", "separation_function", "chain_dets"]

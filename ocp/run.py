@@ -18,10 +18,6 @@ from climbot.trajectory import Trajectory
 from .search import gait_to_dict, run_search, schedule_label, schedules_for
 from .step import OCPOptions
 
-ENUMERATION_LIMIT = 64
-"""Spans with more schedules than this are searched by the neighbourhood policy."""
-
-
 class NoValidSolution(RuntimeError):
     """Every candidate failed, or the best one breaks a check; the records say how."""
 
@@ -45,8 +41,7 @@ def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int 
         schedule: fix the passive effort of every step ("" for all six active) instead
             of searching.
         workers: processes for the candidate solves.
-        policy: "enumerate" or "neighbourhood"; default: enumerate up to
-            ENUMERATION_LIMIT schedules, else the neighbourhood search.
+        policy: "enumerate", "neighbourhood", or None for ocp.search.run_search's default.
 
     Returns the summary dict written to summary.json.
 
@@ -60,9 +55,6 @@ def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int 
     if step is not None and not 1 <= step <= n:
         raise ValueError(f"step = {step!r} is invalid: this gait has steps 1..{n}")
     span = (step - 1, step - 1) if step is not None else (0, n - 1)
-    if policy is None:
-        policy = ("enumerate" if len(schedules_for(gait, span, opts.design_space))
-                  <= ENUMERATION_LIMIT else "neighbourhood")
     found = run_search(params, gait, opts, span, out / "candidates", workers, policy,
                        fixed=schedule, progress=progress)
     best = found["best"]

@@ -52,6 +52,8 @@ from climbot.trajectory import Segment, Trajectory, trapezoid
 from .step import OCPOptions, gait_problem, step_candidates
 
 POLICIES = ("enumerate", "neighbourhood")
+ENUMERATION_LIMIT = 64
+"""By default, spans with more schedules than this are searched by the neighbourhood."""
 RESULT_MODULES = ("climbot/params.py", "climbot/kinematics.py", "climbot/dynamics.py",
                   "climbot/closure.py", "climbot/gait.py", "climbot/baseline.py",
                   "climbot/collision.py", "ocp/collocation.py", "ocp/solution.py",
@@ -287,13 +289,14 @@ class Search:
 
 
 def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
-               folder: Path | None, workers: int = 1, policy: str = "enumerate",
+               folder: Path | None, workers: int = 1, policy: str | None = None,
                fixed: tuple | None = None, progress=True, seed=None) -> dict:
     """The search policy: every command that chooses passive schedules calls this.
 
     Args:
         span: (first, last) 0-based indices of the steps optimised together.
-        policy: "enumerate" or "neighbourhood" (see the module doc).
+        policy: "enumerate" or "neighbourhood" (see the module doc); None enumerates up
+            to ENUMERATION_LIMIT schedules and searches the neighbourhood beyond.
         fixed: a schedule to solve alone (no relaxation, no search).
         seed: a decision vector to start the relaxation (or the fixed schedule) from,
             instead of the consistent baseline (a sweep's continuation).
@@ -302,6 +305,9 @@ def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
     solved), "relaxation" (its record or None), "best" (the valid record of least J or
     None), "best_trajectory", "policy", "solves" (solved in this run) and "loaded".
     """
+    if policy is None:
+        policy = ("enumerate" if len(schedules_for(gait, span, opts.design_space))
+                  <= ENUMERATION_LIMIT else "neighbourhood")
     if policy not in POLICIES:
         raise ValueError(f"policy = {policy!r} is invalid: use one of {', '.join(POLICIES)}")
     search = Search(params, gait, opts, span, folder, workers, progress)

@@ -18,11 +18,11 @@ import numpy as np
 from climbot.collision import (LIMB_PAIRS, limb_axes, segment_distance,
                                segment_polygon_distance, separating_line)
 from climbot.dynamics import RobotModel
-from climbot.kinematics import EFFORTS, MOTOR_OF
+from climbot.kinematics import EFFORTS, MOTOR_OF, joint_bounds
 from climbot.params import LIMBS, CollisionModel, Limits
 from climbot.trajectory import Segment, Trajectory
 
-from .collocation import REACTION_SCALE, Transcription, chain_dets, joint_bounds
+from .collocation import REACTION_SCALE, Transcription, chain_dets
 
 VALID_VIOLATION = 1e-7
 """Largest constraint violation (scaled units: m, m/s, 100 N) of a valid solution."""

@@ -145,8 +145,7 @@ def solve_point(task: dict) -> dict:
         return {**record, "status": "unreachable", "reason": str(exc)}
     opts = _ocp(scenario, sweep)
     fixed = (tuple(PAPER_PASSIVE) * gait.cycles) if sweep.schedules == "paper" else None
-    found = run_search(params, gait, opts, (0, len(gait.steps) - 1), None, 1,
-                       "enumerate" if gait.cycles == 1 else "neighbourhood", fixed=fixed,
+    found = run_search(params, gait, opts, (0, len(gait.steps) - 1), None, 1, fixed=fixed,
                        progress=False, seed=_load_warm(task))
     elapsed = time.perf_counter() - t0
     record["warm_start"] = task.get("warm_from") or ""

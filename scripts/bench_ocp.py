@@ -39,7 +39,7 @@ from climbot.files import atomic_write_json
 from climbot.gait import boundary_configurations
 from climbot.kinematics import EFFORTS, NQ, motor_index
 from climbot.params import Params
-from ocp.collocation import joint_bounds
+from climbot.kinematics import joint_bounds
 from ocp.step import GaitProblem, OCPOptions, approach_angle, baseline_guess
 
 
