@@ -158,6 +158,8 @@ def cmd_optimise(args) -> int:
         schedule = check_schedule(gait, span, (args.passive,))
     elif args.schedule is not None:
         schedule = check_schedule(gait, span, tuple(p.strip() for p in args.schedule.split(",")))
+    from .gait import boundary_configurations
+    boundary_configurations(params, gait)  # an unreachable pose fails here, before the build
     what = (f"step {args.step}" if args.step else
             f"{o.cycles} cycle(s) of {n // o.cycles} steps")
     print(f"climbot optimise: {what} on {_truss_text(params)}, N = {o.N}, {o.design_space} "

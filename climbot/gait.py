@@ -28,12 +28,13 @@ import casadi as ca
 import numpy as np
 
 from .closure import home_anchors, home_pose
+from .errors import InputError
 from .dynamics import model_for, moving_limb, normalise_pair, normalise_passive
 from .kinematics import NQ, jack_index, joint_bounds, motor_index
 from .params import LIMBS, Params, Truss
 
 
-class GaitError(ValueError):
+class GaitError(InputError):
     """A gait is inconsistent: the message names the step, the gripper and what is valid."""
 
 
@@ -317,7 +318,7 @@ def quintic(tau):
     return s, ds, dds
 
 
-class BoundaryError(ValueError):
+class BoundaryError(InputError):
     """No reachable boundary configuration satisfies the step's grasps and limits."""
 
 

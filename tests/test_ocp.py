@@ -260,3 +260,20 @@ def test_separating_lines_keep_the_limbs_apart_at_every_point():
     assert closest(with_lines) >= wide.limb_gap - 1e-7
     assert closest(free) < wide.limb_gap - 1e-3
     assert with_lines.cost > free.cost
+
+
+def test_verify_fails_a_file_whose_limbs_cross(tmp_path, capsys):
+    """The collision-free step 2 crosses limbs a and b: its file has exact efforts, so
+    only the clearance check can fail it; the constrained solution passes."""
+    pytest.importorskip("mujoco")
+    from climbot.cli import main
+    from climbot.reports import run_summary, write_run
+    for name, collision in (("free", OFF), ("kept", PARAMS.collision)):
+        params = Params(collision=collision)
+        res = problem_for((2,), OCPOptions(N=20), collision).solve(("tau_e",), params, GAIT)
+        assert res.valid
+        write_run(tmp_path / name, res.trajectory, run_summary(res.trajectory, params, "test"))
+    assert main(["verify", str(tmp_path / "free")]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL" in out and "(capsules overlap)" in out and "distance 0.0000 m" in out
+    assert main(["verify", str(tmp_path / "kept")]) == 0

@@ -96,3 +96,15 @@ def test_flags_override_the_file(tmp_path, capsys):
     assert "W = 0.44 m" in capsys.readouterr().out
     assert main(["model", "--config", str(path), "--W", "0.38"]) == 0
     assert "W = 0.38 m" in capsys.readouterr().out
+
+
+def test_an_unreachable_grasp_exits_2_before_the_nlp_is_built(tmp_path, capsys, monkeypatch):
+    import ocp.search
+
+    def no_build(*args, **kwargs):
+        raise AssertionError("the NLP was built for an unreachable scenario")
+    monkeypatch.setattr(ocp.search, "gait_problem", no_build)
+    assert main(["optimise", "--H", "0.7", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "error: gait step 1: target 1:0.7 is 0.806 m from the site 0:0" in err[-1]
+    assert not (tmp_path / "o").exists()
