@@ -9,8 +9,9 @@ effort is a bound), so a search costs solves, not builds.  Two policies:
     climb has 2^(5K) schedules).  Round the relaxation: per step, the
     candidate motor that carries less of the relaxation's effort
     (∫ (u/u_ref)² dt) becomes passive.  Then improve by one-step flips: solve
-    every schedule that differs from the incumbent in one step, move to the
-    best if it is better, and repeat until no flip improves.  Every solve is
+    every schedule that differs from the incumbent in one step, and the
+    schedule that makes every improving flip at once (the first per step),
+    move to the best if it is better, and repeat until no flip improves.  Every solve is
     warm-started from the relaxation, so the result does not depend on
     order, worker count or timing.
 
@@ -116,9 +117,13 @@ def unpack(arrays, meta: list) -> Trajectory:
                             for i, m in enumerate(meta)))
 
 
-def _save(folder: Path, key: str, record: dict, traj: Trajectory) -> None:
+def _save(folder: Path, key: str, record: dict, traj: Trajectory, x=None) -> None:
+    """A candidate's record (.json) and trajectory (.npz, with its decision vector x when
+    given: the relaxation's, which seeds the other solves of a resumed search)."""
     folder.mkdir(parents=True, exist_ok=True)
     arrays, meta = pack(traj)
+    if x is not None:
+        arrays["x"] = np.asarray(x)
     tmp = folder / f".{key}.npz.tmp"
     with open(tmp, "wb") as fh:
         np.savez(fh, **arrays)
@@ -126,13 +131,15 @@ def _save(folder: Path, key: str, record: dict, traj: Trajectory) -> None:
     atomic_write_json(folder / f"{key}.json", {**record, "segments": meta})
 
 
-def _load(folder: Path, key: str) -> tuple[dict, Trajectory] | None:
+def _load(folder: Path, key: str) -> tuple[dict, Trajectory, object] | None:
+    """(record, trajectory, x or None) of a stored candidate, or None."""
     rec_path, arr_path = folder / f"{key}.json", folder / f"{key}.npz"
     if not (rec_path.is_file() and arr_path.is_file()):
         return None
     record = json.loads(rec_path.read_text())
     meta = record.pop("segments")
-    return record, unpack(np.load(arr_path), meta)
+    arrays = np.load(arr_path)
+    return record, unpack(arrays, meta), (arrays["x"] if "x" in arrays.files else None)
 
 
 def _solve_one(task: dict) -> tuple[dict, dict]:
@@ -193,10 +200,10 @@ class Search:
     def _cached(self, schedule):
         return None if self.folder is None else _load(self.folder, self._key(schedule))
 
-    def _store(self, schedule, record, traj) -> None:
+    def _store(self, schedule, record, traj, x=None) -> None:
         self.results[schedule] = (record, traj)
         if self.folder is not None:
-            _save(self.folder, self._key(schedule), record, traj)
+            _save(self.folder, self._key(schedule), record, traj, x)
 
     def _task(self, schedule, x0, want_x=False) -> dict:
         return {"params": self.params, "gait": self.gait, "opts": self.opts,
@@ -206,9 +213,11 @@ class Search:
         """All six active in every step, from the baseline; its x seeds every other solve."""
         all_active = tuple("" for _ in self.steps)
         hit = self._cached(all_active)
-        if hit is not None and not need_x:
-            self.results[all_active] = hit
+        if hit is not None and (not need_x or hit[2] is not None or not hit[0]["valid"]):
+            self.results[all_active] = hit[:2]
             self.relaxation = hit[0]
+            if hit[0]["valid"]:
+                self.x_relax = hit[2]
             self.loaded += 1
             self.say(f"relaxation (all active): loaded, J = {hit[0]['J']:.5f}")
             return hit[0]
@@ -216,7 +225,7 @@ class Search:
         seed = None if self.seed is None else self.seed.tolist()
         record, payload = _solve_one(self._task(all_active, seed, want_x=True))
         self.solved += 1
-        self._store(all_active, record, _traj_from(payload))
+        self._store(all_active, record, _traj_from(payload), payload["x"])
         self.relaxation = record
         if record["valid"]:
             self.x_relax = payload["x"]
@@ -232,7 +241,7 @@ class Search:
                 continue
             hit = self._cached(s)
             if hit is not None:
-                self.results[s] = hit
+                self.results[s] = hit[:2]
                 self.loaded += 1
             else:
                 todo.append(s)
@@ -346,7 +355,15 @@ def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
             if not flips:
                 break
             order += flips
-            search.solve_batch(flips)
+            here = search.results[incumbent][0]
+            better = [f for f, r in zip(flips, search.solve_batch(flips))
+                      if r["valid"] and (not here["valid"] or r["J"] < here["J"])]
+            if len(better) > 1:  # the improving flips are in different steps: try them all
+                merged = tuple(next((f[k] for f in better if f[k] != incumbent[k]), c)
+                               for k, c in enumerate(incumbent))
+                if merged not in order:
+                    order.append(merged)
+                    search.solve_batch([merged])
             rec, _ = search.best(order)
             if rec is None or tuple(rec["schedule"]) == incumbent:
                 break

@@ -36,20 +36,21 @@ import casadi as ca
 import numpy as np
 
 from climbot.files import atomic_write_json
-from climbot.gait import boundary_configurations
+from climbot.gait import boundary_configurations, paper_gait
 from climbot.kinematics import EFFORTS, NQ, motor_index
-from climbot.params import Params
+from climbot.params import CollisionModel, Params
 from climbot.kinematics import joint_bounds
 from ocp.step import GaitProblem, OCPOptions, approach_angle, baseline_guess
 
 
 def bench_climbot(params: Params, N: int, repeat: int) -> tuple[dict, object]:
     t0 = time.perf_counter()
-    problem = GaitProblem(params, (1,), OCPOptions(N=N))
+    gait = paper_gait(params)
+    problem = GaitProblem(gait, 0, 0, OCPOptions(N=N), params.collision)
     build = time.perf_counter() - t0
     best = None
     for _ in range(repeat):
-        res = problem.solve(("tau_e",))
+        res = problem.solve(("tau_e",), params, gait)
         if best is None or res.solve_time < best.solve_time:
             best = res
     return {"J": best.cost, "status": best.status, "iterations": best.iterations,
@@ -63,7 +64,8 @@ def bench_rockit(params: Params, N: int, repeat: int, expand: bool, max_wall: fl
     from rockit import DirectCollocation, Ocp
     from climbot import model_for
     model = model_for(params)
-    guess = baseline_guess(params, (1,), ("tau_e",), N)
+    gait = paper_gait(params)
+    guess = baseline_guess(params, gait, 0, 0, ("tau_e",), N)
     if start is not None:  # climbot's optimum as the initial guess
         seg = start.trajectory.segments[0]
         guess.q[0], guess.v[0], guess.a[0], guess.u[0] = seg.q, seg.qd, seg.qdd, seg.u
@@ -99,13 +101,13 @@ def bench_rockit(params: Params, N: int, repeat: int, expand: bool, max_wall: fl
     wmax = np.array(params.limits.effort_limits()) / ratings
     for i, j in enumerate(active):
         ocp.subject_to(-wmax[j] <= (w[i] <= wmax[j]))
-    q0 = boundary_configurations(params)[0]
+    q0 = boundary_configurations(params, gait)[0]
     ocp.subject_to(ocp.at_t0(q) == q0)
     ocp.subject_to(ocp.at_t0(v) == 0)
     grip_c = model.grippers(q)[:, 2]
     t = params.truss
     ocp.subject_to(ocp.at_tf(grip_c) == ca.vertcat(t.W, t.H))
-    ocp.subject_to(ocp.at_tf(q[2] + q[motor_index("c")]) == approach_angle(params))
+    ocp.subject_to(ocp.at_tf(q[2] + q[motor_index("c")]) == approach_angle(params, gait))
     ind = model.independent_indices("tau_e")
     ocp.subject_to(ocp.at_tf(v[ind]) == 0)  # the rest follows from A v = 0
     ocp.solver("ipopt", {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
@@ -160,7 +162,7 @@ def main(argv=None) -> int:
     ap.add_argument("--max-wall", type=float, default=1800.0,
                     help="IPOPT wall-time limit per rockit solve, s (its status says if hit)")
     args = ap.parse_args(argv)
-    params = Params()
+    params = Params(collision=CollisionModel(enabled=False))  # rockit's model has no lines
     climbot_res, optimum = bench_climbot(params, args.N, args.repeat)
     res = {"casadi": ca.__version__, "N": args.N, "climbot": climbot_res,
            "rockit_start": args.rockit_start}

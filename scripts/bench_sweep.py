@@ -1,12 +1,15 @@
-"""Benchmark: sweep throughput with 1 and 2 workers, and continuation against cold starts.
+"""Benchmark: sweep throughput, a robot-parameter axis against a truss axis, workers.
 
-    python scripts/bench_sweep.py [--N 40] [--W 0.38,0.39,0.4,0.41] [--h 0.09,0.1,0.11]
+    python scripts/bench_sweep.py [--N 40] [--points 4] [--workers 1,2] [--json FILE]
 
-Runs the same sweep (the paper's schedule per point, so each point is one
-cycle solve) four times into fresh folders: 1 and 2 workers, warm
-(continuation) and cold.  Reports points per minute of wall time, excluding
-the one NLP build (done before the timed part; forked workers inherit it),
-and the IPOPT iterations summed over the points.
+The NLP is built once before the timed part (forked workers inherit it).
+Each point solves the paper's schedule on the whole cycle (one solve), so
+the figures are per solve.  Two sweeps of the same size run side by side:
+  * a truss axis: truss.W from 0.38 to 0.41 m;
+  * a robot axis: robot.m_piston from 1.8 to 2.4 kg.
+The robot enters the NLP through p exactly as the truss does, so a point
+should cost the same on either axis: the ratio is the check.  Reports
+points per minute of wall time and the IPOPT iterations summed over points.
 """
 
 from __future__ import annotations
@@ -16,47 +19,50 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from climbot.files import atomic_write_json
-from climbot.params import Params
-from ocp.step import OCPOptions
-from ocp.sweep import SweepOptions, _problem, parse_axis, run_sweep
+from climbot.scenario import Scenario
+from ocp.step import OCPOptions, gait_problem
+from ocp.sweep import SweepOptions, _ocp, run_sweep
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--N", type=int, default=40)
-    ap.add_argument("--W", default="0.38,0.39,0.4,0.41")
-    ap.add_argument("--h", default="0.09,0.1,0.11")
+    ap.add_argument("--points", type=int, default=4)
+    ap.add_argument("--workers", default="1,2")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
-    Ws, hs = parse_axis("W", args.W), parse_axis("h", args.h)
-    opts = SweepOptions(OCPOptions(N=args.N), schedules="paper")
+    base = Scenario().with_values({"options.N": args.N})
+    opts = SweepOptions(OCPOptions(), schedules="paper")
     t0 = time.perf_counter()
-    _problem(Params(), opts)
+    gait = base.climb()
+    gait_problem(gait, 0, len(gait.steps) - 1, _ocp(base, opts), base.params.collision)
     build = time.perf_counter() - t0
-    print(f"{len(Ws) * len(hs)} points, N = {args.N}; NLP build {build:.1f} s (once)")
-    out = {"build_s": build, "points": len(Ws) * len(hs)}
-    for workers in (1, 2):
-        for warm in (False, True):
+    axes = {"truss axis": {"truss.W": np.linspace(0.38, 0.41, args.points).round(6).tolist()},
+            "robot axis": {"robot.m_piston": np.linspace(1.8, 2.4, args.points).round(6)
+                           .tolist()}}
+    print(f"{args.points} points per axis, N = {args.N}; NLP build {build:.1f} s (once)")
+    out = {"build_s": build, "points": args.points, "N": args.N}
+    for workers in (int(w) for w in args.workers.split(",")):
+        for name in ("truss axis", "robot axis"):  # alternate, so load drifts hit both
             with tempfile.TemporaryDirectory() as tmp:
                 t0 = time.perf_counter()
-                recs = run_sweep(Params(), Ws, hs, [0.4], opts, Path(tmp), workers,
-                                 progress=False, continuation=warm)
+                recs = run_sweep(base, axes[name], opts, Path(tmp), workers, progress=False)
                 wall = time.perf_counter() - t0
             its = sum(r.get("iterations") or 0 for r in recs)
             ok = sum(r["status"] == "ok" for r in recs)
-            key = f"workers{workers}_{'warm' if warm else 'cold'}"
-            out[key] = {"wall_s": wall, "points_per_min": 60 * len(recs) / wall,
-                        "iterations": its, "ok": ok}
-            print(f"  {workers} worker(s), {'continuation' if warm else 'cold starts '}: "
-                  f"{wall:6.1f} s, {60 * len(recs) / wall:5.1f} points/min, "
-                  f"{its} IPOPT iterations, {ok}/{len(recs)} ok", flush=True)
-    for warm in ("cold", "warm"):
-        ratio = out[f"workers1_{warm}"]["wall_s"] / out[f"workers2_{warm}"]["wall_s"]
-        print(f"  two workers against one ({warm}): {ratio:.2f}x")
-    for w in (1, 2):
-        ratio = out[f"workers{w}_cold"]["wall_s"] / out[f"workers{w}_warm"]["wall_s"]
-        print(f"  continuation against cold, {w} worker(s): {ratio:.2f}x")
+            out[f"{name}, {workers} worker(s)"] = {
+                "wall_s": wall, "points_per_min": 60 * len(recs) / wall, "iterations": its,
+                "ok": ok, "s_per_iteration": wall * workers / max(its, 1)}
+            print(f"  {name}, {workers} worker(s): {wall:6.1f} s, "
+                  f"{60 * len(recs) / wall:5.1f} points/min, {its} IPOPT iterations, "
+                  f"{ok}/{len(recs)} ok", flush=True)
+        t, r = out[f"truss axis, {workers} worker(s)"], out[f"robot axis, {workers} worker(s)"]
+        print(f"  robot axis against truss axis, {workers} worker(s): wall "
+              f"{r['wall_s'] / t['wall_s']:.2f}x, per iteration "
+              f"{r['s_per_iteration'] / t['s_per_iteration']:.2f}x")
     if args.json:
         atomic_write_json(args.json, out)
     return 0

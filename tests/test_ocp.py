@@ -277,3 +277,41 @@ def test_verify_fails_a_file_whose_limbs_cross(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "FAIL" in out and "(capsules overlap)" in out and "distance 0.0000 m" in out
     assert main(["verify", str(tmp_path / "kept")]) == 0
+
+
+@pytest.mark.slow
+def test_the_neighbourhood_search_finds_the_enumerations_best_cycle(tmp_path):
+    """On one cycle (N = 20 here) the neighbourhood search ends on the schedule that
+    enumerating all 32 finds, with fewer distinct schedules; the records are shared."""
+    opts = OCPOptions(N=20)
+    full = run_search(PARAMS, GAIT, opts, (0, 4), tmp_path, workers=2, policy="enumerate",
+                      progress=None)
+    local = run_search(PARAMS, GAIT, opts, (0, 4), tmp_path, workers=2,
+                       policy="neighbourhood", progress=None)
+    assert full["best"]["valid"] and local["best"]["valid"]
+    assert local["best"]["schedule"] == full["best"]["schedule"]
+    assert local["best"]["J"] == full["best"]["J"]
+    assert len(local["candidates"]) < len(full["candidates"])
+    assert local["relaxation"]["J"] <= local["best"]["J"]
+
+
+@pytest.mark.slow
+def test_a_two_cycle_climb_closes_two_rungs_up_and_passes_verify(tmp_path, capsys):
+    """Ten steps as one problem: steps count on, the cycle column says which, it ends at
+    home + (0, 2h), stays inside the strokes and passes MuJoCo's check."""
+    pytest.importorskip("mujoco")
+    from climbot.cli import main
+    from climbot.files import read_trajectory
+    best = ("tau_d", "tau_e", "tau_d", "tau_d", "tau_d")
+    assert main(["optimise", "--cycles", "2", "--N", "20", "--schedule",
+                 ",".join(best * 2), "--out", str(tmp_path), "--no-animation"]) == 0
+    traj = read_trajectory(tmp_path / "trajectory.csv")
+    assert [s.step for s in traj.segments] == list(range(1, 11))
+    assert [s.cycle for s in traj.segments] == [1] * 5 + [2] * 5
+    end = climbot.home_pose(PARAMS, lift=2 * PARAMS.truss.h)
+    assert np.allclose(traj.segments[-1].q[-1], end, atol=1e-9)
+    q = np.concatenate([s.q for s in traj.segments])
+    assert q[:, 3:6].min() >= PARAMS.limits.d_min - 1e-9
+    assert q[:, 3:6].max() <= PARAMS.limits.d_max + 1e-9
+    capsys.readouterr()
+    assert main(["verify", str(tmp_path / "trajectory.csv")]) == 0
