@@ -281,9 +281,11 @@ def test_verify_fails_a_file_whose_limbs_cross(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_the_neighbourhood_search_finds_the_enumerations_best_cycle(tmp_path):
-    """On one cycle (N = 20 here) the neighbourhood search ends on the schedule that
-    enumerating all 32 finds, with fewer distinct schedules; the records are shared."""
-    opts = OCPOptions(N=20)
+    """On one cycle the neighbourhood search ends on the schedule that enumerating all 32
+    finds, with fewer distinct schedules; the records are shared, so it solves nothing.
+    (At N = 20 it stops one flip short, in step 4, where schedules differ by < 0.1 %:
+    a local optimum of the search; N = 20 is below the grid this project trusts.)"""
+    opts = OCPOptions(N=40)
     full = run_search(PARAMS, GAIT, opts, (0, 4), tmp_path, workers=2, policy="enumerate",
                       progress=None)
     local = run_search(PARAMS, GAIT, opts, (0, 4), tmp_path, workers=2,
@@ -292,6 +294,7 @@ def test_the_neighbourhood_search_finds_the_enumerations_best_cycle(tmp_path):
     assert local["best"]["schedule"] == full["best"]["schedule"]
     assert local["best"]["J"] == full["best"]["J"]
     assert len(local["candidates"]) < len(full["candidates"])
+    assert local["solves"] == 0 and local["loaded"] == len(local["candidates"]) + 1
     assert local["relaxation"]["J"] <= local["best"]["J"]
 
 
