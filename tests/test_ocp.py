@@ -318,3 +318,25 @@ def test_a_two_cycle_climb_closes_two_rungs_up_and_passes_verify(tmp_path, capsy
     assert q[:, 3:6].max() <= PARAMS.limits.d_max + 1e-9
     capsys.readouterr()
     assert main(["verify", str(tmp_path / "trajectory.csv")]) == 0
+
+
+def test_an_obstacle_in_limb_cs_path_is_kept_out_of():
+    """scenarios/bracket.toml: step 1's optimum without the obstacle passes limb c through
+    it; with it, the axis keeps radius + clearance from it at every point, at a price."""
+    from pathlib import Path
+
+    from climbot.collision import clearances
+    from climbot.scenario import load
+    scenario = load(Path(__file__).parent.parent / "scenarios" / "bracket.toml")
+    params, gait = scenario.params, scenario.gait()
+    col = params.collision
+    kept = problem_for((1,), OCPOptions(N=40), col, gait).solve(("tau_e",), params, gait)
+    free = problem_for((1,), OCPOptions(N=40), PARAMS.collision).solve(("tau_e",), PARAMS,
+                                                                       GAIT)
+    assert kept.valid and free.valid
+    model = model_for(params)
+    assert clearances(model, free.trajectory, col).limb_obstacle == 0.0
+    at_points = clearances(model, kept.trajectory, col, per_interval=1)
+    assert at_points.limb_obstacle >= col.obstacle_gap - 1e-7
+    assert not clearances(model, kept.trajectory, col).crossing()
+    assert kept.cost > free.cost

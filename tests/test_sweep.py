@@ -40,6 +40,14 @@ def test_an_unreachable_point_is_a_failure_with_its_reason(swept):
     assert (out / "points" / ok["key"] / "trajectory.csv").is_file()
 
 
+def test_a_points_files_pass_verify_with_its_limbs_apart(swept):
+    pytest.importorskip("mujoco")
+    from climbot.verify import verify_file
+    out, records = swept
+    report = verify_file(out / "points" / records[0]["key"] / "trajectory.csv", plot=False)
+    assert report.passed and not report.clearance["capsules_overlap"]
+
+
 def test_an_interrupted_sweep_resumes_and_ends_with_the_same_csv(swept, capsys):
     out, records = swept
     before = (out / "sweep.csv").read_text()
