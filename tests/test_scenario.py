@@ -108,3 +108,16 @@ def test_an_unreachable_grasp_exits_2_before_the_nlp_is_built(tmp_path, capsys, 
     err = capsys.readouterr().err.strip().splitlines()
     assert "error: gait step 1: target 1:0.7 is 0.806 m from the site 0:0" in err[-1]
     assert not (tmp_path / "o").exists()
+
+
+def test_manipulate_and_baseline_honour_the_file(tmp_path):
+    import json
+    path = tmp_path / "heavy.toml"
+    path.write_text("[robot]\nm_piston = 2.5\n")
+    assert main(["manipulate", "--config", str(path), "--T", "0.1", "--interpreted",
+                 "--out", str(tmp_path / "m")]) == 0
+    assert main(["baseline", "--config", str(path), "--variant", "consistent", "--samples",
+                 "21", "--out", str(tmp_path / "b")]) == 0
+    for name in ("m", "b"):
+        saved = json.loads((tmp_path / name / "summary.json").read_text())
+        assert saved["params"]["robot"]["m_piston"] == 2.5
