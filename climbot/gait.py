@@ -214,11 +214,6 @@ class Gait:
         n = len(self.steps) // self.cycles
         return Gait(self.steps[:n], self.truss, self.rise, 1)
 
-    def sites(self) -> list[Site]:
-        """Every site the gait holds or targets, sorted."""
-        out = {site for st in self.steps for _, site in st.holds}
-        out |= {st.target for st in self.steps if st.target is not None}
-        return sorted(out)
 
 
 def build_gait(truss: Truss, specs, start_index: int = 1) -> Gait:

@@ -34,7 +34,6 @@ from .errors import InputError
 from .gait import Gait, GaitError, Site, StepSpec, build_gait, paper_gait, paper_specs
 from .params import SECTIONS, Params
 
-OPTION_FIELDS = {"N": int, "design_space": str, "singularity_margin": float, "cycles": int}
 STEP_FIELDS = {"grasping": str, "target": str, "duration": float, "passive": str,
                "candidates": list, "description": str}
 

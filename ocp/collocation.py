@@ -400,12 +400,10 @@ class Transcription:
             cols = [3 * s + LIMBS.index(limb) for s in idx]
             add(grip[:, cols] - sites @ ca.DM(onehot))
         # ---- collisions: separating lines at every state point
-        self.separation_rows = None
         if collision.n_lines:
             sep = separation_function(collision).map(S)(
                 blk["Q"], blk["L"], theta, part["limb_gap"], part["obstacle_gap"],
                 part["obstacles"])
-            self.separation_rows = slice(ng, ng + sep.numel())
             add(sep, 0.0, np.inf)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         g = ca.vertcat(*g_parts)

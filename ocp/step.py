@@ -153,10 +153,6 @@ class GaitProblem:
                                            self.structure, dict(opts.ipopt), opts.backend)
         self.fixed = tuple(fixed)
 
-    @property
-    def n_steps(self) -> int:
-        return self.last - self.first + 1
-
     # -------------------------------------------------------------- pieces
     def _steps(self, gait: Gait):
         if _signature(gait, self.first, self.last) != self.signature:
