@@ -60,6 +60,7 @@ import casadi as ca
 import numpy as np
 
 from climbot.collision import LIMB_PAIRS
+from climbot.interrupts import StopCallback
 from climbot.dynamics import RobotModel, moving_limb, normalise_pair, symbolic_model
 from climbot.kinematics import EFFORT_COORDINATE, MOTOR_OF, NQ, motor_index
 from climbot.params import LIMBS, ROBOT_FIELDS
@@ -408,9 +409,11 @@ class Transcription:
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         g = ca.vertcat(*g_parts)
         self.nlp_size = (n, g.numel())
+        self._stop = StopCallback(n, g.numel(), layout.size)  # kept: IPOPT holds a pointer
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.tol": 1e-8, "ipopt.constr_viol_tol": 1e-10, "ipopt.max_iter": 3000,
-                "ipopt.linear_solver": "mumps", **(ipopt_options or {})}
+                "ipopt.linear_solver": "mumps", "iteration_callback": self._stop,
+                **(ipopt_options or {})}
         self.solver = ca.nlpsol("climbot_ocp", "ipopt", {"x": x, "p": p, "f": objective,
                                                          "g": g}, opts)
         if backend == "compiled":

@@ -36,7 +36,7 @@ import json
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import zipfile
 from dataclasses import asdict
 from functools import lru_cache
 from pathlib import Path
@@ -44,13 +44,16 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from climbot.errors import InputError
 from climbot.files import atomic_write_json
 from climbot.gait import Gait
 from climbot.kinematics import EFFORTS, MOTOR_OF
 from climbot.params import Params, params_to_dict
 from climbot.trajectory import Segment, Trajectory, trapezoid
 
-from .step import OCPOptions, gait_problem, step_candidates
+from .pool import run_parallel
+from .solution import TRANSIENT_STATUSES
+from .step import OCPOptions, candidates, gait_problem, step_candidates
 
 POLICIES = ("enumerate", "neighbourhood")
 ENUMERATION_LIMIT = 64
@@ -131,15 +134,33 @@ def _save(folder: Path, key: str, record: dict, traj: Trajectory, x=None) -> Non
     atomic_write_json(folder / f"{key}.json", {**record, "segments": meta})
 
 
-def _load(folder: Path, key: str) -> tuple[dict, Trajectory, object] | None:
-    """(record, trajectory, x or None) of a stored candidate, or None."""
+def _load(folder: Path, key: str, warn=None) -> tuple[dict, Trajectory, object] | None:
+    """(record, trajectory, x or None) of a stored candidate, or None when there is none,
+    when it records a time limit or an interrupt (not final: solve again), or when it
+    cannot be read: then both files are set aside as `*.corrupt` and `warn` says so."""
     rec_path, arr_path = folder / f"{key}.json", folder / f"{key}.npz"
     if not (rec_path.is_file() and arr_path.is_file()):
         return None
-    record = json.loads(rec_path.read_text())
-    meta = record.pop("segments")
-    arrays = np.load(arr_path)
-    return record, unpack(arrays, meta), (arrays["x"] if "x" in arrays.files else None)
+    try:
+        record = json.loads(rec_path.read_text())
+        meta = record.pop("segments")
+        with np.load(arr_path) as arrays:
+            traj = unpack(arrays, meta)
+            x = arrays["x"] if "x" in arrays.files else None
+        if not isinstance(record.get("status"), str) or not isinstance(record.get("J"),
+                                                                       (int, float)):
+            raise ValueError("no status or J")
+    except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
+        for path in (rec_path, arr_path):
+            if path.exists():
+                os.replace(path, path.with_name(path.name + ".corrupt"))
+        if warn is not None:
+            warn(f"record {rec_path} could not be read ({type(exc).__name__}: {exc}); set "
+                 f"aside as {rec_path.name}.corrupt, solving it again")
+        return None
+    if record["status"] in TRANSIENT_STATUSES:
+        return None
+    return record, traj, x
 
 
 def _solve_one(task: dict) -> tuple[dict, dict]:
@@ -156,11 +177,6 @@ def _solve_one(task: dict) -> tuple[dict, dict]:
 
 def _traj_from(payload: dict) -> Trajectory:
     return unpack(payload["arrays"], payload["meta"])
-
-
-def _init_worker():
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = "1"
 
 
 class Search:
@@ -184,6 +200,9 @@ class Search:
         self.t_start = time.perf_counter()
         self.stream = sys.stderr if progress is True else (progress or None)
         self.steps = gait.steps[span[0]:span[1] + 1]
+        if self.folder is not None and self.folder.is_dir():
+            for stale in self.folder.glob(".*.tmp"):  # a write a kill cut short
+                stale.unlink()
         self.x_relax = None
         self.relaxation = None
         self.seed = None
@@ -198,7 +217,8 @@ class Search:
         return candidate_key(self.params, self.gait, self.opts, self.span, schedule)
 
     def _cached(self, schedule):
-        return None if self.folder is None else _load(self.folder, self._key(schedule))
+        return None if self.folder is None else _load(self.folder, self._key(schedule),
+                                                      self.say)
 
     def _store(self, schedule, record, traj, x=None) -> None:
         self.results[schedule] = (record, traj)
@@ -245,34 +265,32 @@ class Search:
                 self.loaded += 1
             else:
                 todo.append(s)
+        if len(todo) < len(schedules):
+            self.say(f"{len(schedules) - len(todo)} of {len(schedules)} candidates loaded from "
+                     f"{self.folder}")
         x0 = None if self.x_relax is None else self.x_relax.tolist()
         tasks = [self._task(s, x0, want_x) for s in todo]
-        t_batch, done = time.perf_counter(), 0
+        done, solving = 0, 0.0
 
         def report(record):
-            nonlocal done
+            nonlocal done, solving
             done += 1
             self.solved += 1
-            eta = (time.perf_counter() - t_batch) / done * (len(tasks) - done)
+            solving += record["solve_time_s"]  # solves only: a build is paid once
+            eta = solving / done * (len(tasks) - done) / min(self.workers, len(tasks))
             flag = "" if record["valid"] else "  (not valid)"
             self.say(f"[{done}/{len(tasks)}] {record['label']}: {record['status']}, "
                      f"J = {record['J']:.5f}, {record['iterations']} it, "
                      f"{record['solve_time_s']:.2f} s{flag}; ETA {eta:.0f} s")
 
         if self.workers <= 1 or len(tasks) <= 1:
-            for task in tasks:
-                record, payload = _solve_one(task)
-                self._store(tuple(task["schedule"]), record, _traj_from(payload))
-                self.last_x = payload["x"]
-                report(record)
+            finished = ((task, _solve_one(task)) for task in tasks)
         else:
-            with ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)),
-                                     initializer=_init_worker) as pool:
-                futures = {pool.submit(_solve_one, t): tuple(t["schedule"]) for t in tasks}
-                for fut in as_completed(futures):
-                    record, payload = fut.result()
-                    self._store(futures[fut], record, _traj_from(payload))
-                    report(record)
+            finished = run_parallel(_solve_one, tasks, self.workers)
+        for task, (record, payload) in finished:
+            self._store(tuple(task["schedule"]), record, _traj_from(payload))
+            self.last_x = payload["x"]
+            report(record)
         return [self.results[s][0] for s in schedules]
 
     def best(self, schedules=None):
@@ -318,7 +336,7 @@ def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
         policy = ("enumerate" if len(schedules_for(gait, span, opts.design_space))
                   <= ENUMERATION_LIMIT else "neighbourhood")
     if policy not in POLICIES:
-        raise ValueError(f"policy = {policy!r} is invalid: use one of {', '.join(POLICIES)}")
+        raise InputError(f"policy = {policy!r} is invalid: use one of {', '.join(POLICIES)}")
     search = Search(params, gait, opts, span, folder, workers, progress)
     search.seed = None if seed is None else np.asarray(seed)
     steps = search.steps
@@ -388,21 +406,26 @@ def schedules_for(gait: Gait, span: tuple, design_space: str) -> list[tuple]:
     return list(itertools.product(*[step_candidates(st, design_space) for st in steps]))
 
 
-def check_schedule(gait: Gait, span: tuple, schedule: tuple) -> tuple:
-    """A fixed schedule, checked: one actuator of the grasping limbs (or "") per step."""
-    from .step import candidates
+def check_schedule(gait: Gait, span: tuple, schedule: tuple, design_space: str) -> tuple:
+    """A fixed schedule, checked: per step one of the design space's candidates ("none" or
+    "all" for all six active)."""
     steps = gait.steps[span[0]:span[1] + 1]
     if len(schedule) != len(steps):
-        raise ValueError(f"schedule {','.join(s or 'none' for s in schedule)} has "
+        raise InputError(f"schedule {','.join(s or 'none' for s in schedule)} has "
                          f"{len(schedule)} entries: give one per step ({len(steps)})")
     out = []
     for st, name in zip(steps, schedule):
         name = "" if name in ("none", "all") else name
-        allowed = candidates(st.grasping, "extended")
+        allowed = step_candidates(st, design_space)
         if name not in allowed:
-            raise ValueError(f"step {st.index}: passive {name!r} is not an actuator of the "
-                             f"grasping limbs {st.grasping}; choose from "
-                             f"{', '.join(c or 'none' for c in allowed)}")
+            more = [c or "none" for c in candidates(st.grasping, "extended")
+                    if c not in allowed]
+            raise InputError(f"step {st.index}: passive {name or 'none'!r} is not a candidate "
+                             f"of the {design_space} design space for the grasping limbs "
+                             f"{st.grasping}; choose from "
+                             f"{', '.join(c or 'none' for c in allowed)}"
+                             + (f" (--design-space extended adds {', '.join(more)})"
+                                if more and design_space == "paper" else ""))
         out.append(name)
     return tuple(out)
 

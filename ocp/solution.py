@@ -1,6 +1,8 @@
 """Solving a built Transcription: bounds per candidate, warm starts, result objects.
 
-A solve never raises away its last iterate.  The result carries IPOPT's
+A solve never raises away its last iterate, except when it was interrupted
+(Ctrl-C: `climbot.interrupts`), which raises KeyboardInterrupt and leaves no
+result to cache.  The result carries IPOPT's
 return_status, our own measure of the constraint violation and of the
 dynamics residual (recomputed from climbot's Functions, not from the NLP),
 and `valid`, which is True only when IPOPT reports success *and* both
@@ -15,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from climbot import interrupts
 from climbot.collision import (LIMB_PAIRS, limb_axes, segment_distance,
                                segment_polygon_distance, separating_line)
 from climbot.dynamics import RobotModel
@@ -26,6 +29,10 @@ from .collocation import REACTION_SCALE, Transcription, chain_dets
 
 VALID_VIOLATION = 1e-7
 """Largest constraint violation (scaled units: m, m/s, 100 N) of a valid solution."""
+TRANSIENT_STATUSES = ("Maximum_WallTime_Exceeded", "User_Requested_Stop",
+                      "NonIpopt_Exception_Thrown", "Maximum_CpuTime_Exceeded")
+"""Outcomes caused by a time limit or an interrupt: recorded, never taken as final (a
+rerun solves again)."""
 VALID_DYNAMICS = 1e-5
 """Largest dynamics residual (N or N·m) of a valid solution."""
 
@@ -180,7 +187,8 @@ def solve(tr: Transcription, model: RobotModel, limits: Limits, p: np.ndarray, b
     residuals are recomputed with them."""
     lbx, ubx, lbg, ubg = bounds
     t0 = time.perf_counter()
-    sol = tr.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    with interrupts.solving():  # an interrupt stops IPOPT, then raises here: no result
+        sol = tr.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     solve_time = time.perf_counter() - t0
     stats = tr.solver.stats()
     x = np.asarray(sol["x"]).ravel()

@@ -1,0 +1,115 @@
+"""Stopping, killing and resuming a search: nothing is lost, nothing interrupted is cached.
+
+These run `climbot optimise` as a user would, in its own process group, and signal
+it as a terminal (Ctrl-C to the group) or the kernel (SIGKILL) would.  N is small
+to keep them fast; the optima there are not physical, but they are deterministic.
+"""
+
+import json
+import os
+import random
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from ocp.solution import TRANSIENT_STATUSES
+
+CLIMBOT = [sys.executable, "-m", "climbot.cli"]
+
+
+def start(args, log: Path) -> subprocess.Popen:
+    return subprocess.Popen([*CLIMBOT, *args], stdout=subprocess.DEVNULL,
+                            stderr=open(log, "w"), start_new_session=True)
+
+
+def wait_for(log: Path, text: str, proc: subprocess.Popen, limit: float = 300.0) -> None:
+    t0 = time.monotonic()
+    while text not in log.read_text():
+        assert proc.poll() is None, log.read_text()
+        assert time.monotonic() - t0 < limit, f"{text!r} never appeared:\n{log.read_text()}"
+        time.sleep(0.2)
+
+
+def records(folder: Path) -> dict:
+    """Candidate records by file name, without their wall times."""
+    out = {}
+    for path in sorted(folder.glob("*.json")):
+        data = json.loads(path.read_text())
+        for key in ("solve_time_s", "build_time_s"):
+            data.pop(key, None)
+        out[path.name] = data
+    return out
+
+
+def alive(marker: str) -> list[int]:
+    """Pids of processes whose command line contains `marker`."""
+    pids = []
+    for proc in Path("/proc").iterdir():
+        if proc.name.isdigit():
+            try:
+                if marker in (proc / "cmdline").read_bytes().decode(errors="replace"):
+                    pids.append(int(proc.name))
+            except OSError:
+                pass
+    return pids
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_ctrl_c_stops_at_once_and_caches_only_finished_solves(tmp_path, workers):
+    out, log = tmp_path / "run", tmp_path / "log"
+    proc = start(["optimise", "--N", "6", "--workers", workers, "--out", str(out),
+                  "--no-animation"], log)
+    wait_for(log, "[1/32]", proc)
+    os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
+    assert proc.wait(timeout=30) == 130
+    text = log.read_text()
+    assert "Traceback" not in text
+    assert text.strip().splitlines()[-1].startswith("climbot optimise: interrupted;")
+    finished = text.count("relaxation: ") + len(re.findall(r"\] \[\d+/32\] ", text))
+    saved = records(out / "candidates")
+    assert len(saved) == finished >= 2
+    assert not any(r["status"] in TRANSIENT_STATUSES for r in saved.values())
+    assert not alive(str(out))
+
+
+def test_sigkill_of_the_parent_leaves_no_workers(tmp_path):
+    out, log = tmp_path / "run", tmp_path / "log"
+    proc = start(["optimise", "--N", "6", "--workers", "2", "--out", str(out),
+                  "--no-animation"], log)
+    wait_for(log, "[1/32]", proc)
+    assert len(alive(str(out))) == 3  # the parent and two workers
+    proc.kill()
+    proc.wait()
+    t0 = time.monotonic()
+    while alive(str(out)) and time.monotonic() - t0 < 10:
+        time.sleep(0.2)
+    assert not alive(str(out))
+
+
+@pytest.mark.slow
+def test_killed_ten_times_and_resumed_it_ends_as_an_uninterrupted_run(tmp_path):
+    args = ["optimise", "--N", "6", "--workers", "2", "--no-animation"]
+    ref = tmp_path / "ref"
+    assert subprocess.run([*CLIMBOT, *args, "--out", str(ref)], capture_output=True
+                          ).returncode == 0
+    out, log = tmp_path / "run", tmp_path / "log"
+    rng = random.Random(20261213)
+    for _ in range(10):
+        proc = start([*args, "--out", str(out)], log)
+        time.sleep(rng.uniform(2.0, 12.0))
+        if proc.poll() is not None:
+            break
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert subprocess.run([*CLIMBOT, *args, "--out", str(out)], capture_output=True
+                          ).returncode == 0
+    for name in ("trajectory.csv", "comparison.csv", "comparison.md"):
+        assert (out / name).read_bytes() == (ref / name).read_bytes(), name
+    assert records(out / "candidates") == records(ref / "candidates")
+    left = sorted(p.name for p in (out / "candidates").iterdir())
+    assert left == sorted(p.name for p in (ref / "candidates").iterdir())
