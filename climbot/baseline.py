@@ -51,6 +51,7 @@ import numpy as np
 
 from .closure import close_chain_closed_form, close_chain_newton, home_pose
 from .dynamics import model_for
+from .errors import InputError
 from .gait import Gait, Step, boundary_configurations, paper_gait, quintic
 from .kinematics import NQ, jack_index, motor_index
 from .params import LIMBS, Params
@@ -79,15 +80,15 @@ class BaselineOptions:
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
-            raise ValueError(f"variant = {self.variant!r} is invalid: use one of "
+            raise InputError(f"variant = {self.variant!r} is invalid: use one of "
                              f"{', '.join(VARIANTS)}")
         if not (isinstance(self.samples, int) and self.samples >= 3):
-            raise ValueError(f"samples = {self.samples!r} is invalid: it must be an integer >= 3")
+            raise InputError(f"samples = {self.samples!r} is invalid: it must be an integer >= 3")
         if not (math.isfinite(self.step_duration) and self.step_duration > 0):
-            raise ValueError(f"step_duration = {self.step_duration!r} s must be > 0")
+            raise InputError(f"step_duration = {self.step_duration!r} s must be > 0")
 
 
-class PlanningError(ValueError):
+class PlanningError(InputError):
     """A step of the plan cannot be carried out; the message names the step."""
 
 
@@ -306,7 +307,7 @@ def plan_baseline(params: Params | None = None, opts: BaselineOptions | None = N
     if opts.variant == "literal":
         pairs = [st.grasping for st in gait.steps]
         if pairs != ["ab", "bc", "ac", "ab", "ab"] or gait.cycles != 1:
-            raise ValueError(f"the literal baseline is the paper's own cycle (Eq. 10-11); this "
+            raise InputError(f"the literal baseline is the paper's own cycle (Eq. 10-11); this "
                              f"gait grasps with {', '.join(pairs)}: use the consistent variant")
         return literal_cycle(params, gait, opts)
     return consistent_cycle(params, gait, opts)

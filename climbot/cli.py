@@ -3,18 +3,23 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from .closure import UnreachableError, home_pose
-from .dynamics import SingularActiveSet, model_for
+from .closure import home_pose
+from .dynamics import model_for
+from . import interrupts
 from .errors import InputError
+from .files import atomic_write_json, writable_file, writable_folder
 from .kinematics import COORDINATES, EFFORTS
 from .params import LIMBS, Params, Truss
+
+
+LARGE_SWEEP = 1000
+"""Grids with more points than this need --large (a typo in an axis can ask for millions)."""
 
 
 def _config_arg(parser: argparse.ArgumentParser) -> None:
@@ -83,9 +88,12 @@ def _clean(value: float, tol: float = 5e-10) -> float:
 
 
 def cmd_model(args) -> int:
-    report = home_report(_params(args))
+    params = _params(args)
     if args.json:
-        Path(args.json).write_text(json.dumps(report, indent=2))
+        writable_file(args.json, "--json")
+    report = home_report(params)
+    if args.json:
+        atomic_write_json(Path(args.json), report)
     print(f"Home pose on a truss W = {report['truss']['W']} m (grippers a, b grasp at (0, 0), "
           f"(W, 0)):")
     for name, value in report["home"].items():
@@ -107,7 +115,7 @@ def cmd_baseline(args) -> int:
     scenario = _scenario(args)
     params = scenario.params
     opts = BaselineOptions(variant=args.variant, samples=args.samples, metric=args.metric)
-    out = Path(args.out)
+    out = writable_folder(args.out)
     print(f"climbot baseline: planning the {opts.variant} cycle on {_truss_text(params)} ...",
           file=sys.stderr)
     traj = plan_baseline(params, opts, scenario.gait())
@@ -155,11 +163,13 @@ def cmd_optimise(args) -> int:
         if args.step is None:
             raise InputError("--passive fixes one step's passive joint: give --step too, or "
                              "--schedule for every step")
-        schedule = check_schedule(gait, span, (args.passive,))
+        schedule = check_schedule(gait, span, (args.passive,), o.design_space)
     elif args.schedule is not None:
-        schedule = check_schedule(gait, span, tuple(p.strip() for p in args.schedule.split(",")))
+        schedule = check_schedule(gait, span, tuple(p.strip() for p in args.schedule.split(",")),
+                                  o.design_space)
     from .gait import boundary_configurations
     boundary_configurations(params, gait)  # an unreachable pose fails here, before the build
+    writable_folder(args.out)
     what = (f"step {args.step}" if args.step else
             f"{o.cycles} cycle(s) of {n // o.cycles} steps")
     print(f"climbot optimise: {what} on {_truss_text(params)}, N = {o.N}, {o.design_space} "
@@ -198,6 +208,8 @@ def cmd_config(args) -> int:
     from .files import atomic_write_text
     from .scenario import Scenario, load, to_toml
     scenario = load(args.config) if args.config else Scenario()
+    if args.out:
+        writable_file(args.out, "--out")
     text = to_toml(scenario, explicit_gait=False)
     if scenario.steps is None:
         text += ("\n# No [[gait.steps]]: the paper's five-step cycle on this truss. To write "
@@ -218,6 +230,7 @@ def cmd_manipulate(args) -> int:
     from .simulate import Scenario
     params = _params(args)
     scenario = Scenario(T=args.T, dt=args.dt, mismatch=args.mismatch, gains=Gains())
+    writable_folder(args.out)
     print(f"climbot manipulate: FBL and adaptive control for {args.T} s, plant masses "
           f"{100 * args.mismatch:+.0f} % off the model ...", file=sys.stderr)
     summary = run_study(params, scenario, Path(args.out), compiled=not args.interpreted)
@@ -238,7 +251,7 @@ def cmd_manipulate(args) -> int:
 
 def cmd_sweep(args) -> int:
     from ocp.step import OCPOptions
-    from ocp.sweep import SweepOptions, parse_axis, parse_vary, run_sweep
+    from ocp.sweep import SweepOptions, connect, parse_axis, parse_vary, run_sweep
     from .gait import PAPER_PASSIVE
     from .plots import plot_sweep
     if args.workers < 1:
@@ -256,21 +269,25 @@ def cmd_sweep(args) -> int:
         axes[key] = values
     if not axes:
         axes["truss.W"] = [scenario.params.truss.W]
+    for key, values in axes.items():  # an unknown key or a bad value fails here, at once
+        scenario.with_values({key: values[0]}, reach=False)
     opts = SweepOptions(OCPOptions(), args.schedules, args.point_time_limit)
     size = int(np.prod([len(v) for v in axes.values()]))
+    if size > LARGE_SWEEP and not args.large:
+        raise InputError(f"the grid has {size} points (over {LARGE_SWEEP}); check the axes, "
+                         f"or pass --large to run it")
+    client = connect(args.scheduler) if args.scheduler else None
+    writable_folder(args.out)
+    shown = lambda v: (f"{v}" if len(v) <= 8 else  # noqa: E731
+                       f"[{v[0]:g} .. {v[-1]:g}, {len(v)} values]")
     print(f"climbot sweep: {size} points ("
-          + ", ".join(f"{k} {v}" for k, v in axes.items()) + f"), schedules: {args.schedules}, "
+          + ", ".join(f"{k} {shown(v)}" for k, v in axes.items())
+          + f"), schedules: {args.schedules}, "
           f"N = {scenario.options.N}, "
           f"{'Dask at ' + args.scheduler if args.scheduler else f'{args.workers} worker(s)'}",
           file=sys.stderr)
-    try:
-        records = run_sweep(scenario, axes, opts, Path(args.out), args.workers,
-                            args.scheduler, args.overwrite, continuation=args.continuation)
-    except KeyboardInterrupt:
-        done = len(list((Path(args.out) / "records").glob("*.json")))
-        print(f"\nclimbot sweep: interrupted; {done} point records are in {args.out}; the "
-              f"same command resumes", file=sys.stderr)
-        return 130
+    records = run_sweep(scenario, axes, opts, Path(args.out), args.workers,
+                        client, args.overwrite, continuation=args.continuation)
     plot_sweep(records, list(axes), Path(args.out), "-".join(PAPER_PASSIVE))
     ok = [r for r in records if r["status"] == "ok"]
     print(f"{len(ok)} of {len(records)} points solved; wrote sweep.csv, maps.png, records/ "
@@ -373,6 +390,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default=None,
                    help="address of a Dask distributed scheduler (tcp://host:port)")
     p.add_argument("--overwrite", action="store_true", help="redo points already recorded")
+    p.add_argument("--large", action="store_true",
+                   help=f"run a grid of more than {LARGE_SWEEP} points")
     p.add_argument("--N", type=int, default=None, help="collocation intervals per step (40)")
     p.add_argument("--design-space", default=None, choices=("paper", "extended"),
                    help="paper or extended")
@@ -398,12 +417,16 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    interrupts.install()
     try:
         return args.run(args)
-    except (InputError, UnreachableError, SingularActiveSet, ValueError, FileNotFoundError,
-            ImportError) as exc:
+    except InputError as exc:  # only the project's own: anything else is a bug, with traceback
         print(f"climbot {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"\nclimbot {args.command}: interrupted; what had finished is on disk, and the "
+              f"same command resumes", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -23,13 +23,14 @@ import math
 
 import numpy as np
 
+from .errors import InputError
 from .dynamics import (RobotModel, SingularActiveSet, model_for, normalise_pair,
                        normalise_passive)
 from .kinematics import EFFORT_COORDINATE, NQ, MOTOR_OF, jack_index, motor_index
 from .params import VERTEX_ANGLES, Params, Truss
 
 
-class UnreachableError(ValueError):
+class UnreachableError(InputError):
     """The requested grasp geometry cannot be reached by the robot."""
 
 

@@ -30,6 +30,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from .errors import InputError
 from .kinematics import (COORDINATES, EFFORT_COORDINATE, EFFORTS, NQ, Kinematics)
 from .params import LIMBS, Limits, Params, RobotParams
 
@@ -42,7 +43,7 @@ def normalise_pair(grasping: str) -> str:
     if isinstance(grasping, str) and len(grasping) == 2 and set(grasping) <= set(LIMBS) \
             and grasping[0] != grasping[1]:
         return "".join(sorted(grasping))
-    raise ValueError(f"grasping = {grasping!r} is invalid: use one of {', '.join(PAIRS)}")
+    raise InputError(f"grasping = {grasping!r} is invalid: use one of {', '.join(PAIRS)}")
 
 
 def moving_limb(grasping: str) -> str:
@@ -61,11 +62,11 @@ def normalise_passive(passive) -> tuple[str, ...]:
         names = tuple(passive)
     for name in names:
         if name not in EFFORTS:
-            raise ValueError(f"unknown joint {name!r}: efforts are named {', '.join(EFFORTS)}")
+            raise InputError(f"unknown joint {name!r}: efforts are named {', '.join(EFFORTS)}")
     if len(set(names)) != len(names):
-        raise ValueError(f"passive = {passive!r} names a joint twice")
+        raise InputError(f"passive = {passive!r} names a joint twice")
     if len(names) > 1:
-        raise ValueError(
+        raise InputError(
             f"passive = {passive!r}: at most one effort may be passive; the grasped robot has "
             f"5 degrees of freedom and needs at least 5 working actuators"
         )

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import InputError
 from .kinematics import COORDINATES, EFFORTS
 from .trajectory import Segment, Trajectory
 
@@ -34,8 +35,38 @@ LOAD_COLUMNS = ["ee_x", "ee_y", "ee_phi", "ee_x_ref", "ee_y_ref", "ee_phi_ref",
                 "Fx", "Fy", "Mz", "Fx_hat", "Fy_hat", "Mz_hat"]
 
 
-class TrajectoryFileError(ValueError):
+class TrajectoryFileError(InputError):
     """A trajectory file is malformed; the message names the file, row and column."""
+
+
+def writable_folder(path, flag: str = "--out") -> Path:
+    """The folder `path`, created if missing, after proving that a file can be written there.
+
+    Raises:
+        InputError: naming the flag, the path and why (a file is in the way, or it cannot
+            be created or written), before any work is done.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"{flag} {path} is a file; give a folder (created if missing)")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=path, prefix=".write-test.")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise InputError(f"{flag} {path} cannot be written ({exc.strerror or exc}); give a "
+                         f"folder you can write to") from None
+    return path
+
+
+def writable_file(path, flag: str) -> Path:
+    """A file path whose folder can be written (see writable_folder); not a folder itself."""
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{flag} {path} is a folder; give a file name")
+    writable_folder(path.parent if str(path.parent) else Path("."), flag + " (its folder)")
+    return path
 
 
 def atomic_write_text(path: Path, text: str) -> None:

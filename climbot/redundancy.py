@@ -29,18 +29,19 @@ import casadi as ca
 import numpy as np
 
 from .dynamics import RobotModel, moving_limb, normalise_pair, normalise_passive
+from .errors import InputError
 from .kinematics import EFFORTS, MOTOR_OF, NQ
 
 
 def _metric_key(metric) -> str | tuple:
     if isinstance(metric, str):
         if metric not in ("paper", "joint"):
-            raise ValueError(f"metric = {metric!r} is invalid: use 'paper', 'joint' or five "
+            raise InputError(f"metric = {metric!r} is invalid: use 'paper', 'joint' or five "
                              f"positive weights")
         return metric
     weights = tuple(float(w) for w in metric)
     if len(weights) != 5 or not all(w > 0 and np.isfinite(w) for w in weights):
-        raise ValueError(f"metric weights = {metric!r} are invalid: give five finite numbers > 0")
+        raise InputError(f"metric weights = {metric!r} are invalid: give five finite numbers > 0")
     return weights
 
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from .collision import inside_polygon
 from .errors import InputError
-from .gait import Gait, GaitError, Site, StepSpec, build_gait, paper_gait, paper_specs
+from .gait import Gait, Site, StepSpec, build_gait, paper_gait, paper_specs
 from .params import SECTIONS, Params
 
 STEP_FIELDS = {"grasping": str, "target": str, "duration": float, "passive": str,
@@ -221,7 +221,7 @@ def check(scenario: Scenario) -> None:
     where = f"{scenario.source}: " if scenario.source else ""
     try:
         gait = scenario.gait()
-    except GaitError as exc:
+    except InputError as exc:  # GaitError, or a pair or joint name that is not one
         raise ScenarioError(f"{where}gait: {exc}") from None
     try:
         home_pose(scenario.params)

@@ -32,6 +32,7 @@ import numpy as np
 from .closure import home_pose
 from .control import Gains, adaptive, computed_torque, feedback_linearisation
 from .dynamics import model_for
+from .errors import InputError
 from .kinematics import EFFORTS, NQ
 from .params import Params
 from .redundancy import resolver
@@ -42,6 +43,10 @@ CONTROLLERS = ("fbl", "adaptive", "ctm", "ctm_known")
 ctm_known: computed torque with the true load (Eq. 17), a check."""
 LOADS = ("paper", "constant", "none")
 PAIR, PASSIVE = "ab", "tau_e"
+
+
+class DivergedError(InputError):
+    """The closed loop's state became non-finite (a step too large for its poles)."""
 
 
 @dataclass(frozen=True)
@@ -71,19 +76,19 @@ class Scenario:
 
     def __post_init__(self):
         if not (math.isfinite(self.T) and self.T > 0):
-            raise ValueError(f"T = {self.T!r} s is invalid: it must be > 0")
+            raise InputError(f"T = {self.T!r} s is invalid: it must be > 0")
         if not (math.isfinite(self.dt) and 0 < self.dt <= self.T):
-            raise ValueError(f"dt = {self.dt!r} s is invalid: it must lie in (0, T]")
+            raise InputError(f"dt = {self.dt!r} s is invalid: it must lie in (0, T]")
         steps = self.T / self.dt
         if abs(steps - round(steps)) > 1e-6:
-            raise ValueError(f"T = {self.T} s is not a whole number of steps dt = {self.dt} s")
+            raise InputError(f"T = {self.T} s is not a whole number of steps dt = {self.dt} s")
         if self.load not in LOADS:
-            raise ValueError(f"load = {self.load!r} is invalid: use one of {', '.join(LOADS)}")
+            raise InputError(f"load = {self.load!r} is invalid: use one of {', '.join(LOADS)}")
         if not (math.isfinite(self.mismatch) and -0.9 < self.mismatch < 10):
-            raise ValueError(f"mismatch = {self.mismatch!r} is invalid: use a fraction in "
+            raise InputError(f"mismatch = {self.mismatch!r} is invalid: use a fraction in "
                              f"(-0.9, 10), e.g. 0.1 for plant masses 10 % above the model's")
         if not (isinstance(self.sample_every, int) and self.sample_every >= 1):
-            raise ValueError(f"sample_every = {self.sample_every!r} must be an integer >= 1")
+            raise InputError(f"sample_every = {self.sample_every!r} must be an integer >= 1")
 
     @property
     def steps(self) -> int:
@@ -124,7 +129,7 @@ class ClosedLoop:
 def build_closed_loop(params: Params, scenario: Scenario, controller: str) -> ClosedLoop:
     """Build the closed-loop Functions (once per parameters, scenario and controller)."""
     if controller not in CONTROLLERS:
-        raise ValueError(f"controller = {controller!r} is invalid: use one of "
+        raise InputError(f"controller = {controller!r} is invalid: use one of "
                          f"{', '.join(CONTROLLERS)}")
     model = model_for(params)
     plant = model_for(_plant_params(params, scenario))
@@ -274,8 +279,10 @@ def simulate(params: Params, scenario: Scenario, controller: str, compiled: bool
     ts = np.concatenate([[0.0], scenario.dt * (idx + 1)])
     if not np.all(np.isfinite(xs)):
         bad = int(np.argmax(~np.all(np.isfinite(xs), axis=1)))
-        raise FloatingPointError(f"{controller}: the closed loop diverged before t = "
-                                 f"{ts[bad]:.3f} s (non-finite state)")
+        raise DivergedError(f"{controller}: the closed loop diverged before t = {ts[bad]:.3f} s "
+                            f"(non-finite state) with dt = {scenario.dt:g} s and mismatch "
+                            f"{scenario.mismatch:g}; the feedback poles are at 50 rad/s, so "
+                            f"steps above about 0.005 s diverge (default 0.001)")
     outs = _outputs(params, scenario, controller, compiled, len(ts))(xs.T, ts.reshape(1, -1))
     u, qdd, ee, ee_ref, F, F_hat, V, vdot = (np.asarray(o).T for o in outs)
     return SimResult(controller, scenario, ts, xs, u, qdd, ee, ee_ref, F, F_hat, V.ravel(),

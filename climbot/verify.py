@@ -19,6 +19,7 @@ import numpy as np
 
 from .collision import clearances
 from .dynamics import model_for
+from .errors import InputError
 from .files import atomic_write_json, read_trajectory
 from .kinematics import COORDINATES
 from .params import Params, params_from_dict
@@ -103,8 +104,9 @@ def find_trajectories(target: Path) -> list[Path]:
     if target.is_file():
         return [target]
     if not target.is_dir():
-        raise FileNotFoundError(f"{target}: no such file or folder")
+        raise InputError(f"{target}: no such file or folder; give a trajectory.csv or a folder "
+                         f"that holds some")
     found = sorted(target.rglob("trajectory.csv"))
     if not found:
-        raise FileNotFoundError(f"{target}: no trajectory.csv in this folder or below it")
+        raise InputError(f"{target}: no trajectory.csv in this folder or below it")
     return found

@@ -7,6 +7,7 @@ from pathlib import Path
 from climbot.baseline import BaselineOptions, plan_baseline
 from climbot.collision import clearances
 from climbot.dynamics import model_for
+from climbot.errors import InputError
 from climbot.files import atomic_write_json, atomic_write_text
 from climbot.gait import PAPER_PASSIVE, Gait
 from climbot.params import Params
@@ -53,7 +54,7 @@ def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int 
     out = Path(out)
     n = len(gait.steps)
     if step is not None and not 1 <= step <= n:
-        raise ValueError(f"step = {step!r} is invalid: this gait has steps 1..{n}")
+        raise InputError(f"step = {step!r} is invalid: this gait has steps 1..{n}")
     span = (step - 1, step - 1) if step is not None else (0, n - 1)
     found = run_search(params, gait, opts, span, out / "candidates", workers, policy,
                        fixed=schedule, progress=progress)

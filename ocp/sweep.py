@@ -26,6 +26,7 @@ dispatch one point at a time, because solve times vary between points.
 
 from __future__ import annotations
 
+import collections
 import csv
 import hashlib
 import io
@@ -34,7 +35,6 @@ import json
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -46,6 +46,7 @@ from climbot.gait import PAPER_PASSIVE, BoundaryError, boundary_configurations
 from climbot.kinematics import EFFORTS
 from climbot.scenario import Scenario, ScenarioError, check, scenario_to_dict
 
+from .pool import run_parallel
 from .search import code_digest, run_search, schedule_label
 from .step import OCPOptions, gait_problem
 
@@ -72,6 +73,9 @@ def parse_axis(name: str, text: str) -> list[float]:
     """
     form = f"--{name} {text!r} is invalid: use START:STOP:NUM (e.g. 0.36:0.44:5) or a " \
            f"comma-separated list (e.g. 0.38,0.4)"
+    if ":" not in text and text.strip() and any(not v.strip() for v in text.split(",")):
+        raise ScenarioError(f"--{name} {text!r} has an empty item: give values separated by "
+                            f"single commas, e.g. 0.38,0.4")
     try:
         if ":" in text:
             start, stop, num = text.split(":")
@@ -81,12 +85,17 @@ def parse_axis(name: str, text: str) -> list[float]:
             values = list(np.linspace(float(start), float(stop), n)) if n > 1 \
                 else [float(start)]
         else:
-            values = [float(v) for v in text.split(",") if v.strip()]
+            values = [float(v) for v in text.split(",")]
     except ValueError:
         raise ScenarioError(form) from None
     if not values or not all(np.isfinite(values)) or min(values) <= 0:
         raise ScenarioError(form + "; every value must be a positive number")
-    return [round(float(v), 12) for v in values]
+    values = [round(float(v), 12) for v in values]
+    twice = sorted(v for v, n in collections.Counter(values).items() if n > 1)
+    if twice:
+        raise ScenarioError(f"--{name} {text!r} gives {', '.join(f'{v:g}' for v in twice)} "
+                            f"twice: give each value once")
+    return values
 
 
 @dataclass(frozen=True)
@@ -170,6 +179,23 @@ def solve_point(task: dict) -> dict:
             "solve_time_s": elapsed, **{f"peak_{n}": peaks[n] for n in EFFORTS}}
 
 
+def _load_record(path: Path, warn) -> dict | None:
+    """A point's record, or None: missing, a timeout (not final), or unreadable (then set
+    aside as `*.corrupt`, with a warning naming it)."""
+    if not path.is_file():
+        return None
+    try:
+        record = json.loads(path.read_text())
+        if not isinstance(record, dict) or "status" not in record:
+            raise ValueError("no status")
+    except (OSError, ValueError) as exc:
+        os.replace(path, path.with_name(path.name + ".corrupt"))
+        warn(f"sweep: record {path} could not be read ({exc}); set aside as "
+             f"{path.name}.corrupt, solving the point again")
+        return None
+    return None if record["status"] == "timeout" else record
+
+
 def _save_warm(folder: Path, x) -> None:
     """The decision vector a neighbour can start from (atomic write)."""
     if x is None:
@@ -204,6 +230,26 @@ def waves(shape: tuple[int, ...]) -> tuple[list[list[int]], dict[int, int | None
     return order, neighbour
 
 
+def connect(scheduler: str, timeout: float = 10.0):
+    """A Dask client of the scheduler at `scheduler` (tcp://host:port).
+
+    Raises:
+        ScenarioError: `distributed` is not installed (with the install command), or the
+            scheduler does not answer within `timeout` seconds.
+    """
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ScenarioError("--scheduler needs Dask's distributed package: pip install "
+                            "distributed (or run without --scheduler on a local pool)") from None
+    try:
+        return Client(scheduler, timeout=f"{timeout}s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ScenarioError(f"--scheduler {scheduler}: no Dask scheduler answered within "
+                            f"{timeout:g} s ({type(exc).__name__}); give the address of a "
+                            f"running one, tcp://host:port") from None
+
+
 def sweep_csv(records: list[dict], axes: list[str]) -> str:
     buf = io.StringIO()
     w = csv.DictWriter(buf, axes + RESULT_COLUMNS, lineterminator="\n", extrasaction="ignore")
@@ -222,6 +268,8 @@ def run_sweep(base: Scenario, axes: dict, opts: SweepOptions, out: Path, workers
 
     Args:
         base: the scenario every point starts from.
+        scheduler: a Dask scheduler's address (tcp://host:port), a connected
+            distributed.Client, or None for the local pool.
         axes: scenario key ("truss.W", "robot.m_piston", ...) -> values, in grid order.
 
     With `continuation`, points are solved in waves outward from the grid's centre, each
@@ -241,18 +289,25 @@ def run_sweep(base: Scenario, axes: dict, opts: SweepOptions, out: Path, workers
     grid = [dict(zip(names, vals)) for vals in itertools.product(*axes.values())]
     points = [base.with_values(values, reach=False) for values in grid]  # bad keys: at once
     keys = [point_key(p, opts) for p in points]
+    client = connect(scheduler) if isinstance(scheduler, str) else scheduler  # before writing
     (out / "records").mkdir(parents=True, exist_ok=True)
     order, neighbour = waves(tuple(len(v) for v in axes.values())) if continuation else (
         [list(range(len(points)))], {i: None for i in range(len(points))})
     records: dict[str, dict] = {}
     todo_waves = []
+
+    def say(msg):
+        if stream is not None:
+            print(msg, file=stream, flush=True)
+
     for wave in order:
         todo_waves.append([])
         for i in wave:
             key = keys[i]
             path = out / "records" / f"{key}.json"
-            if path.is_file() and not overwrite:
-                records[key] = json.loads(path.read_text())
+            record = None if overwrite else _load_record(path, say)
+            if record is not None:
+                records[key] = record
                 continue
             n = neighbour[i]
             todo_waves[-1].append({
@@ -260,10 +315,6 @@ def run_sweep(base: Scenario, axes: dict, opts: SweepOptions, out: Path, workers
                 "out": str(out), "warm_from": None if n is None else keys[n]})
     todo = [t for w in todo_waves for t in w]
     t_start = time.perf_counter()
-
-    def say(msg):
-        if stream is not None:
-            print(msg, file=stream, flush=True)
 
     if len(todo) < len(points):
         say(f"sweep: {len(points) - len(todo)} of {len(points)} points loaded from {out}")
@@ -283,9 +334,8 @@ def run_sweep(base: Scenario, axes: dict, opts: SweepOptions, out: Path, workers
 
     done = 0
     if scheduler:
-        from distributed import Client
         from distributed import as_completed as dask_completed
-        with Client(scheduler) as client:
+        with client:
             for wave in todo_waves:
                 futures = [client.submit(solve_point, t, pure=False) for t in wave]
                 for fut in dask_completed(futures):
@@ -301,19 +351,10 @@ def run_sweep(base: Scenario, axes: dict, opts: SweepOptions, out: Path, workers
             gait_problem(gait, 0, len(gait.steps) - 1, _ocp(base, opts), base.params.collision)
         except ScenarioError:
             pass  # the base point itself may be unreachable; its record will say so
-        pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)))
-        try:
-            for wave in todo_waves:
-                futures = [pool.submit(solve_point, t) for t in wave]
-                for fut in as_completed(futures):
-                    done += 1
-                    arrived(fut.result(), done)
-        except KeyboardInterrupt:  # stop at once; what landed stays, a rerun resumes
-            for proc in list(getattr(pool, "_processes", {}).values()):
-                proc.terminate()  # a worker mid-solve would otherwise finish its queue
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-        pool.shutdown()
+        for wave in todo_waves:
+            for _, record in run_parallel(solve_point, wave, workers):
+                done += 1
+                arrived(record, done)
     ordered = [records[k] for k in keys]
     atomic_write_text(out / "sweep.csv", sweep_csv(ordered, names))
     return ordered

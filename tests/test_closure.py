@@ -1,6 +1,8 @@
 """The closed chain: closed form (paper Eq. 1-2, generalised) against Newton."""
 
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import pytest
 
 from climbot import home_pose
@@ -74,9 +76,6 @@ def test_paper_coordinates_at_the_initial_state_of_eq_28():
     assert np.isclose(gamma, 2 * np.pi / 3) and np.isclose(theta3, np.pi / 2)
 
 
-hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
 
 
 @settings(max_examples=40, deadline=None)

@@ -2,6 +2,9 @@
 
 import csv
 import json
+import re
+
+from importlib.util import find_spec
 
 import numpy as np
 import pytest
@@ -11,7 +14,8 @@ from climbot.cli import main
 from climbot.files import BASE_COLUMNS, TrajectoryFileError, read_trajectory, write_trajectory
 from climbot.params import Params
 
-pytest.importorskip("mujoco")
+needs_mujoco = pytest.mark.skipif(find_spec("mujoco") is None,
+                                  reason="verify replays in MuJoCo (pip install mujoco)")
 
 
 @pytest.fixture(scope="module")
@@ -46,6 +50,7 @@ def test_csv_round_trip_is_exact(tmp_path):
             assert np.array_equal(getattr(a, name), getattr(b, name))
 
 
+@needs_mujoco
 def test_verify_passes_on_the_baseline(baseline_dir, capsys):
     assert main(["verify", str(baseline_dir)]) == 0
     assert "PASS" in capsys.readouterr().out
@@ -54,6 +59,7 @@ def test_verify_passes_on_the_baseline(baseline_dir, capsys):
     assert (baseline_dir / "verify.png").stat().st_size > 0
 
 
+@needs_mujoco
 def test_verify_fails_on_altered_efforts(baseline_dir, tmp_path, capsys):
     rows = list(csv.reader(open(baseline_dir / "trajectory.csv")))
     col = rows[0].index("F_b")
@@ -97,12 +103,13 @@ def test_cli_reports_bad_input_in_one_line(capsys):
 def test_model_command_prints_the_home_pose(capsys, tmp_path):
     assert main(["model", "--json", str(tmp_path / "m.json")]) == 0
     out = capsys.readouterr().out
-    assert "phi_a   240.000°" in out and "gripper c at (0.2000, 0.5464) m" in out
+    assert re.search(r"phi_a\s+240\.000°", out) and "gripper c at (0.2000, 0.5464) m" in out
     report = json.loads((tmp_path / "m.json").read_text())
     eff = report["static_efforts"]["tau_e"]["efforts"]
     assert eff["F_a"] == pytest.approx(eff["F_b"]) and eff["tau_e"] == 0.0
 
 
+@needs_mujoco
 def test_optimise_one_step_writes_its_files_and_passes_verify(tmp_path, capsys):
     out = tmp_path / "opt"
     assert main(["optimise", "--step", "1", "--passive", "tau_e", "--out", str(out),
@@ -124,7 +131,13 @@ def test_optimise_one_step_writes_its_files_and_passes_verify(tmp_path, capsys):
 
 def test_optimise_refuses_a_passive_joint_of_the_moving_limb(tmp_path, capsys):
     assert main(["optimise", "--step", "1", "--passive", "tau_f", "--out", str(tmp_path)]) == 2
-    assert "'tau_f' is not an actuator of the grasping limbs ab" in capsys.readouterr().err
+    assert ("step 1: passive 'tau_f' is not a candidate of the paper design space for the "
+            "grasping limbs ab; choose from tau_d, tau_e" in capsys.readouterr().err)
+    assert main(["optimise", "--step", "1", "--passive", "F_a", "--out", str(tmp_path)]) == 2
+    assert "extended adds F_a, F_b, none" in capsys.readouterr().err
+    assert main(["optimise", "--step", "0", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--step 0 is invalid: this gait has steps 1..5" in err and "cycle" not in err
 
 
 def test_two_optimise_runs_write_identical_files(tmp_path):

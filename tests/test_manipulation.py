@@ -8,7 +8,7 @@ import pytest
 from climbot.cli import main
 from climbot.control import Gains
 from climbot.params import Params
-from climbot.simulate import Scenario, check_convergence, simulate
+from climbot.simulate import DivergedError, Scenario, check_convergence, simulate
 
 PARAMS = Params()
 SHORT = Scenario(T=1.0)
@@ -60,7 +60,7 @@ def test_halving_the_step_changes_the_result_by_less_than_1e_6():
 def test_model_mismatch_changes_the_plant_not_the_controller():
     exact = simulate(PARAMS, SHORT, "ctm_known")
     mismatched = Scenario(T=1.0, mismatch=0.1)
-    with pytest.raises(FloatingPointError, match="ctm_known: the closed loop diverged"):
+    with pytest.raises(DivergedError, match="ctm_known: the closed loop diverged"):
         simulate(PARAMS, mismatched, "ctm_known")  # no feedback: a 10 % mass error diverges
     assert exact.tracking_error().max() < 1e-9
     fbl = simulate(PARAMS, mismatched, "fbl")
@@ -80,6 +80,7 @@ def test_bad_scenarios_are_refused():
 
 
 def test_manipulate_writes_files_that_pass_verify(tmp_path, capsys):
+    pytest.importorskip("mujoco")
     out = tmp_path / "man"
     assert main(["manipulate", "--T", "1", "--out", str(out), "--interpreted"]) == 0
     summary = json.loads((out / "summary.json").read_text())
@@ -93,3 +94,10 @@ def test_manipulate_writes_files_that_pass_verify(tmp_path, capsys):
     capsys.readouterr()
     assert main(["verify", str(out)]) == 0
     assert capsys.readouterr().out.count("PASS") == 2
+
+
+def test_a_step_too_large_is_one_line_not_a_traceback(tmp_path, capsys):
+    assert main(["manipulate", "--dt", "0.05", "--interpreted", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "error: fbl: the closed loop diverged before t = " in err[-1]
+    assert "dt = 0.05 s" in err[-1] and "Traceback" not in "\n".join(err)

@@ -160,12 +160,17 @@ def test_bad_choices_get_clear_errors():
         OCPOptions(N=1)
     with pytest.raises(ValueError, match=r"design_space = 'huge' is invalid"):
         OCPOptions(design_space="huge")
-    with pytest.raises(ValueError, match=r"step 1: passive 'tau_f' is not an actuator of the "
-                                         r"grasping limbs ab; choose from tau_d, tau_e, F_a, "
-                                         r"F_b, none"):
-        check_schedule(GAIT, (0, 0), ("tau_f",))
+    with pytest.raises(ValueError, match=r"step 1: passive 'tau_f' is not a candidate of the "
+                                         r"extended design space for the grasping limbs ab; "
+                                         r"choose from tau_d, tau_e, F_a, F_b, none$"):
+        check_schedule(GAIT, (0, 0), ("tau_f",), "extended")
+    with pytest.raises(ValueError, match=r"step 1: passive 'F_a' is not a candidate of the paper "
+                                         r"design space .* choose from tau_d, tau_e "
+                                         r"\(--design-space extended adds F_a, F_b, none\)"):
+        check_schedule(GAIT, (0, 0), ("F_a",), "paper")
+    assert check_schedule(GAIT, (0, 0), ("none",), "extended") == ("",)
     with pytest.raises(ValueError, match=r"has 2 entries: give one per step \(5\)"):
-        check_schedule(GAIT, (0, 4), ("tau_e", "tau_f"))
+        check_schedule(GAIT, (0, 4), ("tau_e", "tau_f"), "paper")
     problem = problem_for((1,), OCPOptions(N=40))
     with pytest.raises(ValueError, match=r"step 1: passive = 'tau_x' is not an actuator"):
         problem.solve(("tau_x",), PARAMS, GAIT)

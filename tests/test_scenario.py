@@ -70,6 +70,10 @@ PAPER_STEPS = [{"grasping": "ab", "target": "1:0.4"}, {"grasping": "bc", "target
                                                                 [0.05, -0.05], [0, 0.05]]}]}},
      r"obstacles 'clamp' covers the grasp site 0:0 that gripper a holds"),
     ({"dynamics": {}}, r"\[dynamics\]: unknown table"),
+    ({"gait": {"steps": [{"grasping": "ax"}]}}, r"gait: grasping = 'ax' is invalid: use one "
+                                                r"of ab, bc, ac"),
+    ({"gait": {"steps": [{"grasping": "ab", "passive": "tau_q"}]}},
+     r"step 1: passive = 'tau_q' is not an actuator of the grasping limbs ab"),
 ])
 def test_bad_scenarios_get_one_line_errors_naming_the_key(data, message):
     with pytest.raises(ScenarioError, match=message) as info:

@@ -105,3 +105,41 @@ def test_an_unknown_axis_key_is_refused_before_any_solve(tmp_path, capsys):
     assert main(["sweep", "--vary", "robot.m_pistn=1,2", "--out", str(tmp_path / "s")]) == 2
     assert "robot.m_pistn: unknown key" in capsys.readouterr().err
     assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--W", ""], r"--W '' is invalid"),
+    (["--W", "0.4,,0.5"], r"--W '0.4,,0.5' has an empty item"),
+    (["--W", "0.4,0.4"], r"--W '0.4,0.4' gives 0.4 twice: give each value once"),
+    (["--W", "0.3:0.5:1000000"], r"the grid has 1000000 points \(over 1000\); check the axes, "
+                                 r"or pass --large"),
+    (["--workers", "0"], r"--workers 0 is invalid: use an integer >= 1"),
+    (["--scheduler", "tcp://127.0.0.1:1"], r"--scheduler tcp://127.0.0.1:1: no Dask scheduler "
+                                           r"answered within 10 s"),
+])
+def test_bad_sweep_arguments_exit_2_in_one_line_and_write_nothing(tmp_path, capsys, argv,
+                                                                   message):
+    import re
+    out = tmp_path / "s"
+    assert main(["sweep", *argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert re.search(message, err[-1]), err
+    assert len(err[-1].splitlines()) == 1 and "Traceback" not in "\n".join(err)
+    assert not out.exists()
+
+
+def test_the_command_succeeds_when_only_some_points_failed(tmp_path, capsys):
+    assert main(["sweep", "--W", "0.38,0.7", "--N", "20", "--schedules", "paper",
+                 "--out", str(tmp_path)]) == 0
+    assert "1 of 2 points solved" in capsys.readouterr().out
+
+
+def test_a_truncated_record_is_set_aside_and_solved_again(swept):
+    out, records = swept
+    path = out / "records" / f"{records[0]['key']}.json"
+    path.write_text(path.read_text()[:40])
+    stream = __import__("io").StringIO()
+    again = run_sweep(BASE, AXES, FAST, out, progress=stream)
+    assert f"record {path} could not be read" in stream.getvalue()
+    assert path.with_name(path.name + ".corrupt").is_file()
+    assert again[0]["J"] == records[0]["J"] and path.is_file()
