@@ -69,6 +69,18 @@ def writable_file(path, flag: str) -> Path:
     return path
 
 
+def set_aside(path: Path) -> Path:
+    """Rename an unreadable file to `<name>.corrupt` (`.corrupt.2`, ... if taken); never
+    delete it, so whoever looks can see what was there."""
+    path = Path(path)
+    target, n = path.with_name(path.name + ".corrupt"), 1
+    while target.exists():
+        n += 1
+        target = path.with_name(f"{path.name}.corrupt.{n}")
+    os.replace(path, target)
+    return target
+
+
 def atomic_write_text(path: Path, text: str) -> None:
     """Write text to path atomically (temporary file in the same folder, then rename)."""
     path = Path(path)

@@ -4,7 +4,8 @@ For every sample the file's efforts (and task load, if the file has one)
 are applied to the MuJoCo twin of the robot with the sample's grasps.  The
 rigid-pin accelerations (see `climbot.mujoco_model`) are then compared with
 the file's q̈.  The file passes when the largest difference, relative to the
-largest |q̈| in the file, is below the tolerance, and no two limbs' capsules
+largest |q̈| in the file, is below the tolerance, its samples cover the steps
+and times that the summary.json beside it lists, and no two limbs' capsules
 overlap (nor a capsule and an obstacle) at the samples or between them
 (`climbot.collision`, with the collision model in summary.json).
 """
@@ -38,6 +39,7 @@ class VerifyReport:
         samples: number of samples replayed.
         tol: the tolerance used.
         clearance: climbot.collision.Clearances.as_dict() of the file.
+        coverage_gap: why the samples do not cover summary.json's steps (None if they do).
     """
 
     path: Path
@@ -47,16 +49,50 @@ class VerifyReport:
     samples: int
     tol: float
     clearance: dict
+    coverage_gap: str | None = None
 
 
-def params_beside(path: Path) -> Params:
-    """The parameters stored in summary.json next to a trajectory file (default if none)."""
+def summary_beside(path: Path) -> tuple[Params, dict | None]:
+    """The parameters and the summary in summary.json next to a trajectory file (the
+    defaults and None if there is none).
+
+    Raises:
+        InputError: the summary cannot be read or its parameters are invalid (naming it).
+    """
     summary = Path(path).with_name("summary.json")
-    if summary.is_file():
+    if not summary.is_file():
+        return Params(), None
+    try:
         data = json.loads(summary.read_text())
-        if "params" in data:
-            return params_from_dict(data["params"])
-    return Params()
+        params = params_from_dict(data["params"]) if "params" in data else Params()
+    except (OSError, ValueError, TypeError, AttributeError) as exc:
+        raise InputError(f"{summary}: cannot be read as a climbot summary ({exc})") from None
+    return params, data
+
+
+def coverage_gap(traj, summary: dict | None) -> str | None:
+    """Why the file's samples do not cover its summary's steps and times (None if they do)."""
+    if not summary or not isinstance(summary.get("steps"), list):
+        return None
+    try:
+        want = {int(s["step"]): (float(s["t_start"]), float(s["t_end"]))
+                for s in summary["steps"]}
+    except (KeyError, TypeError, ValueError):
+        return "its summary.json lists steps without step, t_start and t_end"
+    have = {}
+    for seg in traj.segments:
+        t0, t1 = have.get(seg.step, (seg.t[0], seg.t[-1]))
+        have[seg.step] = (min(t0, seg.t[0]), max(t1, seg.t[-1]))
+    missing = sorted(set(want) - set(have))
+    if missing:
+        return (f"steps {', '.join(map(str, missing))} of its summary.json have no samples "
+                f"(the file ends at t = {max(t for _, t in have.values()):g} s)")
+    for step, (t0, t1) in want.items():
+        h0, h1 = have[step]
+        if abs(h0 - t0) > 1e-9 or abs(h1 - t1) > 1e-9:
+            return (f"step {step} is sampled over [{h0:g}, {h1:g}] s, its summary.json says "
+                    f"[{t0:g}, {t1:g}] s (a cut or altered file?)")
+    return None
 
 
 def verify_file(path: Path, tol: float = 1e-6, plot: bool = True) -> VerifyReport:
@@ -64,7 +100,8 @@ def verify_file(path: Path, tol: float = 1e-6, plot: bool = True) -> VerifyRepor
     from .mujoco_model import MujocoReplica
     path = Path(path)
     traj = read_trajectory(path)
-    params = params_beside(path)
+    params, summary = summary_beside(path)
+    gap = coverage_gap(traj, summary)
     replicas: dict[str, MujocoReplica] = {}
     t_all, ours, theirs = [], [], []
     for seg in traj.segments:
@@ -82,12 +119,12 @@ def verify_file(path: Path, tol: float = 1e-6, plot: bool = True) -> VerifyRepor
     scale = max(float(np.abs(ours_a).max()), 1e-12)
     max_rel = float(diff.max() / scale)
     clear = clearances(model_for(params), traj, params.collision)
-    report = VerifyReport(path, max_rel < tol and not clear.crossing(), max_rel,
-                          dict(zip(COORDINATES, diff.max(axis=0).tolist())), len(ours), tol,
-                          clear.as_dict())
+    report = VerifyReport(path, max_rel < tol and not clear.crossing() and gap is None,
+                          max_rel, dict(zip(COORDINATES, diff.max(axis=0).tolist())),
+                          len(ours), tol, clear.as_dict(), gap)
     atomic_write_json(path.with_name("verify.json"), {
         "file": path.name, "passed": report.passed, "max_relative": max_rel, "tol": tol,
-        "clearance": report.clearance,
+        "clearance": report.clearance, "coverage_gap": gap,
         "per_joint_max_abs": report.per_joint, "samples": report.samples,
         "method": "MuJoCo rigid-pin KKT from mj_fullM, qfrc_bias, efc_J, mj_jacDot"})
     if plot:

@@ -45,7 +45,7 @@ import casadi as ca
 import numpy as np
 
 from climbot.errors import InputError
-from climbot.files import atomic_write_json
+from climbot.files import atomic_write_json, set_aside
 from climbot.gait import Gait
 from climbot.kinematics import EFFORTS, MOTOR_OF
 from climbot.params import Params, params_to_dict
@@ -153,7 +153,7 @@ def _load(folder: Path, key: str, warn=None) -> tuple[dict, Trajectory, object] 
     except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
         for path in (rec_path, arr_path):
             if path.exists():
-                os.replace(path, path.with_name(path.name + ".corrupt"))
+                set_aside(path)
         if warn is not None:
             warn(f"record {rec_path} could not be read ({type(exc).__name__}: {exc}); set "
                  f"aside as {rec_path.name}.corrupt, solving it again")

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from climbot.closure import UnreachableError
-from climbot.files import atomic_write_json, atomic_write_text
+from climbot.files import atomic_write_json, atomic_write_text, set_aside
 from climbot.gait import PAPER_PASSIVE, BoundaryError, boundary_configurations
 from climbot.kinematics import EFFORTS
 from climbot.scenario import Scenario, ScenarioError, check, scenario_to_dict
@@ -189,7 +189,7 @@ def _load_record(path: Path, warn) -> dict | None:
         if not isinstance(record, dict) or "status" not in record:
             raise ValueError("no status")
     except (OSError, ValueError) as exc:
-        os.replace(path, path.with_name(path.name + ".corrupt"))
+        set_aside(path)
         warn(f"sweep: record {path} could not be read ({exc}); set aside as "
              f"{path.name}.corrupt, solving the point again")
         return None

@@ -183,3 +183,45 @@ def test_clearances_find_crossing_limbs_and_pass_the_baseline(baseline_dir):
         np.zeros((3, 9)), np.zeros((3, 6))),)), col).crossing()
     base = clearances(model, read_trajectory(baseline_dir / "trajectory.csv"), col)
     assert not base.crossing() and base.limb_limb > 0.15
+
+
+@needs_mujoco
+def test_verify_checks_every_file_and_names_each_fault(baseline_dir, tmp_path, capsys):
+    """A folder of one good file, one cut at a line boundary, one beside a bad summary:
+    each is checked and reported, and the command fails."""
+    import shutil
+    for name in ("good", "cut", "badsummary"):
+        shutil.copytree(baseline_dir, tmp_path / name)
+    cut = tmp_path / "cut" / "trajectory.csv"
+    lines = cut.read_text().splitlines(keepends=True)
+    cut.write_text("".join(lines[:150]))
+    (tmp_path / "badsummary" / "summary.json").write_text('{"params": {"robot": {')
+    assert main(["verify", str(tmp_path)]) == 1
+    out = capsys.readouterr().out
+    assert f"PASS {tmp_path / 'good' / 'trajectory.csv'}" in out
+    assert (f"FAIL {cut}: 149 samples" in out
+            and "of its summary.json have no samples (the file ends at t = " in out)
+    assert f"FAIL {tmp_path / 'badsummary' / 'trajectory.csv'}: " in out
+    assert f"{tmp_path / 'badsummary' / 'summary.json'}: cannot be read" in out
+    assert "verify: 1 of 3 files passed" in out
+
+
+@pytest.mark.parametrize("tol", ["-1", "nan", "0"])
+def test_verify_refuses_a_tolerance_that_is_not_positive(baseline_dir, capsys, tol):
+    assert main(["verify", str(baseline_dir), "--tol", tol]) == 2
+    assert f"--tol {float(tol)} is invalid" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("flag", ["--out", "--json"])
+def test_an_output_path_that_cannot_be_written_is_refused_before_work(tmp_path, capsys, flag):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    if flag == "--out":
+        argv = ["optimise", "--step", "1", "--passive", "tau_e", "--out", str(blocker)]
+        want = f"--out {blocker} is a file; give a folder"
+    else:
+        argv = ["model", "--json", str(blocker / "m.json")]
+        want = f"--json (its folder) {blocker} is a file"
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert want in err[-1] and "Traceback" not in "\n".join(err)

@@ -42,3 +42,36 @@ def test_mujoco_check_detects_a_mass_error(model):
     ours = np.asarray(model.forward_dynamics_function("ab")(q, qd, u, np.zeros(3))[0]).ravel()
     theirs = replica.rigid_accelerations(q, qd, u)
     assert np.abs(ours - theirs).max() > 1e-6 * np.abs(theirs).max()
+
+
+def test_a_workless_coriolis_error_passes_the_energy_check_but_not_mujoco(model):
+    """A bias off by the workless term w = Ṁq̇ − 2∂T/∂q (q̇ᵀw = 0) conserves energy, so
+    the energy and skew checks cannot see it; the MuJoCo comparison does."""
+    import casadi as ca
+
+    from climbot.dynamics import symbolic_model
+    sym = symbolic_model()
+    q_s, qd_s = ca.SX.sym("q", 9), ca.SX.sym("qd", 9)
+    theta = RobotParams().vector()
+    mass = sym.mass_matrix(q_s, theta)
+    kinetic = 0.5 * qd_s.T @ mass @ qd_s
+    workless = ca.Function("w", [q_s, qd_s], [ca.jtimes(mass, q_s, qd_s) @ qd_s
+                                              - 2 * ca.gradient(kinetic, q_s)])
+    replica = MujocoReplica(RobotParams(), "ab")
+    grasp = model.grasp("ab")
+    rng = np.random.default_rng(33)
+    caught = 0
+    for _ in range(5):
+        q, qd, _, _, _ = random_state(model, "ab", rng)
+        u = rng.normal(size=6) * 40
+        w = np.asarray(workless(q, qd)).ravel()
+        assert abs(qd @ w) <= 1e-9 * max(1.0, np.abs(w).max() * np.abs(qd).max())
+        a = np.asarray(grasp.jacobian(q))
+        m = np.asarray(model.mass_matrix(q))
+        h_bad = np.asarray(model.bias(q, qd)).ravel() + w
+        kkt = np.block([[m, -a.T], [a, np.zeros((4, 4))]])
+        rhs = np.concatenate([model.B @ u - h_bad, -np.asarray(grasp.drift(q, qd)).ravel()])
+        bad = np.linalg.solve(kkt, rhs)[:9]
+        theirs = replica.rigid_accelerations(q, qd, u)
+        caught += np.abs(bad - theirs).max() > 1e-6 * np.abs(theirs).max()
+    assert caught == 5

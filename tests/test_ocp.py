@@ -117,6 +117,20 @@ def test_sx_and_mx_backends_build_the_same_nlp():
     assert np.allclose(mx.x, sx.x, atol=1e-6)
 
 
+@pytest.mark.slow
+def test_the_compiled_backend_solves_the_same_nlp(monkeypatch, tmp_path):
+    """The MX graph's generated C, compiled with gcc, gives the SX backend's solution."""
+    monkeypatch.setenv("CLIMBOT_CACHE", str(tmp_path))
+    sx = problem_for((1,), OCPOptions(N=10)).solve(("tau_e",), PARAMS, GAIT)
+    compiled = GaitProblem(GAIT, 0, 0, OCPOptions(N=10, backend="compiled"),
+                           PARAMS.collision)
+    res = compiled.solve(("tau_e",), PARAMS, GAIT)
+    assert list((tmp_path / "nlp").glob("nlp_*.so"))  # it really was compiled
+    assert sx.valid and res.valid
+    assert res.cost == pytest.approx(sx.cost, rel=1e-7)
+    assert np.allclose(res.x, sx.x, atol=1e-6)
+
+
 def test_all_active_is_a_lower_bound_for_each_passive_choice(step1):
     problem, res = step1
     relaxed = problem.solve(("",), PARAMS, GAIT)
@@ -150,6 +164,15 @@ def test_search_resumes_from_its_records(tmp_path):
     assert len(files) == 2  # one record and its trajectory arrays
     second = run_search(PARAMS, GAIT, opts, (0, 0), tmp_path, fixed=("tau_e",), progress=None)
     assert second["solves"] == 0 and second["loaded"] == 1
+    for suffix, cut in ((".npz", 100), (".json", 40)):  # truncated by a crash or a full disk
+        path = next(tmp_path.glob(f"*{suffix}"))
+        path.write_bytes(path.read_bytes()[:cut])
+        stream = __import__("io").StringIO()
+        third = run_search(PARAMS, GAIT, opts, (0, 0), tmp_path, fixed=("tau_e",),
+                           progress=stream)
+        assert f"record {path.with_suffix('.json')} could not be read" in stream.getvalue()
+        assert path.with_name(path.name + ".corrupt").is_file()
+        assert third["solves"] == 1 and third["best"]["J"] == first["best"]["J"]
     assert second["best"] == first["best"]  # loaded, same solve time and all
     assert np.array_equal(second["best_trajectory"].segments[0].u,
                           first["best_trajectory"].segments[0].u)
