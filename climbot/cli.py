@@ -55,6 +55,11 @@ def _params(args) -> Params:
     return _scenario(args).params
 
 
+def _check_workers(workers: int) -> None:
+    if workers < 1:
+        raise InputError(f"--workers {workers} is invalid: use an integer >= 1")
+
+
 def _truss_text(params: Params) -> str:
     t = params.truss
     return f"W = {t.W} m, h = {t.h} m, H = {t.H} m"
@@ -153,8 +158,7 @@ def cmd_optimise(args) -> int:
     n = len(gait.steps)
     if args.step is not None and not 1 <= args.step <= n:
         raise InputError(f"--step {args.step} is invalid: this gait has steps 1..{n}")
-    if args.workers < 1:
-        raise InputError(f"--workers {args.workers} is invalid: use an integer >= 1")
+    _check_workers(args.workers)
     span = (args.step - 1, args.step - 1) if args.step else (0, n - 1)
     schedule = None
     if args.passive is not None and args.schedule is not None:
@@ -254,8 +258,7 @@ def cmd_sweep(args) -> int:
     from ocp.sweep import SweepOptions, connect, parse_axis, parse_vary, run_sweep
     from .gait import PAPER_PASSIVE
     from .plots import plot_sweep
-    if args.workers < 1:
-        raise InputError(f"--workers {args.workers} is invalid: use an integer >= 1")
+    _check_workers(args.workers)
     scenario = _scenario(args)
     axes = {}
     for name in ("W", "h", "H"):
