@@ -147,7 +147,7 @@ def _print_steps(summary: dict) -> None:
 
 
 def cmd_optimise(args) -> int:
-    from ocp.run import NoValidSolution, optimise
+    from ocp.run import NoValidSolution, optimise, pictures_for
     from ocp.search import check_schedule
     from ocp.step import OCPOptions
     scenario = _scenario(args)
@@ -174,6 +174,7 @@ def cmd_optimise(args) -> int:
     from .gait import boundary_configurations
     boundary_configurations(params, gait)  # an unreachable pose fails here, before the build
     writable_folder(args.out)
+    pictures = pictures_for(args.pictures, args.step, not args.no_animation)
     what = (f"step {args.step}" if args.step else
             f"{o.cycles} cycle(s) of {n // o.cycles} steps")
     print(f"climbot optimise: {what} on {_truss_text(params)}, N = {o.N}, {o.design_space} "
@@ -182,7 +183,7 @@ def cmd_optimise(args) -> int:
     try:
         summary = optimise(params, gait, opts, Path(args.out), step=args.step,
                            schedule=schedule, workers=args.workers, policy=args.policy,
-                           animate=not args.no_animation)
+                           pictures=pictures)
     except NoValidSolution as exc:
         print(f"climbot optimise: {exc}", file=sys.stderr)
         return 1
@@ -203,8 +204,8 @@ def cmd_optimise(args) -> int:
         for line in comparison.read_text().splitlines()[2:4]:
             print(line)
     print(f"wrote trajectory.csv, summary.json, "
-          f"{'comparison.md, comparison.csv, ' if comparison.is_file() else ''}efforts.png"
-          f"{'' if args.no_animation else ', cycle.gif'} and candidates/ to {args.out}")
+          f"{'comparison.md, comparison.csv, ' if comparison.is_file() else ''}"
+          + "".join(f"{p}, " for p in summary["pictures"]) + f"and candidates/ to {args.out}")
     return 0
 
 
@@ -377,6 +378,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --step: fix its passive effort (e.g. tau_e, or none)")
     p.add_argument("--schedule", default=None,
                    help="fix every step's passive effort, e.g. tau_e,tau_f,tau_f,tau_e,tau_e")
+    p.add_argument("--pictures", default="auto", choices=("auto", "all", "none"),
+                   help="efforts.png and cycle.gif: auto draws them for a whole gait and "
+                        "not for one --step (default auto)")
     p.add_argument("--no-animation", action="store_true", help="skip cycle.gif")
     p.set_defaults(run=cmd_optimise)
 

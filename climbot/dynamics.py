@@ -118,6 +118,9 @@ class SymbolicModel:
 
     Always-built Functions (inputs -> outputs), each with `theta` last:
         mass_matrix(q) -> M (9x9)
+        generalised_force(q, qd, qdd) -> M qdd + h (9x1), by virtual work over the
+            bodies (no 9x9 matrix: a third of the expression, a quarter of its
+            Hessian; what the optimiser differentiates)
         bias(q, qd) -> h (9x1) = C qd + g
         coriolis(q, qd) -> C (9x9), Christoffel form, so that Mdot - 2C is skew
         gravity(q) -> g (9x1)
@@ -148,11 +151,23 @@ class SymbolicModel:
         coriolis = 0.5 * (mdot + jmqd - jmqd.T)
         h = coriolis @ qd + g
         self._M, self._h, self._g, self._C = mass, h, g, coriolis
+        qdd = ca.SX.sym("qdd", NQ)
+        force = ca.SX.zeros(NQ)
+        weight = ca.vertcat(0, kin.par["gravity"])
+        for body in kin.bodies:
+            vel = ca.jtimes(body.position, q, qd)
+            acc = ca.jtimes(body.position, q, qdd) + ca.jtimes(vel, q, qd)
+            force += ca.jtimes(body.position, q, body.mass * (acc + weight), True)
+            rate = ca.jtimes(body.angle, q, qd)
+            spin = ca.jtimes(body.angle, q, qdd) + ca.jtimes(rate, q, qd)
+            force += ca.jtimes(body.angle, q, body.inertia * spin, True)
 
         fn = lambda name, ins, outs, names_in, names_out: ca.Function(  # noqa: E731
             name, [*ins, theta], outs, [*names_in, "theta"], names_out)
         self.mass_matrix = fn("mass_matrix", [q], [mass], ["q"], ["M"])
         self.bias = fn("bias", [q, qd], [h], ["q", "qd"], ["h"])
+        self.generalised_force = fn("generalised_force", [q, qd, qdd], [force],
+                                    ["q", "qd", "qdd"], ["f"])
         self.coriolis = fn("coriolis", [q, qd], [coriolis], ["q", "qd"], ["C"])
         self.gravity = fn("gravity", [q], [g], ["q"], ["g"])
         self.energy = fn("energy", [q, qd], [kinetic, potential], ["q", "qd"], ["T", "V"])

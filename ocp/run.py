@@ -11,13 +11,25 @@ from climbot.errors import InputError
 from climbot.files import atomic_write_json, atomic_write_text
 from climbot.gait import PAPER_PASSIVE, Gait
 from climbot.params import Params
-from climbot.plots import animate_cycle, plot_efforts
 from climbot.reports import (comparison_csv, comparison_markdown, comparison_rows, run_summary,
                              write_run)
 from climbot.trajectory import Trajectory
 
 from .search import gait_to_dict, run_search, schedule_label, schedules_for
 from .step import OCPOptions
+
+PICTURES = ("efforts.png", "cycle.gif")
+
+
+def pictures_for(choice: str, step: int | None, animate: bool = True) -> tuple[str, ...]:
+    """The pictures a run draws: "all" (efforts.png, cycle.gif), "none", or "auto": all for
+    a whole gait, none for one step (a short run spends its time solving; draw them with
+    "all").  `animate` False drops cycle.gif."""
+    if choice not in ("auto", "all", "none"):
+        raise InputError(f"--pictures {choice!r} is invalid: use auto, all or none")
+    chosen = PICTURES if choice == "all" or (choice == "auto" and step is None) else ()
+    return tuple(p for p in chosen if animate or p != "cycle.gif")
+
 
 class NoValidSolution(RuntimeError):
     """Every candidate failed, or the best one breaks a check; the records say how."""
@@ -33,7 +45,7 @@ def is_paper_cycle(gait: Gait) -> bool:
 
 def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int | None = None,
              schedule: tuple | None = None, workers: int = 1, policy: str | None = None,
-             progress=True, animate: bool = True) -> dict:
+             progress=True, pictures: tuple[str, ...] = PICTURES) -> dict:
     """Optimise one step or the whole gait and write MODEL.md files and comparisons.
 
     Args:
@@ -43,6 +55,8 @@ def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int 
             of searching.
         workers: processes for the candidate solves.
         policy: "enumerate", "neighbourhood", or None for ocp.search.run_search's default.
+        pictures: which of PICTURES to draw (`pictures_for`); matplotlib is imported
+            only when one is.
 
     Returns the summary dict written to summary.json.
 
@@ -90,7 +104,7 @@ def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int 
         "paper_schedule": ([PAPER_PASSIVE[(k - 1) % 5] for k in steps]
                            if is_paper_cycle(gait) else None),
         "relaxation_gap": (best["J"] - relax["J"] if relax and relax["valid"] else None),
-        "clearance": clear.as_dict()})
+        "clearance": clear.as_dict(), "pictures": list(pictures)})
     for s_rec in summary["steps"]:
         s_rec["solver"] = {k: best[k] for k in ("status", "iterations", "solve_time_s",
                                                  "build_time_s", "valid")}
@@ -108,9 +122,12 @@ def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int 
     picked = {f"{v} baseline": _only(baselines[v], [((k - 1) % len(base_gait.steps)) + 1
                                                    for k in steps]) for v in variants}
     picked[f"optimised ({schedule_label(chosen)})"] = traj
-    plot_efforts(picked, out / "efforts.png", "Efforts: baselines against the optimised "
-                                              "motion (zero where passive)")
-    if animate:
+    if "efforts.png" in pictures:
+        from climbot.plots import plot_efforts
+        plot_efforts(picked, out / "efforts.png", "Efforts: baselines against the optimised "
+                                                  "motion (zero where passive)")
+    if "cycle.gif" in pictures:
+        from climbot.plots import animate_cycle
         animate_cycle(traj, params, out / "cycle.gif")
     return summary
 

@@ -3,17 +3,20 @@
 Every schedule of a gait span is solved on the *same* built NLP (the passive
 effort is a bound), so a search costs solves, not builds.  Two policies:
 
-  * "enumerate": every combination of each step's candidates.  Exact over the
-    design space; 2^5 = 32 schedules for the paper's cycle.
-  * "neighbourhood": for spans where enumeration does not scale (a K-cycle
-    climb has 2^(5K) schedules).  Round the relaxation: per step, the
+  * "neighbourhood" (the default): scales to spans where enumeration cannot
+    (a K-cycle climb has 2^(5K) schedules).  Round the relaxation: per step, the
     candidate motor that carries less of the relaxation's effort
     (∫ (u/u_ref)² dt) becomes passive.  Then improve by one-step flips: solve
     every schedule that differs from the incumbent in one step, and the
     schedule that makes every improving flip at once (the first per step),
     move to the best if it is better, and repeat until no flip improves.  Every solve is
     warm-started from the relaxation, so the result does not depend on
-    order, worker count or timing.
+    order, worker count or timing.  Should the relaxation fail, it starts from
+    the gait's reference schedule instead, from the baseline guesses.
+  * "enumerate": every combination of each step's candidates.  Exact over the
+    design space; 2^5 = 32 schedules for the paper's cycle.  On the paper's
+    cycle the neighbourhood finds the schedule that enumeration finds
+    (a slow test checks it).
 
 Both first solve the "relaxation": all six efforts active in every step.  Its
 feasible set contains that of every schedule, so its J is a lower bound for
@@ -55,9 +58,8 @@ from .pool import run_parallel
 from .solution import TRANSIENT_STATUSES
 from .step import OCPOptions, candidates, gait_problem, step_candidates
 
-POLICIES = ("enumerate", "neighbourhood")
-ENUMERATION_LIMIT = 64
-"""By default, spans with more schedules than this are searched by the neighbourhood."""
+POLICIES = ("neighbourhood", "enumerate")
+"""The search policies, the default first."""
 RESULT_MODULES = ("climbot/params.py", "climbot/kinematics.py", "climbot/dynamics.py",
                   "climbot/closure.py", "climbot/gait.py", "climbot/baseline.py",
                   "climbot/collision.py", "ocp/collocation.py", "ocp/solution.py",
@@ -322,8 +324,8 @@ def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
 
     Args:
         span: (first, last) 0-based indices of the steps optimised together.
-        policy: "enumerate" or "neighbourhood" (see the module doc); None enumerates up
-            to ENUMERATION_LIMIT schedules and searches the neighbourhood beyond.
+        policy: "neighbourhood" or "enumerate" (see the module doc); None is
+            "neighbourhood".
         fixed: a schedule to solve alone (no relaxation, no search).
         seed: a decision vector to start the relaxation (or the fixed schedule) from,
             instead of the consistent baseline (a sweep's continuation).
@@ -333,8 +335,7 @@ def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
     None), "best_trajectory", "policy", "solves" (solved in this run) and "loaded".
     """
     if policy is None:
-        policy = ("enumerate" if len(schedules_for(gait, span, opts.design_space))
-                  <= ENUMERATION_LIMIT else "neighbourhood")
+        policy = POLICIES[0]
     if policy not in POLICIES:
         raise InputError(f"policy = {policy!r} is invalid: use one of {', '.join(POLICIES)}")
     search = Search(params, gait, opts, span, folder, workers, progress)
@@ -358,13 +359,17 @@ def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
             order.append(tuple("" for _ in steps))
     else:
         search.solve_relaxation(True)
-        if not search.relaxation["valid"]:
-            raise RuntimeError(f"the relaxation failed ({search.relaxation['status']}); the "
-                               f"neighbourhood search needs it")
-        incumbent = search.rounding()
+        if search.relaxation["valid"]:
+            incumbent = search.rounding()
+            search.say(f"rounded relaxation: {schedule_label(incumbent)}")
+        else:
+            search.x_relax = None  # its iterate is no start for the others
+            incumbent = tuple(st.passive if st.passive in cands else cands[0]
+                              for st, cands in zip(steps, per_step))
+            search.say(f"the relaxation failed ({search.relaxation['status']}): starting "
+                       f"from the reference schedule {schedule_label(incumbent)}")
         order = [incumbent]
         search.solve_batch([incumbent])
-        search.say(f"rounded relaxation: {schedule_label(incumbent)}")
         while True:
             flips = [incumbent[:k] + (c,) + incumbent[k + 1:]
                      for k, cands in enumerate(per_step) for c in cands
@@ -387,6 +392,9 @@ def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
                 break
             incumbent = tuple(rec["schedule"])
             search.say(f"moved to {schedule_label(incumbent)}, J = {rec['J']:.5f}")
+        relaxed = tuple("" for _ in steps)
+        if all("" in cands for cands in per_step) and relaxed not in order:
+            order.append(relaxed)  # all six active is a schedule of this space: solved above
     records = [search.results[s][0] for s in order]
     valid = [(r["J"], i) for i, r in enumerate(records) if r["valid"]]
     best, best_traj = None, None

@@ -25,7 +25,8 @@ from climbot.kinematics import EFFORTS, MOTOR_OF, joint_bounds
 from climbot.params import LIMBS, CollisionModel, Limits
 from climbot.trajectory import Segment, Trajectory
 
-from .collocation import REACTION_SCALE, Transcription, chain_dets
+from .collocation import Transcription, chain_dets
+from .solver import SolverStats, ipopt_stats
 
 VALID_VIOLATION = 1e-7
 """Largest constraint violation (scaled units: m, m/s, 100 N) of a valid solution."""
@@ -65,6 +66,7 @@ class OCPResult:
         trajectory: the sampled solution (nodes and midpoints), also when invalid.
         x: the raw decision vector (for warm starts).
         config: plain data describing the problem and options.
+        solver: the solver's normalised statistics (ocp.solver.SolverStats).
     """
 
     success: bool
@@ -81,6 +83,7 @@ class OCPResult:
     x: np.ndarray = field(repr=False, default=None)
     lam_g: np.ndarray = field(repr=False, default=None)
     config: dict = field(default_factory=dict)
+    solver: SolverStats | None = None
 
     def stats(self) -> dict:
         """JSON-ready solver statistics."""
@@ -89,7 +92,8 @@ class OCPResult:
                 "solve_time_s": self.solve_time, "build_time_s": self.build_time,
                 "constraint_violation": self.constraint_violation,
                 "dynamics_residual": self.dynamics_residual,
-                "passive": list(self.passive)}
+                "passive": list(self.passive),
+                "solver": self.solver.as_dict() if self.solver else None}
 
 
 def bounds_for(tr: Transcription, limits: Limits, passive: tuple, fixed_q: dict,
@@ -105,9 +109,7 @@ def bounds_for(tr: Transcription, limits: Limits, passive: tuple, fixed_q: dict,
         signs: phase index -> {motor: +1 or -1}, the det's sign along the guess.
     """
     lbx, ubx, lbg, ubg = tr.lbx.copy(), tr.ubx.copy(), tr.lbg.copy(), tr.ubg.copy()
-    lo, hi = joint_bounds(limits)
-    for sl in tr.q:
-        lbx[sl], ubx[sl] = lo, hi
+    tr.bound_joints((lbx, ubx, lbg, ubg), *joint_bounds(limits))
     w_max = np.array(limits.effort_limits()) / np.array(limits.ratings())
     for pv in tr.vars:
         for sl in pv.w_sl:
@@ -118,7 +120,7 @@ def bounds_for(tr: Transcription, limits: Limits, passive: tuple, fixed_q: dict,
             for sl in tr.vars[k].w_sl:
                 lbx[sl.start + j] = ubx[sl.start + j] = 0.0
     for s, q in fixed_q.items():
-        lbx[tr.q[s]] = ubx[tr.q[s]] = q
+        lbx[tr.node_q[s]] = ubx[tr.node_q[s]] = q
     for k, angle in end_angle.items():
         row = tr.vars[k].angle_row
         lbg[row] = ubg[row] = angle
@@ -138,16 +140,11 @@ def pack_guess(tr: Transcription, guess: Guess, model: RobotModel, limits: Limit
     """The decision vector of a guess (shared switch points take the later phase's value).
 
     Each separating line starts halfway between its two bodies' closest points."""
-    x0 = np.zeros(tr.lbx.size)
     ratings = np.array(limits.ratings())
-    for k, pv in enumerate(tr.vars):
-        for j, s in enumerate(tr.state_points(k)):
-            x0[tr.q[s]] = guess.q[k][j]
-            x0[tr.v[s]] = guess.v[k][j]
-            x0[pv.a_sl[j]] = guess.a[k][j]
-            x0[pv.w_sl[j]] = guess.u[k][j] / ratings
-            x0[pv.r_sl[j]] = guess.lam[k][j] / REACTION_SCALE
-            if tr.collision.n_lines:
+    x0 = tr.pack(guess.q, guess.v, guess.a, [u / ratings for u in guess.u], guess.lam)
+    if tr.collision.n_lines:
+        for k in range(len(tr.phases)):
+            for j, s in enumerate(tr.state_points(k)):
                 x0[tr.lines[s]] = initial_lines(tr, model, collision, guess.q[k][j])
     return np.clip(x0, tr.lbx, tr.ubx)
 
@@ -191,37 +188,35 @@ def solve(tr: Transcription, model: RobotModel, limits: Limits, p: np.ndarray, b
         sol = tr.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     solve_time = time.perf_counter() - t0
     stats = tr.solver.stats()
+    normalised = ipopt_stats(stats, solve_time, tr.options, tr.backend)
     x = np.asarray(sol["x"]).ravel()
     g = np.asarray(sol["g"]).ravel()
     viol = float(max(np.max(np.maximum(lbg - g, 0.0), initial=0.0),
                      np.max(np.maximum(g - ubg, 0.0), initial=0.0),
                      np.max(np.maximum(lbx - x, 0.0), initial=0.0),
                      np.max(np.maximum(x - ubx, 0.0), initial=0.0)))
-    traj, dyn_res = extract(tr, model, limits, x, times, passive, steps, cycles)
+    traj, dyn_res = extract(tr, model, limits, x, p, times, passive, steps, cycles)
     valid = bool(stats["success"]) and viol < VALID_VIOLATION and dyn_res < VALID_DYNAMICS
     return OCPResult(bool(stats["success"]), stats["return_status"], valid,
                      float(sol["f"]), int(stats["iter_count"]), solve_time, tr.build_time,
                      viol, dyn_res, tuple(passive), traj, x,
-                     np.asarray(sol["lam_g"]).ravel(), config)
+                     np.asarray(sol["lam_g"]).ravel(), config, normalised)
 
 
-def extract(tr: Transcription, model: RobotModel, limits: Limits, x: np.ndarray, times: list,
-            passive: tuple, steps: tuple, cycles: tuple) -> tuple[Trajectory, float]:
-    """Segments of the solution and the largest dynamics residual, recomputed by climbot."""
+def extract(tr: Transcription, model: RobotModel, limits: Limits, x: np.ndarray,
+            p: np.ndarray, times: list, passive: tuple, steps: tuple, cycles: tuple
+            ) -> tuple[Trajectory, float]:
+    """Segments of the solution and the largest dynamics residual, recomputed with
+    climbot's model Functions (not the NLP's)."""
     segments = []
     worst = 0.0
     B = model.B
     ratings = np.array(limits.ratings())
-    for k, (ph, pv) in enumerate(zip(tr.phases, tr.vars)):
-        idx = list(tr.state_points(k))
-        q = np.array([x[tr.q[s]] for s in idx])
-        v = np.array([x[tr.v[s]] for s in idx])
-        a = np.array([x[sl] for sl in pv.a_sl])
-        u = np.array([x[sl] for sl in pv.w_sl]) * ratings
-        lam = np.array([x[sl] for sl in pv.r_sl]) * REACTION_SCALE
+    for k, (ph, (q, v, a, w, lam)) in enumerate(zip(tr.phases, tr.unpack(x, p))):
+        u = w * ratings
         if passive[k]:
             u[:, EFFORTS.index(passive[k])] = 0.0  # exactly, as the bound says
-        n = len(idx)
+        n = len(q)
         res = (np.asarray(model.mass_matrix.map(n)(q.T)).reshape(9, 9, n, order="F")
                .transpose(2, 0, 1) @ a[:, :, None])[:, :, 0]
         res += np.asarray(model.bias.map(n)(q.T, v.T)).T - u @ B.T

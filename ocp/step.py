@@ -59,15 +59,18 @@ class OCPOptions:
             or all six active).
         singularity_margin: minimum |det A[:, (x, y, psi, phi_c)]| for both
             grasping motors c, as a fraction of its value at the step's start.
-        backend: "sx", "mx" or "compiled" (see ocp.collocation.Transcription).
+        backend: "auto", "sx", "mx" or "compiled" (see ocp.collocation.Transcription).
+        form: "reduced" or "separated" transcription (same solution; see
+            ocp.collocation).
         ipopt: extra IPOPT options, as (name, value) pairs.
     """
 
     N: int = 40
     design_space: str = "paper"
     singularity_margin: float = 0.15
-    backend: str = "sx"
+    backend: str = "auto"
     ipopt: tuple = ()
+    form: str = "separated"
 
     def __post_init__(self):
         if not (isinstance(self.N, int) and not isinstance(self.N, bool) and self.N >= 2):
@@ -150,7 +153,8 @@ class GaitProblem:
         if gait.steps[last].target is None:
             fixed.append(n_state - 1)
         self.transcription = Transcription(phases, opts.N, n_slots, tuple(fixed),
-                                           self.structure, dict(opts.ipopt), opts.backend)
+                                           self.structure, dict(opts.ipopt), opts.backend,
+                                           opts.form)
         self.fixed = tuple(fixed)
 
     # -------------------------------------------------------------- pieces

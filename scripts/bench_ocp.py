@@ -1,188 +1,186 @@
-"""Benchmark: the step-1 OCP in climbot beside the same problem in rockit, same machine.
+"""Benchmark: climbot against rockit, whole process, side by side; and climbot's transcriptions.
 
-    python scripts/bench_ocp.py [--N 40] [--repeat 3] [--json FILE] [--skip-rockit]
+    python scripts/bench_ocp.py [--repeat 3] [--json FILE] [--skip-rockit] [--skip-forms]
+                                [--skip-cycle]
 
-The problem (issue 4): step 1, gripper c to the right pole at (W, H) with its
-limb at the approach angle (15° on the default truss), motor e passive,
-grippers a and b pinned, jacks in [0, 0.1], J = ∫Σ(u/u_ref)² dt, N = 40, from home,
-at rest at both ends.
+Part 1, the peer (issue 10).  In alternating subprocesses, `--repeat` times each:
+  * step 1: `climbot optimise --step 1 --passive tau_e --collisions off` against
+    `scripts/rockit_peer.py step` (the same constraints; see that file);
+  * the cycle: `climbot optimise --collisions off --workers 2` (the whole
+    search: relaxation, rounding, neighbourhood) and `climbot optimise
+    --schedule <paper's>` (one schedule) against `scripts/rockit_peer.py cycle`
+    (one schedule).
+climbot runs once first so that its compiled NLPs are cached (a warm cache:
+`CLIMBOT_CACHE` points to a folder of this benchmark's own); that cold first
+run is reported too.  Each tool's J, iterations, solve time and whole-process
+time are reported, with the ratios of the medians.
 
-climbot: Hermite-Simpson, implicit dynamics (accelerations and reactions
-are decision variables), independent coordinates only in the defects.
-rockit (`rockit-meco`, benchmark only), in two forms:
-  * explicit: ẋ = (v, forward_dynamics(q, v, u)) from climbot's KKT forward
-    dynamics, the grasps holding through the acceleration-level constraint;
-  * implicit: the same DAE as climbot's transcription, with accelerations and
-    grasp reactions as algebraic states and the inverse-dynamics residual and
-    the acceleration-level constraint as algebraic equations.
-It uses DirectCollocation(N, degree 4 Radau) and piecewise-linear controls
-(order 1), with and without expand.  A rockit solve that fails is reported
-with IPOPT's status (error_on_fail is off).  Both start from the consistent baseline, and
-both use IPOPT with MUMPS and an exact Hessian.
+Part 2, climbot's transcriptions on step 1 and the paper's cycle schedule, at
+N = 20, 40 and 80, in this process: "lagrangian" (the transcription before
+issue 10: separated Hermite-Simpson, dynamics as M a + h), "separated" (the
+same with the virtual-work force, the default) and "reduced" (half the
+variables; see ocp.collocation), each on the "sx" backend, and "separated" on
+the "compiled" backend.  Variables, iterations, time per iteration and in
+total, J.
 
-Each time is the minimum over --repeat solves from the same initial guess
-(the problems are built once).
+Times on a shared machine are noisy: compare ratios within one run, never
+figures across runs.
 """
 
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
-import casadi as ca
-import numpy as np
-
-from climbot.files import atomic_write_json
-from climbot.gait import boundary_configurations, paper_gait
-from climbot.kinematics import EFFORTS, NQ, motor_index
-from climbot.params import CollisionModel, Params
-from climbot.kinematics import joint_bounds
-from ocp.step import GaitProblem, OCPOptions, approach_angle, baseline_guess
+HERE = Path(__file__).resolve().parent
+PAPER_SCHEDULE = "tau_d,tau_e,tau_d,tau_d,tau_d"
 
 
-def bench_climbot(params: Params, N: int, repeat: int) -> tuple[dict, object]:
+def run(cmd: list[str], env: dict) -> tuple[float, str]:
     t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr[-2000:]}")
+    return wall, proc.stdout
+
+
+def climbot(args: list[str], env: dict) -> dict:
+    with tempfile.TemporaryDirectory() as out:
+        wall, _ = run(["climbot", "optimise", "--collisions", "off", "--no-animation",
+                       "--out", out, *args], env)
+        summary = json.loads((Path(out) / "summary.json").read_text())
+    best = summary["best"]
+    solver_s = sum(c.get("solve_time_s", 0.0) for c in summary["candidates"]
+                   if not c.get("loaded"))
+    return {"J": best["J"],
+            "status": best["status"], "iterations": best["iterations"],
+            "solve_s": best["solve_time_s"], "solves": summary["search"]["solves"],
+            "all_solves_s": solver_s, "schedule": best["label"], "process_s": wall}
+
+
+def rockit(problem: str, env: dict) -> dict:
+    wall, out = run([sys.executable, str(HERE / "rockit_peer.py"), problem], env)
+    res = json.loads(out.strip().splitlines()[-1])
+    res["process_s"] = wall
+    return res
+
+
+def median(rows: list[dict], key: str) -> float:
+    return statistics.median(r[key] for r in rows)
+
+
+def peer(repeat: int, cycle: bool) -> dict:
+    cache = tempfile.mkdtemp(prefix="climbot-bench-cache-")
+    env = {**os.environ, "CLIMBOT_CACHE": cache}
+    env.pop("CLIMBOT_BACKEND", None)
+    cases = {"step 1": (["--step", "1", "--passive", "tau_e"], "step")}
+    if cycle:
+        cases["cycle, one schedule"] = (["--schedule", PAPER_SCHEDULE], "cycle")
+        cases["cycle, whole search (2 workers)"] = (["--workers", "2"], None)
+    out = {}
+    for name, (args, problem) in cases.items():
+        cold = climbot(args, env)
+        print(f"{name}: climbot cold cache {cold['process_s']:.1f} s", flush=True)
+        ours, theirs = [], []
+        for _ in range(repeat):
+            ours.append(climbot(args, env))
+            print(f"  climbot  J = {ours[-1]['J']:.6f}  {ours[-1]['iterations']} it  solve "
+                  f"{ours[-1]['solve_s']:.2f} s  process {ours[-1]['process_s']:.2f} s  "
+                  f"({ours[-1]['solves']} solves)", flush=True)
+            if problem is not None and not SKIP_ROCKIT:
+                theirs.append(rockit(problem, env))
+                print(f"  rockit   J = {theirs[-1]['J']:.6f}  {theirs[-1]['iterations']} it  "
+                      f"solve {theirs[-1]['solve_s']:.2f} s  process "
+                      f"{theirs[-1]['process_s']:.2f} s  {theirs[-1]['status']}", flush=True)
+        row = {"climbot_cold": cold, "climbot": ours, "rockit": theirs}
+        if theirs:
+            row["process_ratio_climbot_over_rockit"] = (median(ours, "process_s")
+                                                        / median(theirs, "process_s"))
+            row["J_difference_percent"] = 100 * (median(ours, "J") - median(theirs, "J")) / \
+                median(theirs, "J")
+            print(f"  ratio of whole-process medians climbot / rockit = "
+                  f"{row['process_ratio_climbot_over_rockit']:.2f}; J differs by "
+                  f"{row['J_difference_percent']:+.2f} %", flush=True)
+        out[name] = row
+    if cycle and not SKIP_ROCKIT and out["cycle, one schedule"]["rockit"]:
+        search = out["cycle, whole search (2 workers)"]["climbot"]
+        one = out["cycle, one schedule"]["rockit"]
+        out["search_over_rockit_one_schedule"] = (median(search, "process_s")
+                                                  / median(one, "process_s"))
+        print(f"whole climbot search / one rockit schedule = "
+              f"{out['search_over_rockit_one_schedule']:.2f}", flush=True)
+    return out
+
+
+def forms(cycle: bool) -> list[dict]:
+    from climbot.gait import paper_gait
+    from climbot.params import CollisionModel, Params
+    from ocp.step import GaitProblem, OCPOptions
+    params = Params(collision=CollisionModel(enabled=False))
     gait = paper_gait(params)
-    problem = GaitProblem(gait, 0, 0, OCPOptions(N=N), params.collision)
-    build = time.perf_counter() - t0
-    best = None
-    for _ in range(repeat):
-        res = problem.solve(("tau_e",), params, gait)
-        if best is None or res.solve_time < best.solve_time:
-            best = res
-    return {"J": best.cost, "status": best.status, "iterations": best.iterations,
-            "solve_s": best.solve_time, "s_per_iteration": best.solve_time / best.iterations,
-            "build_s": build, "nlp_size": best.config["nlp_size"], "valid": best.valid}, best
+    cache = tempfile.mkdtemp(prefix="climbot-bench-forms-")
+    os.environ["CLIMBOT_CACHE"] = cache
+    rows = []
+    problems = [("step 1", 0, 0, ("tau_e",))]
+    if cycle:
+        problems.append(("cycle", 0, 4, tuple(PAPER_SCHEDULE.split(","))))
+    variants = [("lagrangian", "sx"), ("separated", "sx"), ("reduced", "sx"),
+                ("separated", "compiled")]
+    for name, first, last, schedule in problems:
+        for N in (20, 40, 80):
+            for form, backend in variants:
+                if name == "cycle" and N == 80 and form == "reduced":
+                    continue  # minutes of SX build for nothing new
+                t0 = time.perf_counter()
+                problem = GaitProblem(gait, first, last, OCPOptions(N=N, form=form,
+                                                                    backend=backend),
+                                      params.collision)
+                build = time.perf_counter() - t0
+                res = problem.solve(schedule, params, gait)
+                row = {"problem": name, "N": N, "form": form, "backend": backend,
+                       "variables": res.config["nlp_size"][0],
+                       "constraints": res.config["nlp_size"][1], "J": res.cost,
+                       "status": res.status, "iterations": res.iterations,
+                       "solve_s": res.solve_time, "build_s": build,
+                       "ms_per_iteration": 1e3 * res.solve_time / max(res.iterations, 1)}
+                rows.append(row)
+                print(f"{name:6s} N={N:<3d} {form:10s} {backend:8s} vars {row['variables']:6d}  "
+                      f"J = {res.cost:.7f}  {res.iterations:4d} it  "
+                      f"{row['ms_per_iteration']:6.1f} ms/it  solve {res.solve_time:6.2f} s  "
+                      f"build {build:6.2f} s  {res.status}", flush=True)
+    return rows
 
 
-def bench_rockit(params: Params, N: int, repeat: int, expand: bool, max_wall: float,
-                 form: str = "explicit", start=None) -> dict:
-    """One rockit configuration; `start` (a climbot OCPResult) replaces the baseline guess."""
-    from rockit import DirectCollocation, Ocp
-    from climbot import model_for
-    model = model_for(params)
-    gait = paper_gait(params)
-    guess = baseline_guess(params, gait, 0, 0, ("tau_e",), N)
-    if start is not None:  # climbot's optimum as the initial guess
-        seg = start.trajectory.segments[0]
-        guess.q[0], guess.v[0], guess.a[0], guess.u[0] = seg.q, seg.qd, seg.qdd, seg.u
-        inv = model.inverse_dynamics_function("ab", "tau_e")
-        guess.lam[0] = np.array([np.asarray(inv(q, v, a, np.zeros(3))[1]).ravel()
-                                 for q, v, a in zip(seg.q, seg.qd, seg.qdd)])
-    fd = model.forward_dynamics_function("ab")
-    ratings = np.array(params.limits.ratings())
-    passive = EFFORTS.index("tau_e")
-    active = [j for j in range(6) if j != passive]
-    t_build = time.perf_counter()
-    ocp = Ocp(T=params.truss and 1.0)
-    q = ocp.state(NQ)
-    v = ocp.state(NQ)
-    w = ocp.control(5, order=1)
-    u6 = ca.vertcat(*[w[active.index(j)] * ratings[j] if j != passive else 0 for j in range(6)])
-    ocp.set_der(q, v)
-    if form == "explicit":
-        ocp.set_der(v, fd(q, v, u6, ca.DM.zeros(3))[0])
-    else:  # the implicit form, as climbot transcribes it: accelerations and reactions algebraic
-        acc = ocp.algebraic(NQ)
-        lam = ocp.algebraic(4)
-        grasp = model.grasp("ab")
-        amat = grasp.jacobian(q)
-        ocp.set_der(v, acc)
-        ocp.add_alg((model.mass_matrix(q) @ acc + model.bias(q, v) - ca.DM(model.B) @ u6
-                     - amat.T @ (100 * lam)) / ca.DM([100, 100, 10, 100, 100, 100, 10, 10, 10]))
-        ocp.add_alg(amat @ acc + grasp.drift(q, v))
-    ocp.add_objective(ocp.integral(ca.sumsqr(w)))
-    lo, hi = joint_bounds(params.limits)
-    for i in range(3, NQ):
-        ocp.subject_to(lo[i] <= (q[i] <= hi[i]))
-    wmax = np.array(params.limits.effort_limits()) / ratings
-    for i, j in enumerate(active):
-        ocp.subject_to(-wmax[j] <= (w[i] <= wmax[j]))
-    q0 = boundary_configurations(params, gait)[0]
-    ocp.subject_to(ocp.at_t0(q) == q0)
-    ocp.subject_to(ocp.at_t0(v) == 0)
-    grip_c = model.grippers(q)[:, 2]
-    t = params.truss
-    ocp.subject_to(ocp.at_tf(grip_c) == ca.vertcat(t.W, t.H))
-    ocp.subject_to(ocp.at_tf(q[2] + q[motor_index("c")]) == approach_angle(params, gait))
-    ind = model.independent_indices("tau_e")
-    ocp.subject_to(ocp.at_tf(v[ind]) == 0)  # the rest follows from A v = 0
-    ocp.solver("ipopt", {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                         "ipopt.tol": 1e-8, "expand": expand,
-                         "ipopt.max_wall_time": float(max_wall), "error_on_fail": False})
-    ocp.method(DirectCollocation(N=N))
-    times = np.linspace(0.0, 1.0, 2 * N + 1)
-
-    def along(values):  # rockit's array initial guesses hit a bug; give functions of t
-        fn = ca.interpolant("guess", "linear", [times], values.T.ravel(order="F").tolist())
-        return fn(ocp.t)
-
-    ocp.set_initial(q, along(guess.q[0]))
-    ocp.set_initial(v, along(guess.v[0]))
-    ocp.set_initial(w, along(guess.u[0][:, active] / ratings[active]))
-    if form == "implicit":
-        ocp.set_initial(acc, along(guess.a[0]))
-        ocp.set_initial(lam, along(guess.lam[0] / 100))
-    best = None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        try:
-            sol = ocp.solve()
-            stats, J = sol.stats, float(sol.value(ocp.objective))
-        except RuntimeError:  # rockit raises on failure; keep IPOPT's status and last J
-            opti = ocp._method.opti
-            stats, J = opti.stats(), float(opti.debug.value(opti.f))
-        wall = time.perf_counter() - t0
-        if best is None or wall < best["solve_s"]:
-            best = {"J": J, "status": stats["return_status"],
-                    "iterations": stats["iter_count"], "solve_s": wall,
-                    "s_per_iteration": wall / max(stats["iter_count"], 1)}
-    best["build_and_first_solve_s"] = time.perf_counter() - t_build
-    best["expand"] = expand
-    best["form"] = form
-    return best
+SKIP_ROCKIT = False
 
 
 def main(argv=None) -> int:
+    global SKIP_ROCKIT
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--N", type=int, default=40)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--skip-rockit", action="store_true")
-    ap.add_argument("--rockit-expand", choices=("both", "yes", "no"), default="both",
-                    help="rockit with expand=True, False or both")
-    ap.add_argument("--rockit-form", choices=("explicit", "implicit", "both"),
-                    default="both", help="rockit with the explicit or the implicit form")
-    ap.add_argument("--rockit-start", choices=("baseline", "climbot"), default="baseline",
-                    help="rockit's initial guess: the consistent baseline (as climbot's) or "
-                         "climbot's optimum (checks that both solve the same problem)")
-    ap.add_argument("--max-wall", type=float, default=1800.0,
-                    help="IPOPT wall-time limit per rockit solve, s (its status says if hit)")
+    ap.add_argument("--skip-forms", action="store_true")
+    ap.add_argument("--skip-peer", action="store_true")
+    ap.add_argument("--skip-cycle", action="store_true", help="step 1 only")
     args = ap.parse_args(argv)
-    params = Params(collision=CollisionModel(enabled=False))  # rockit's model has no lines
-    climbot_res, optimum = bench_climbot(params, args.N, args.repeat)
-    res = {"casadi": ca.__version__, "N": args.N, "climbot": climbot_res,
-           "rockit_start": args.rockit_start}
-    c = res["climbot"]
-    print(f"climbot  J = {c['J']:.6f}  {c['status']}, {c['iterations']} it, solve "
-          f"{c['solve_s']:.3f} s (build {c['build_s']:.2f} s), NLP {c['nlp_size']}", flush=True)
-    if not args.skip_rockit:
-        choice = {"both": (True, False), "yes": (True,), "no": (False,)}[args.rockit_expand]
-        forms = ("implicit", "explicit") if args.rockit_form == "both" else (args.rockit_form,)
-        for form, expand in itertools.product(forms, choice):
-            r = bench_rockit(params, args.N, args.repeat, expand, args.max_wall, form,
-                             optimum if args.rockit_start == "climbot" else None)
-            res[f"rockit_{form}_expand_{expand}"] = r
-            print(f"rockit ({form}, expand={expand})  J = {r['J']:.6f}  {r['status']}, "
-                  f"{r['iterations']} it, solve {r['solve_s']:.3f} s "
-                  f"({r['s_per_iteration'] * 1e3:.1f} ms/it)   "
-                  f"time ratio rockit/climbot = {r['solve_s'] / c['solve_s']:.1f}, "
-                  f"J difference {100 * (r['J'] - c['J']) / c['J']:+.2f} %", flush=True)
+    SKIP_ROCKIT = args.skip_rockit
+    result = {}
+    if not args.skip_peer:
+        result["peer"] = peer(args.repeat, not args.skip_cycle)
+    if not args.skip_forms:
+        result["forms"] = forms(not args.skip_cycle)
     if args.json:
-        atomic_write_json(args.json, json.loads(json.dumps(res, default=str)))
+        from climbot.files import atomic_write_json
+        atomic_write_json(args.json, result)
     return 0
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -10,6 +12,12 @@ from climbot.closure import (UnreachableError, close_chain_closed_form, close_ch
                              dependent_indices)
 from climbot.dynamics import PAIRS
 from climbot.kinematics import MOTOR_OF
+
+# The suite builds many small NLPs of different structures.  Compiling each (the "auto"
+# backend's choice where gcc exists) would cost more than interpreting it, so the suite
+# interprets them, commands run in subprocesses included; the compiled backend has tests
+# of its own, which name it.
+os.environ.setdefault("CLIMBOT_BACKEND", "sx")
 
 PASSIVE_CHOICES = {pair: tuple(MOTOR_OF[k] for k in pair) for pair in PAIRS}
 """The paper's design space: one of the two grasping motors is passive."""

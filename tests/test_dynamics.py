@@ -31,6 +31,21 @@ def test_total_mass_appears_in_the_translational_block(model):
     assert np.allclose(m[:2, :2], total * np.eye(2))
 
 
+def test_virtual_work_force_is_m_qdd_plus_h_for_any_robot():
+    """The optimiser's generalised force (virtual work over the bodies) equals the
+    Lagrangian model's M qdd + h, for robots other than the paper's too."""
+    sym = climbot.dynamics.symbolic_model()
+    rng = np.random.default_rng(7)
+    for scale in (1.0, 1.3, 0.7):
+        theta = np.array(RobotParams().vector()) * scale
+        for _ in range(5):
+            q, qd, qdd = rng.normal(size=9), rng.normal(size=9), rng.normal(size=9)
+            lagrange = (np.asarray(sym.mass_matrix(q, theta)) @ qdd
+                        + np.asarray(sym.bias(q, qd, theta)).ravel())
+            work = np.asarray(sym.generalised_force(q, qd, qdd, theta)).ravel()
+            assert np.allclose(work, lagrange, rtol=1e-12, atol=1e-10)
+
+
 def test_full_coriolis_makes_mdot_minus_2c_skew(model):
     rng = np.random.default_rng(1)
     q, qd = rng.normal(size=9), rng.normal(size=9)

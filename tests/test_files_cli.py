@@ -113,11 +113,13 @@ def test_model_command_prints_the_home_pose(capsys, tmp_path):
 def test_optimise_one_step_writes_its_files_and_passes_verify(tmp_path, capsys):
     out = tmp_path / "opt"
     assert main(["optimise", "--step", "1", "--passive", "tau_e", "--out", str(out),
-                 "--no-animation"]) == 0
+                 "--pictures", "all", "--no-animation"]) == 0
     for name in ("trajectory.csv", "summary.json", "comparison.md", "comparison.csv",
                  "efforts.png"):
         assert (out / name).stat().st_size > 0, name
+    assert not (out / "cycle.gif").exists()
     summary = json.loads((out / "summary.json").read_text())
+    assert summary["pictures"] == ["efforts.png"]
     step = summary["steps"][0]
     assert step["passive"] == "tau_e" and step["solver"]["status"] == "Solve_Succeeded"
     assert step["solver"]["iterations"] > 0 and step["solver"]["solve_time_s"] > 0
@@ -138,6 +140,13 @@ def test_optimise_refuses_a_passive_joint_of_the_moving_limb(tmp_path, capsys):
     assert main(["optimise", "--step", "0", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "--step 0 is invalid: this gait has steps 1..5" in err and "cycle" not in err
+
+
+def test_a_one_step_run_draws_no_pictures_unless_asked(tmp_path):
+    assert main(["optimise", "--step", "3", "--passive", "tau_d", "--N", "6",
+                 "--out", str(tmp_path)]) == 0
+    assert not list(tmp_path.glob("*.png")) and not list(tmp_path.glob("*.gif"))
+    assert json.loads((tmp_path / "summary.json").read_text())["pictures"] == []
 
 
 def test_two_optimise_runs_write_identical_files(tmp_path):

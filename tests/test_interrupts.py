@@ -35,15 +35,19 @@ def wait_for(log: Path, text: str, proc: subprocess.Popen, limit: float = 300.0)
         time.sleep(0.2)
 
 
+def without_times(data):
+    """A record without its wall times (every key ending in time_s, at any depth)."""
+    if isinstance(data, dict):
+        return {k: without_times(v) for k, v in data.items() if not k.endswith("time_s")}
+    if isinstance(data, list):
+        return [without_times(v) for v in data]
+    return data
+
+
 def records(folder: Path) -> dict:
     """Candidate records by file name, without their wall times."""
-    out = {}
-    for path in sorted(folder.glob("*.json")):
-        data = json.loads(path.read_text())
-        for key in ("solve_time_s", "build_time_s"):
-            data.pop(key, None)
-        out[path.name] = data
-    return out
+    return {path.name: without_times(json.loads(path.read_text()))
+            for path in sorted(folder.glob("*.json"))}
 
 
 def alive(marker: str) -> list[int]:
@@ -62,7 +66,8 @@ def alive(marker: str) -> list[int]:
 @pytest.mark.parametrize("workers", ["1", "2"])
 def test_ctrl_c_stops_at_once_and_caches_only_finished_solves(tmp_path, workers):
     out, log = tmp_path / "run", tmp_path / "log"
-    proc = start(["optimise", "--N", "6", "--workers", workers, "--out", str(out),
+    proc = start(["optimise", "--N", "6", "--policy", "enumerate", "--workers", workers,
+                  "--out", str(out),
                   "--no-animation"], log)
     wait_for(log, "[1/32]", proc)
     os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
@@ -79,7 +84,8 @@ def test_ctrl_c_stops_at_once_and_caches_only_finished_solves(tmp_path, workers)
 
 def test_sigkill_of_the_parent_leaves_no_workers(tmp_path):
     out, log = tmp_path / "run", tmp_path / "log"
-    proc = start(["optimise", "--N", "6", "--workers", "2", "--out", str(out),
+    proc = start(["optimise", "--N", "6", "--policy", "enumerate", "--workers", "2",
+                  "--out", str(out),
                   "--no-animation"], log)
     wait_for(log, "[1/32]", proc)
     assert len(alive(str(out))) == 3  # the parent and two workers
@@ -93,7 +99,7 @@ def test_sigkill_of_the_parent_leaves_no_workers(tmp_path):
 
 @pytest.mark.slow
 def test_killed_ten_times_and_resumed_it_ends_as_an_uninterrupted_run(tmp_path):
-    args = ["optimise", "--N", "6", "--workers", "2", "--no-animation"]
+    args = ["optimise", "--N", "6", "--policy", "enumerate", "--workers", "2", "--no-animation"]
     ref = tmp_path / "ref"
     assert subprocess.run([*CLIMBOT, *args, "--out", str(ref)], capture_output=True
                           ).returncode == 0

@@ -11,6 +11,7 @@ from climbot.kinematics import EFFORTS
 from climbot.params import CollisionModel, Params
 from climbot.trajectory import trajectory_effort
 from ocp.search import check_schedule, run_search, schedules_for
+from ocp import collocation
 from ocp.step import GaitProblem, OCPOptions, approach_angle, gait_problem
 
 PARAMS = Params()
@@ -109,7 +110,7 @@ def test_grid_refinement_converges_in_j_and_at_fifth_order_locally(step1):
 
 
 def test_sx_and_mx_backends_build_the_same_nlp():
-    sx = problem_for((1,), OCPOptions(N=20)).solve(("tau_e",), PARAMS, GAIT)
+    sx = problem_for((1,), OCPOptions(N=20, backend="sx")).solve(("tau_e",), PARAMS, GAIT)
     mx = GaitProblem(GAIT, 0, 0, OCPOptions(N=20, backend="mx"), PARAMS.collision).solve(
         ("tau_e",), PARAMS, GAIT)
     assert sx.valid and mx.valid
@@ -121,7 +122,7 @@ def test_sx_and_mx_backends_build_the_same_nlp():
 def test_the_compiled_backend_solves_the_same_nlp(monkeypatch, tmp_path):
     """The MX graph's generated C, compiled with gcc, gives the SX backend's solution."""
     monkeypatch.setenv("CLIMBOT_CACHE", str(tmp_path))
-    sx = problem_for((1,), OCPOptions(N=10)).solve(("tau_e",), PARAMS, GAIT)
+    sx = problem_for((1,), OCPOptions(N=10, backend="sx")).solve(("tau_e",), PARAMS, GAIT)
     compiled = GaitProblem(GAIT, 0, 0, OCPOptions(N=10, backend="compiled"),
                            PARAMS.collision)
     res = compiled.solve(("tau_e",), PARAMS, GAIT)
@@ -129,15 +130,66 @@ def test_the_compiled_backend_solves_the_same_nlp(monkeypatch, tmp_path):
     assert sx.valid and res.valid
     assert res.cost == pytest.approx(sx.cost, rel=1e-7)
     assert np.allclose(res.x, sx.x, atol=1e-6)
+    assert res.solver.backend == "compiled"
+
+    def no_compiling(*args):
+        raise AssertionError("the same structure was compiled twice")
+
+    monkeypatch.setattr(collocation, "_compile_nlp", no_compiling)
+    again = GaitProblem(GAIT, 0, 0, OCPOptions(N=10, backend="compiled"), PARAMS.collision)
+    assert again.transcription.library == compiled.transcription.library
+    assert np.array_equal(again.solve(("tau_e",), PARAMS, GAIT).x, res.x)
+
+
+def test_the_reduced_form_has_half_the_variables_and_the_same_solution():
+    """Eliminating the dependent velocities, accelerations and the reactions through the
+    grasps, and the midpoints' independent states through the interpolant, is exact."""
+    opts = dict(N=10, backend="sx")
+    sep = GaitProblem(GAIT, 0, 0, OCPOptions(**opts, form="separated"), PARAMS.collision)
+    red = GaitProblem(GAIT, 0, 0, OCPOptions(**opts, form="reduced"), PARAMS.collision)
+
+    def motion_variables(tr):  # all but the separating lines, which both forms share
+        rows, cols = tr.blocks.shapes["L"]
+        return tr.nx - rows * cols
+
+    assert motion_variables(red.transcription) < 0.6 * motion_variables(sep.transcription)
+    a = sep.solve(("tau_e",), PARAMS, GAIT)
+    assert a.valid
+    # the separated optimum, written in the reduced variables, is the reduced optimum
+    ts, tr = sep.transcription, red.transcription
+    q, v, acc, w, r = ts.unpack(a.x, sep.p(PARAMS, GAIT))[0]
+    x0 = tr.pack([q], [v], [acc], [w], [r])
+    for s_sep, s_red in zip(ts.lines, tr.lines):
+        x0[s_red] = a.x[s_sep]
+    b = red.solve(("tau_e",), PARAMS, GAIT, x0=x0)
+    assert b.valid
+    assert b.cost == pytest.approx(a.cost, rel=1e-7)
+    sa, sb = a.trajectory.segments[0], b.trajectory.segments[0]
+    for name in ("q", "qd", "qdd", "u"):
+        assert np.allclose(getattr(sa, name), getattr(sb, name), atol=1e-5), name
+
+
+def test_solver_statistics_are_normalised(step1):
+    _, res = step1
+    stats = res.stats()["solver"]
+    assert stats["solver"] == "ipopt" and stats["linear_solver"] == "mumps"
+    assert stats["status"] == res.status and stats["iterations"] == res.iterations
+    assert 0.0 < stats["function_time_s"] <= stats["solve_time_s"]
+    assert set(stats["versions"]) == {"casadi", "ipopt", "mumps"}
+    assert stats["versions"]["ipopt"].count(".") == 2
 
 
 def test_all_active_is_a_lower_bound_for_each_passive_choice(step1):
+    """Each candidate's optimum is feasible for the relaxation, which descends from it.
+
+    (From the baseline guess, this one step with its fixed approach angle is degenerate
+    for the relaxation: IPOPT can stall where both grasping jacks reach zero stroke.)"""
     problem, res = step1
-    relaxed = problem.solve(("",), PARAMS, GAIT)
     others = [problem.solve((c,), PARAMS, GAIT) for c in ("tau_d", "F_a", "F_b")]
-    assert relaxed.valid
     for r in [res, *others]:
         assert r.valid
+        relaxed = problem.solve(("",), PARAMS, GAIT, x0=r.x)
+        assert relaxed.valid
         assert relaxed.cost <= r.cost + 1e-7
 
 
@@ -229,7 +281,7 @@ def test_cycle_closes_at_the_raised_home_pose_at_rest_between_steps():
 def test_extended_step_search_solves_five_candidates_and_keeps_the_relaxation(tmp_path):
     from ocp.run import optimise
     summary = optimise(PARAMS, GAIT, OCPOptions(N=40, design_space="extended"), tmp_path,
-                       step=2, progress=False, animate=False)
+                       step=2, progress=False, pictures=())
     labels = sorted(c["label"] for c in summary["candidates"])
     assert labels == sorted(["tau_e", "tau_f", "F_b", "F_c", "all"])
     assert all(c["valid"] for c in summary["candidates"])

@@ -1,0 +1,91 @@
+"""The solver layer: which NLP solver runs a Transcription, and its statistics in one shape.
+
+The transcription (ocp.collocation) builds f, g and their bounds; this module
+says how they are solved and reports every solve the same way, whatever
+solver produced it.  Today one solver is offered: IPOPT with MUMPS, exact
+Hessian, as casadi ships them.
+
+Why not fatrop (casadi's structure-exploiting interior point, also shipped):
+its structure detection needs a stage-wise OCP, each constraint depending on
+one interval's states and controls.  Our Hermite-Simpson defects couple a
+node to its neighbour's states, which it rejects ("Constraint found
+depending on a state of the previous interval"), and the cycle's shared
+switch points link stages through q only.  In multiple-shooting form with
+per-node inverse-dynamics equalities it needed inertia corrections at every
+iteration and failed even from IPOPT's optimum (as measured and reported in
+issue 10).  SPRAL instead of MUMPS took the same iterations at 3.6-3.9
+times the time per iteration.  Both are therefore not offered.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import re
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import casadi as ca
+
+DEFAULT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                   "ipopt.tol": 1e-8, "ipopt.constr_viol_tol": 1e-10, "ipopt.max_iter": 1000,
+                   "ipopt.linear_solver": "mumps"}
+"""IPOPT's options for every climbot OCP (callers add to them, never remove)."""
+
+
+@functools.lru_cache(maxsize=1)
+def versions() -> dict:
+    """Versions of casadi and of the IPOPT and MUMPS libraries it loads (from their file
+    names in casadi's folder; "unknown" where a name carries none)."""
+    folder = Path(ca.__file__).parent
+    out = {"casadi": ca.__version__}
+    for name, pattern in (("ipopt", r"libipopt\.so\.(\d+\.\d+\.\d+)$"),
+                          ("mumps", r"libcoinmumps\.so\.(\d+\.\d+\.\d+)$")):
+        found = [m.group(1) for f in folder.iterdir() if (m := re.match(pattern, f.name))]
+        out[name] = max(found) if found else "unknown"
+    return out
+
+
+@dataclass(frozen=True)
+class SolverStats:
+    """One solve's statistics, normalised.
+
+    Attributes:
+        solver: "ipopt".
+        status: the solver's own return status (IPOPT's return_status).
+        success: the solver's own success flag (climbot's checks are separate:
+            OCPResult.valid).
+        iterations: iterations taken.
+        solve_time_s: wall time of the solve, s.
+        function_time_s: of which in NLP function evaluations (f, g, derivatives), s.
+        linear_solver: the sparse linear solver ("mumps").
+        backend: how the functions were evaluated ("sx", "mx" or "compiled").
+        threads: OMP_NUM_THREADS as set for the process ("" when unset: MUMPS's
+            default); the solve itself runs in one process.
+        versions: casadi, ipopt and mumps versions.
+    """
+
+    solver: str
+    status: str
+    success: bool
+    iterations: int
+    solve_time_s: float
+    function_time_s: float
+    linear_solver: str
+    backend: str
+    threads: str
+    versions: dict
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def ipopt_stats(raw: dict, solve_time_s: float, options: dict, backend: str) -> SolverStats:
+    """Normalise casadi's nlpsol stats of an IPOPT solve."""
+    function_time_s = sum(v for k, v in raw.items()
+                     if k.startswith("t_wall_nlp_") and isinstance(v, (int, float)))
+    return SolverStats("ipopt", str(raw.get("return_status", "unknown")),
+                       bool(raw.get("success", False)), int(raw.get("iter_count", 0)),
+                       float(solve_time_s), float(function_time_s),
+                       str(options.get("ipopt.linear_solver", "mumps")), backend,
+                       os.environ.get("OMP_NUM_THREADS", ""), versions())
