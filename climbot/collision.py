@@ -74,9 +74,16 @@ def _cross(u, v) -> float:
 
 def limb_axes(model, q) -> dict:
     """Limb name -> (vertex, gripper) world positions (m) at configuration q."""
-    v = np.asarray(model.vertices(q))
-    g = np.asarray(model.grippers(q))
-    return {k: (v[:, i], g[:, i]) for i, k in enumerate(LIMBS)}
+    return limb_axes_along(model, np.asarray(q, float)[None, :])[0]
+
+
+def limb_axes_along(model, qs) -> list[dict]:
+    """limb_axes at each row of qs (n x 9), in two mapped calls."""
+    qs = np.atleast_2d(np.asarray(qs, float))
+    n = len(qs)
+    v = np.asarray(model.vertices.map(n)(qs.T)).reshape(2, n, 3, order="F")
+    g = np.asarray(model.grippers.map(n)(qs.T)).reshape(2, n, 3, order="F")
+    return [{k: (v[:, m, i], g[:, m, i]) for i, k in enumerate(LIMBS)} for m in range(n)]
 
 
 def separating_line(p, q) -> tuple[float, float]:
@@ -151,8 +158,7 @@ def clearances(model, traj, collision: CollisionModel, per_interval: int = 8) ->
     best_lo, at_lo = np.inf, ()
     for seg in traj.segments:
         times, qs = dense_configurations(seg.t, seg.q, seg.qd, per_interval)
-        for t, q in zip(times, qs):
-            axes = limb_axes(model, q)
+        for t, axes in zip(times, limb_axes_along(model, qs)):
             for i, j in LIMB_PAIRS:
                 d = segment_distance(*axes[i], *axes[j])[0]
                 if d < best_ll:

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from climbot import interrupts
-from climbot.collision import (LIMB_PAIRS, limb_axes, segment_distance,
+from climbot.collision import (LIMB_PAIRS, limb_axes_along, segment_distance,
                                segment_polygon_distance, separating_line)
 from climbot.dynamics import RobotModel
 from climbot.kinematics import EFFORTS, MOTOR_OF, joint_bounds
@@ -144,15 +144,15 @@ def pack_guess(tr: Transcription, guess: Guess, model: RobotModel, limits: Limit
     x0 = tr.pack(guess.q, guess.v, guess.a, [u / ratings for u in guess.u], guess.lam)
     if tr.collision.n_lines:
         for k in range(len(tr.phases)):
+            axes = limb_axes_along(model, guess.q[k])
             for j, s in enumerate(tr.state_points(k)):
-                x0[tr.lines[s]] = initial_lines(tr, model, collision, guess.q[k][j])
+                x0[tr.lines[s]] = initial_lines(tr, collision, axes[j])
     return np.clip(x0, tr.lbx, tr.ubx)
 
 
-def initial_lines(tr: Transcription, model: RobotModel, collision: CollisionModel, q
-                  ) -> np.ndarray:
-    """Separating lines (angle, offset per line) of configuration q, in the NLP's order."""
-    axes = limb_axes(model, q)
+def initial_lines(tr: Transcription, collision: CollisionModel, axes: dict) -> np.ndarray:
+    """Separating lines (angle, offset per line) of one configuration's limb axes
+    (`climbot.collision.limb_axes`), in the NLP's order."""
     out = []
     if tr.collision.limb_pairs:
         for i, j in LIMB_PAIRS:
