@@ -197,11 +197,9 @@ class ParameterLayout:
 
 @dataclass
 class PhaseVars:
-    """x-slices of one phase's per-point variables and g-slices of its candidate rows."""
+    """x-slices of one phase's efforts (per point) and g-rows of its candidate bounds."""
 
-    a_sl: list = field(default_factory=list)
     w_sl: list = field(default_factory=list)
-    r_sl: list = field(default_factory=list)
     margin_rows: list = field(default_factory=list)  # per point: [(motor, g index), ...]
     angle_row: int | None = None
 
