@@ -81,9 +81,9 @@ def limb_axes_along(model, qs) -> list[dict]:
     """limb_axes at each row of qs (n x 9), in two mapped calls."""
     qs = np.atleast_2d(np.asarray(qs, float))
     n = len(qs)
-    v = np.asarray(model.vertices.map(n)(qs.T)).reshape(2, n, 3, order="F")
-    g = np.asarray(model.grippers.map(n)(qs.T)).reshape(2, n, 3, order="F")
-    return [{k: (v[:, m, i], g[:, m, i]) for i, k in enumerate(LIMBS)} for m in range(n)]
+    v = np.asarray(model.vertices.map(n)(qs.T)).reshape(2, 3, n, order="F")  # 2 x 3n: per q
+    g = np.asarray(model.grippers.map(n)(qs.T)).reshape(2, 3, n, order="F")  # its a, b, c
+    return [{k: (v[:, i, m], g[:, i, m]) for i, k in enumerate(LIMBS)} for m in range(n)]
 
 
 def separating_line(p, q) -> tuple[float, float]:

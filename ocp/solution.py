@@ -207,7 +207,7 @@ def extract(tr: Transcription, model: RobotModel, limits: Limits, x: np.ndarray,
             p: np.ndarray, times: list, passive: tuple, steps: tuple, cycles: tuple
             ) -> tuple[Trajectory, float]:
     """Segments of the solution and the largest dynamics residual, recomputed with
-    climbot's model Functions (not the NLP's)."""
+    climbot's Lagrangian M and h (the NLP uses the virtual-work force instead)."""
     segments = []
     worst = 0.0
     B = model.B

@@ -168,6 +168,21 @@ def test_two_optimise_runs_write_identical_files(tmp_path):
     assert strip(one) == strip(two)
 
 
+def test_batched_limb_axes_are_the_single_calls():
+    """limb_axes_along (two mapped calls for many configurations) gives, per
+    configuration and limb, the vertex and gripper of single calls."""
+    import climbot
+    from climbot.collision import limb_axes_along
+    model = climbot.model_for()
+    rng = np.random.default_rng(3)
+    qs = climbot.home_pose() + 0.2 * rng.normal(size=(7, 9))
+    for q, axes in zip(qs, limb_axes_along(model, qs)):
+        vertices, grippers = np.asarray(model.vertices(q)), np.asarray(model.grippers(q))
+        for i, limb in enumerate("abc"):
+            assert np.array_equal(axes[limb][0], vertices[:, i])
+            assert np.array_equal(axes[limb][1], grippers[:, i])
+
+
 def test_clearances_find_crossing_limbs_and_pass_the_baseline(baseline_dir):
     """A limb laid along the chassis edge into limb b is found crossing, also in a
     trajectory that only passes through that pose; the baseline keeps its limbs apart."""
