@@ -369,9 +369,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="optimise this many repeats of the cycle as one climb (default 1)")
     p.add_argument("--collisions", default=None, choices=("on", "off"),
                    help="keep the limbs apart (default on, from the scenario)")
-    p.add_argument("--policy", default=None, choices=("enumerate", "neighbourhood"),
-                   help="schedule search (default: enumerate up to 64 schedules, else "
-                        "neighbourhood)")
+    p.add_argument("--policy", default=None, choices=("neighbourhood", "enumerate"),
+                   help="schedule search: neighbourhood (the default: relaxation, rounding, "
+                        "one-step flips) or enumerate (every schedule)")
     p.add_argument("--workers", type=int, default=1, help="processes for the candidate solves")
     p.add_argument("--step", type=int, default=None, help="solve this step alone (1-based)")
     p.add_argument("--passive", default=None,
