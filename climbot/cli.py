@@ -147,6 +147,7 @@ def _print_steps(summary: dict) -> None:
 
 
 def cmd_optimise(args) -> int:
+    from ocp.collocation import resolve_backend
     from ocp.run import NoValidSolution, optimise, pictures_for
     from ocp.search import check_schedule
     from ocp.step import OCPOptions
@@ -154,6 +155,7 @@ def cmd_optimise(args) -> int:
     params, o = scenario.params, scenario.options
     opts = OCPOptions(N=o.N, design_space=o.design_space,
                       singularity_margin=o.singularity_margin)
+    resolve_backend(opts.backend)  # a bad CLIMBOT_BACKEND fails here, before any work
     gait = scenario.climb()
     n = len(gait.steps)
     if args.step is not None and not 1 <= args.step <= n:
@@ -255,6 +257,7 @@ def cmd_manipulate(args) -> int:
 
 
 def cmd_sweep(args) -> int:
+    from ocp.collocation import resolve_backend
     from ocp.step import OCPOptions
     from ocp.sweep import SweepOptions, connect, parse_axis, parse_vary, run_sweep
     from .gait import PAPER_PASSIVE
@@ -276,6 +279,7 @@ def cmd_sweep(args) -> int:
     for key, values in axes.items():  # an unknown key or a bad value fails here, at once
         scenario.with_values({key: values[0]}, reach=False)
     opts = SweepOptions(OCPOptions(), args.schedules, args.point_time_limit)
+    resolve_backend(opts.ocp.backend)
     size = int(np.prod([len(v) for v in axes.values()]))
     if size > LARGE_SWEEP and not args.large:
         raise InputError(f"the grid has {size} points (over {LARGE_SWEEP}); check the axes, "

@@ -83,6 +83,7 @@ import casadi as ca
 import numpy as np
 
 from climbot.collision import LIMB_PAIRS
+from climbot.errors import InputError
 from climbot.interrupts import StopCallback
 from climbot.dynamics import RobotModel, moving_limb, normalise_pair, symbolic_model
 from climbot.kinematics import EFFORT_COORDINATE, MOTOR_OF, NQ, motor_index
@@ -737,8 +738,8 @@ def resolve_backend(backend: str) -> str:
         backend = os.environ.get("CLIMBOT_BACKEND") or (
             "compiled" if shutil.which(os.environ.get("CC", "gcc")) else "sx")
     if backend not in BACKENDS[1:]:
-        raise ValueError(f"backend = {backend!r} is invalid: use one of {', '.join(BACKENDS)}"
-                         f" (CLIMBOT_BACKEND too)")
+        raise InputError(f"backend {backend!r} is invalid (CLIMBOT_BACKEND or "
+                         f"OCPOptions.backend): use one of {', '.join(BACKENDS[1:])}, or auto")
     return backend
 
 __all__ = ["Transcription", "PhaseDef", "CollisionStructure", "ParameterLayout",

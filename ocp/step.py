@@ -41,7 +41,8 @@ from climbot.gait import Gait, boundary_configurations
 from climbot.kinematics import EFFORTS, JACK_OF, MOTOR_OF
 from climbot.params import LIMBS, CollisionModel, Params
 
-from .collocation import CollisionStructure, PhaseDef, Transcription, chain_dets
+from .collocation import (BACKENDS, FORMS, CollisionStructure, PhaseDef, Transcription,
+                          chain_dets)
 from .solution import (Guess, OCPResult, bounds_for, collocation_times, det_signs,
                        pack_guess, solve)
 
@@ -60,8 +61,8 @@ class OCPOptions:
         singularity_margin: minimum |det A[:, (x, y, psi, phi_c)]| for both
             grasping motors c, as a fraction of its value at the step's start.
         backend: "auto", "sx", "mx" or "compiled" (see ocp.collocation.Transcription).
-        form: "reduced" or "separated" transcription (same solution; see
-            ocp.collocation).
+        form: "separated" (the default), "reduced" or "lagrangian" transcription
+            (the same solution; see ocp.collocation).
         ipopt: extra IPOPT options, as (name, value) pairs.
     """
 
@@ -82,6 +83,11 @@ class OCPOptions:
                 and 0.0 <= self.singularity_margin < 1.0):
             raise ValueError(f"singularity_margin = {self.singularity_margin!r} is invalid: "
                              f"use a fraction in [0, 1)")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend = {self.backend!r} is invalid: use one of "
+                             f"{', '.join(BACKENDS)}")
+        if self.form not in FORMS:
+            raise ValueError(f"form = {self.form!r} is invalid: use one of {', '.join(FORMS)}")
 
 
 def candidates(grasping: str, design_space: str) -> list[str]:

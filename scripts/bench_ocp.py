@@ -8,14 +8,14 @@ Part 1, the peer (issue 10).  In alternating subprocesses, `--repeat` times each
     `scripts/rockit_peer.py step` (the same constraints; see that file);
   * the cycle: `climbot optimise --collisions off --workers 2` (the whole
     search: relaxation, rounding, neighbourhood) and `climbot optimise
-    --schedule <paper's>` (one schedule) against `scripts/rockit_peer.py cycle`
+    --schedule <BEST_SCHEDULE>` (one schedule) against `scripts/rockit_peer.py cycle`
     (one schedule).
 climbot runs once first so that its compiled NLPs are cached (a warm cache:
 `CLIMBOT_CACHE` points to a folder of this benchmark's own); that cold first
 run is reported too.  Each tool's J, iterations, solve time and whole-process
 time are reported, with the ratios of the medians.
 
-Part 2, climbot's transcriptions on step 1 and the paper's cycle schedule, at
+Part 2, climbot's transcriptions on step 1 and the best cycle schedule (BEST_SCHEDULE), at
 N = 20, 40 and 80, in this process: "lagrangian" (the transcription before
 issue 10: separated Hermite-Simpson, dynamics as M a + h), "separated" (the
 same with the virtual-work force, the default) and "reduced" (half the
@@ -40,7 +40,8 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-PAPER_SCHEDULE = "tau_d,tau_e,tau_d,tau_d,tau_d"
+BEST_SCHEDULE = "tau_d,tau_e,tau_d,tau_d,tau_d"
+"""The best schedule of the default truss (collisions off), by enumeration."""
 
 
 def run(cmd: list[str], env: dict) -> tuple[float, str]:
@@ -83,7 +84,7 @@ def peer(repeat: int, cycle: bool) -> dict:
     env.pop("CLIMBOT_BACKEND", None)
     cases = {"step 1": (["--step", "1", "--passive", "tau_e"], "step")}
     if cycle:
-        cases["cycle, one schedule"] = (["--schedule", PAPER_SCHEDULE], "cycle")
+        cases["cycle, one schedule"] = (["--schedule", BEST_SCHEDULE], "cycle")
         cases["cycle, whole search (2 workers)"] = (["--workers", "2"], None)
     out = {}
     for name, (args, problem) in cases.items():
@@ -131,7 +132,7 @@ def forms(cycle: bool) -> list[dict]:
     rows = []
     problems = [("step 1", 0, 0, ("tau_e",))]
     if cycle:
-        problems.append(("cycle", 0, 4, tuple(PAPER_SCHEDULE.split(","))))
+        problems.append(("cycle", 0, 4, tuple(BEST_SCHEDULE.split(","))))
     variants = [("lagrangian", "sx"), ("separated", "sx"), ("reduced", "sx"),
                 ("separated", "compiled")]
     for name, first, last, schedule in problems:

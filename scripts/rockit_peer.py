@@ -43,7 +43,7 @@ from climbot.params import LIMBS, CollisionModel, Params  # noqa: E402
 from ocp.collocation import DYNAMICS_SCALE, REACTION_SCALE, chain_dets  # noqa: E402
 from ocp.step import OCPOptions, approach_angle, baseline_guess  # noqa: E402
 
-PAPER_SCHEDULE = ("tau_d", "tau_e", "tau_d", "tau_d", "tau_d")
+BEST_SCHEDULE = ("tau_d", "tau_e", "tau_d", "tau_d", "tau_d")
 
 
 def add_stage(ocp, stage, params, gait, k, passive, N, guess, margin_frac):
@@ -149,7 +149,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("problem", choices=("step", "cycle"))
     ap.add_argument("--N", type=int, default=40)
-    ap.add_argument("--schedule", default=",".join(PAPER_SCHEDULE))
+    ap.add_argument("--schedule", default=",".join(BEST_SCHEDULE))
     args = ap.parse_args(argv)
     schedule = tuple(s.strip() for s in args.schedule.split(","))
     if args.problem == "step":

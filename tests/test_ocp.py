@@ -169,6 +169,35 @@ def test_the_reduced_form_has_half_the_variables_and_the_same_solution():
         assert np.allclose(getattr(sa, name), getattr(sb, name), atol=1e-5), name
 
 
+def test_the_neighbourhood_starts_from_the_reference_schedule_if_the_relaxation_fails(
+        tmp_path, monkeypatch):
+    from ocp.search import Search
+    solve = Search.solve_relaxation
+
+    def failing(self, need_x):
+        record = dict(solve(self, need_x), valid=False, status="Infeasible_Problem_Detected")
+        self.relaxation, self.x_relax = record, None
+        return record
+
+    monkeypatch.setattr(Search, "solve_relaxation", failing)
+    found = run_search(PARAMS, GAIT, OCPOptions(N=10, backend="sx"), (1, 1), tmp_path,
+                       progress=None)
+    labels = [c["label"] for c in found["candidates"]]
+    assert labels[0] == GAIT.steps[1].passive  # the reference, not a rounding
+    assert sorted(labels) == ["tau_e", "tau_f"]
+    assert found["best"]["valid"]
+    assert found["best"]["J"] == min(c["J"] for c in found["candidates"] if c["valid"])
+
+
+def test_a_bad_backend_is_one_line_and_exit_2(monkeypatch, tmp_path, capsys):
+    from climbot.cli import main
+    monkeypatch.setenv("CLIMBOT_BACKEND", "fortran")
+    assert main(["optimise", "--step", "1", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "'fortran' is invalid" in err[0] and "compiled" in err[0]
+    assert not list(tmp_path.iterdir())
+
+
 def test_solver_statistics_are_normalised(step1):
     _, res = step1
     stats = res.stats()["solver"]
