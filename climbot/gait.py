@@ -109,6 +109,8 @@ class Step:
         holds: ((limb, Site), (limb, Site)): what the grasping grippers hold.
         cycle: 1-based cycle number.
         ends_cycle: the step ends its cycle in the home pose raised by the gait's rise.
+        release: the site the moving gripper lets go of at the step's start, or None
+            when it held none.
         candidates: the passive choices to search, or () for the design space's.
         description: what the step does, for humans.
     """
@@ -123,6 +125,7 @@ class Step:
     ends_cycle: bool = False
     candidates: tuple = ()
     description: str = ""
+    release: Site | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "grasping", normalise_pair(self.grasping))
@@ -167,19 +170,25 @@ class StepSpec:
 
 @dataclass(frozen=True)
 class Gait:
-    """An ordered tuple of steps on one truss, from the home stance back to it, raised.
+    """An ordered tuple of steps on one truss, from the home stance back to it, raised;
+    or, built with `closed=False` (a climb plan), from the home stance to any stance.
 
     Attributes:
         steps: the steps, their holds filled in and checked by `build_gait`.
         truss: the truss the sites are on.
-        rise: how far one cycle raises the robot, m (h for the paper's cycle).
+        rise: how far one cycle raises the robot, m (h for the paper's cycle; 0 for an
+            open gait).
         cycles: how many repeats of the one-cycle gait these steps are.
+        poses: the boundary configurations C0..Cn, each (9,), when the gait's maker
+            knows them (a climb planner's stance poses), else None: then
+            `boundary_configurations` derives them.
     """
 
     steps: tuple[Step, ...]
     truss: Truss
     rise: float
     cycles: int = 1
+    poses: tuple | None = None
 
     @property
     def duration(self) -> float:
@@ -206,6 +215,7 @@ class Gait:
                 steps.append(replace(
                     st, index=c * n + st.index, cycle=c + 1,
                     target=None if st.target is None else st.target.raised(dy),
+                    release=None if st.release is None else st.release.raised(dy),
                     holds=tuple((k, site.raised(dy)) for k, site in st.holds)))
         return Gait(tuple(steps), self.truss, self.rise, cycles)
 
@@ -216,13 +226,15 @@ class Gait:
 
 
 
-def build_gait(truss: Truss, specs, start_index: int = 1) -> Gait:
+def build_gait(truss: Truss, specs, start_index: int = 1, closed: bool = True) -> Gait:
     """A Gait from step specifications, with every grasp checked against the stance.
 
     The robot starts in the home stance (a at 0:0 and b at 1:0 grasping, c free).
     A step grasps with two grippers that hold sites; its moving gripper lets go
     at the step's start and grasps its target, if it has one, at the end.  The
-    last step must end in the home stance raised by whole rungs.
+    last step of a `closed` gait (a cycle) must end in the home stance raised by
+    whole rungs; an open gait (a climb plan) may end in any stance, its last step
+    with a target.
 
     Raises:
         GaitError: naming the step, the gripper and what would be valid.
@@ -260,8 +272,14 @@ def build_gait(truss: Truss, specs, start_index: int = 1) -> Gait:
                                 f"{', '.join(_actuators(pair))} or \"\" (all active)")
         holds = tuple((k, stance[k]) for k in pair)
         steps.append(Step(n, pair, passive, spec.duration, spec.target, holds,
-                          candidates=tuple(spec.candidates), description=spec.description))
+                          candidates=tuple(spec.candidates), description=spec.description,
+                          release=stance[moving]))
         stance[moving] = spec.target
+    if not closed:
+        if steps[-1].target is None:
+            raise GaitError(f"step {steps[-1].index}: an open gait must end with a grasp "
+                            f"(give its last step a target)")
+        return Gait(tuple(steps), truss, 0.0)
     a, b, c = stance["a"], stance["b"], stance["c"]
     rise = None if a is None else a.height
     if (rise is None or b != Site(1, rise) or a != Site(0, rise) or c is not None
@@ -342,7 +360,7 @@ def boundary_configurations(params: Params | None = None, gait: Gait | None = No
     ranges.  After a step that ends its cycle, home raised by the cycle's rise.
     After any other step without a target, the previous pose with the moving
     limb retracted and pointing as it does at home.  The default gait is the
-    paper's on `params.truss`.
+    paper's on `params.truss`.  A gait that carries its poses gets them back.
 
     Raises:
         BoundaryError: a boundary pose is unreachable within the strokes and motor
@@ -358,10 +376,16 @@ def boundary_configurations(params: Params | None = None, gait: Gait | None = No
 @lru_cache(maxsize=32)
 def _boundary_configurations(params: Params, gait: Gait) -> tuple[np.ndarray, ...]:
     truss = params.truss
+    if gait.poses is not None:
+        if len(gait.poses) != len(gait.steps) + 1:
+            raise ValueError(f"the gait gives {len(gait.poses)} poses for {len(gait.steps)} "
+                             f"steps: give one more than steps")
+        return tuple(np.array(q, float) for q in gait.poses)
     c0 = home_pose(params)
     lo, hi = joint_bounds(params.limits)
     solver = _nearest_pose_solver(params)
-    home_dir = {k: c0[2] + c0[motor_index(k)] for k in LIMBS}
+    home = home_pose(params)
+    home_dir = {k: home[2] + home[motor_index(k)] for k in LIMBS}
     configs = [c0]
     for st in gait.steps:
         if st.target is not None:

@@ -107,6 +107,9 @@ class PhaseDef:
             position in the NLP's parameters (ParameterLayout.sites).
         end_sites: (limb, slot) of grippers pinned at the phase's last point
             besides the pair (the moving gripper's grasp target).
+        start_sites: (limb, slot) of grippers pinned at the phase's first point
+            besides the pair (the site the moving gripper lets go of, where that
+            point is not fixed: a planner's transition with a free start).
         end_angle: constrain the moving limb's absolute angle at the end to a
             value given at solve time.
         partition: the grasping motor whose angle is a *dependent* coordinate
@@ -117,6 +120,7 @@ class PhaseDef:
     sites: tuple
     end_sites: tuple = ()
     end_angle: bool = False
+    start_sites: tuple = ()
     partition: str = ""
 
     def __post_init__(self):
@@ -616,6 +620,8 @@ class Transcription:
                     pins[k * n + j].setdefault(limb, slot)
             for limb, slot in ph.end_sites:
                 pins[k * n + n].setdefault(limb, slot)
+            for limb, slot in ph.start_sites:
+                pins[k * n].setdefault(limb, slot)
         return [sorted(d.items()) for d in pins]
 
     # ------------------------------------------------------------- solving

@@ -31,7 +31,7 @@ set (`climbot` inverse dynamics).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -113,12 +113,14 @@ def approach_angle(params: Params, gait: Gait, k: int = 0) -> float:
     return math.atan2(y - vertex[1], x - vertex[0])
 
 
-def phase_structure(gait: Gait, first: int, last: int) -> tuple[tuple[PhaseDef, ...], int]:
+def phase_structure(gait: Gait, first: int, last: int, free_start: bool = False
+                    ) -> tuple[tuple[PhaseDef, ...], int]:
     """The PhaseDefs of steps first..last (0-based, inclusive) and the number of site slots.
 
-    Slots are numbered in order of appearance: per step its two holds, then its target."""
+    Slots are numbered in order of appearance: per step its two holds, then its target;
+    with a free start, the first step's released site comes last."""
     phases, slot = [], 0
-    single_first = first == last == 0
+    single_first = first == last == 0 and not free_start
     for st in gait.steps[first:last + 1]:
         sites = tuple((limb, slot + i) for i, (limb, _) in enumerate(st.holds))
         slot += 2
@@ -130,6 +132,9 @@ def phase_structure(gait: Gait, first: int, last: int) -> tuple[tuple[PhaseDef, 
         phases.append(PhaseDef(st.grasping, sites, end_sites,
                                end_angle=single_first and st.target is not None,
                                partition=partition))
+    if free_start and gait.steps[first].release is not None:
+        phases[0] = replace(phases[0], start_sites=((gait.steps[first].moving, slot),))
+        slot += 1
     return tuple(phases), slot
 
 
@@ -142,21 +147,28 @@ class GaitProblem:
         opts: OCPOptions (N and the backend are structural; the design space is not).
         collision: the collision model; only its shape (planar, obstacle vertex
             counts, enabled) is structural.
+        free_start: leave the first configuration free (its grippers on their sites, the
+            moving one on the site it releases) instead of fixing it at the boundary
+            pose; the last step must then have a target.  A planner's transition
+            between stances whose chassis pose is free.
     """
 
     def __init__(self, gait: Gait, first: int, last: int, opts: OCPOptions,
-                 collision: CollisionModel):
+                 collision: CollisionModel, free_start: bool = False):
         n = len(gait.steps)
         if not (0 <= first <= last < n):
             raise ValueError(f"steps {first + 1}..{last + 1} are invalid: the gait has "
                              f"steps 1..{n}")
         self.first, self.last, self.opts = first, last, opts
+        self.free_start = free_start
         self.structure = CollisionStructure.of(collision)
-        phases, n_slots = phase_structure(gait, first, last)
-        self.signature = _signature(gait, first, last)
+        phases, n_slots = phase_structure(gait, first, last, free_start)
+        self.signature = _signature(gait, first, last, free_start)
         n_state = len(phases) * 2 * opts.N + 1
-        fixed = [0]
+        fixed = [] if free_start else [0]
         if gait.steps[last].target is None:
+            if free_start:
+                raise ValueError("a problem with a free start must end with a grasp")
             fixed.append(n_state - 1)
         self.transcription = Transcription(phases, opts.N, n_slots, tuple(fixed),
                                            self.structure, dict(opts.ipopt), opts.backend,
@@ -165,7 +177,7 @@ class GaitProblem:
 
     # -------------------------------------------------------------- pieces
     def _steps(self, gait: Gait):
-        if _signature(gait, self.first, self.last) != self.signature:
+        if _signature(gait, self.first, self.last, self.free_start) != self.signature:
             raise ValueError("this problem was built for another gait structure (grasping "
                              "pairs, targets, reference passive joints); build a new one")
         return gait.steps[self.first:self.last + 1]
@@ -178,6 +190,8 @@ class GaitProblem:
             sites += [site.position(truss) for _, site in st.holds]
             if st.target is not None:
                 sites.append(st.target.position(truss))
+        if self.free_start and self._steps(gait)[0].release is not None:
+            sites.append(self._steps(gait)[0].release.position(truss))
         obstacles = [v for ob in col.obstacles for v in ob.vertices]
         if self.structure != CollisionStructure.of(col):
             raise ValueError("this problem was built for another collision model shape "
@@ -191,8 +205,8 @@ class GaitProblem:
 
     def _fixed_q(self, configs) -> dict:
         tr = self.transcription
-        out = {0: configs[self.first]}
-        if len(self.fixed) > 1:
+        out = {0: configs[self.first]} if 0 in self.fixed else {}
+        if tr.n_state - 1 in self.fixed:
             out[tr.n_state - 1] = configs[self.last + 1]
         return out
 
@@ -248,19 +262,20 @@ class GaitProblem:
                      tuple(st.cycle for st in steps), config)
 
 
-def _signature(gait: Gait, first: int, last: int) -> tuple:
+def _signature(gait: Gait, first: int, last: int, free_start: bool = False) -> tuple:
+    head = ("free", gait.steps[first].release is not None) if free_start else (first == 0,)
     return tuple((st.grasping, st.target is not None, st.passive)
-                 for st in gait.steps[first:last + 1]) + ((first == 0),)
+                 for st in gait.steps[first:last + 1]) + head
 
 
 def gait_problem(gait: Gait, first: int, last: int, opts: OCPOptions,
-                 collision: CollisionModel) -> GaitProblem:
+                 collision: CollisionModel, free_start: bool = False) -> GaitProblem:
     """Cached GaitProblem, built once per gait structure, options and collision shape.
 
     Robot parameters, limits, truss, sites and durations are not part of the
     key: they enter the NLP through p and the bounds at solve time.
     """
-    return _gait_problem(_signature(gait, first, last), first, last, opts,
+    return _gait_problem(_signature(gait, first, last, free_start), first, last, opts,
                          CollisionStructure.of(collision), gait, collision)
 
 
@@ -273,7 +288,8 @@ def _gait_problem(signature, first, last, opts, structure, gait, collision) -> G
     if key not in _PROBLEMS:
         if len(_PROBLEMS) >= 8:
             _PROBLEMS.pop(next(iter(_PROBLEMS)))
-        _PROBLEMS[key] = GaitProblem(gait, first, last, opts, collision)
+        _PROBLEMS[key] = GaitProblem(gait, first, last, opts, collision,
+                                     free_start=signature[-2] == "free")
     return _PROBLEMS[key]
 
 
