@@ -45,7 +45,8 @@ def is_paper_cycle(gait: Gait) -> bool:
 
 def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int | None = None,
              schedule: tuple | None = None, workers: int = 1, policy: str | None = None,
-             progress=True, pictures: tuple[str, ...] = PICTURES) -> dict:
+             progress=True, pictures: tuple[str, ...] = PICTURES, extra: dict | None = None
+             ) -> dict:
     """Optimise one step or the whole gait and write MODEL.md files and comparisons.
 
     Args:
@@ -57,13 +58,16 @@ def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int 
         policy: "enumerate", "neighbourhood", or None for ocp.search.run_search's default.
         pictures: which of PICTURES to draw (`pictures_for`); matplotlib is imported
             only when one is.
+        extra: more entries for summary.json (a planner's search statistics).
 
     Returns the summary dict written to summary.json.
 
     Raises:
         NoValidSolution: no candidate gave a valid solution (the candidates'
-            records are still written, with their statuses), or the best one's
-            limbs come closer than the collision model allows between samples.
+            records are still written, with their statuses), or every valid one's
+            limbs come closer than the collision model allows between samples.  (A
+            schedule whose limbs do is skipped for the next best; summary.json's
+            "rejected_crossing" lists them.)
     """
     out = Path(out)
     n = len(gait.steps)
@@ -90,13 +94,23 @@ def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int 
         statuses = ", ".join(f"{c['label']}: {c['status']}" for c in cands)
         raise NoValidSolution(f"no candidate gave a valid solution ({statuses}); "
                               f"records in {out / 'candidates.json'}")
-    traj = found["best_trajectory"]
-    clear = clearances(model_for(params), traj, params.collision)
-    if params.collision.enabled and clear.crossing():
-        atomic_write_json(out / "candidates.json", summary_extra)
-        raise NoValidSolution(f"the best schedule {best['label']} has overlapping capsules "
-                              f"between collocation points ({clear.as_dict()}); nothing "
-                              f"written but {out / 'candidates.json'}")
+    model = model_for(params)
+    rejected = []
+    for rec in sorted((c for c in cands if c["valid"]), key=lambda c: c["J"]):
+        traj = found["trajectories"][tuple(rec["schedule"])]
+        clear = clearances(model, traj, params.collision)
+        if not (params.collision.enabled and clear.crossing()):
+            best = rec
+            break
+        rejected.append({"label": rec["label"], "J": rec["J"], **clear.as_dict()})
+    else:
+        atomic_write_json(out / "candidates.json", {**summary_extra, "rejected": rejected})
+        raise NoValidSolution(f"every valid schedule has overlapping capsules between "
+                              f"collocation points (the best, {rejected[0]['label']}: "
+                              f"smallest limb-limb distance {rejected[0]['min_limb_limb_m']:.4f}"
+                              f" m); try a larger N; nothing written but "
+                              f"{out / 'candidates.json'}")
+    summary_extra["rejected_crossing"] = rejected
     chosen = tuple(best["schedule"])
     per_cycle = {}
     summary = run_summary(traj, params, "optimise", {
@@ -104,7 +118,7 @@ def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int 
         "paper_schedule": ([PAPER_PASSIVE[(k - 1) % 5] for k in steps]
                            if is_paper_cycle(gait) else None),
         "relaxation_gap": (best["J"] - relax["J"] if relax and relax["valid"] else None),
-        "clearance": clear.as_dict(), "pictures": list(pictures)})
+        "clearance": clear.as_dict(), "pictures": list(pictures), **(extra or {})})
     for s_rec in summary["steps"]:
         s_rec["solver"] = {k: best[k] for k in ("status", "iterations", "solve_time_s",
                                                  "build_time_s", "valid")}

@@ -87,7 +87,8 @@ def gait_to_dict(gait: Gait) -> dict:
     return {"rise": gait.rise, "cycles": gait.cycles, "steps": [
         {"step": st.index, "cycle": st.cycle, "grasping": st.grasping,
          "holds": {k: str(site) for k, site in st.holds},
-         "target": None if st.target is None else str(st.target), "duration": st.duration,
+         "target": None if st.target is None else str(st.target),
+         "release": None if st.release is None else str(st.release), "duration": st.duration,
          "passive": st.passive, "candidates": list(st.candidates)} for st in gait.steps]}
 
 
@@ -332,7 +333,8 @@ def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
 
     Returns a dict with "candidates" (records of every schedule solved, in the order
     solved), "relaxation" (its record or None), "best" (the valid record of least J or
-    None), "best_trajectory", "policy", "solves" (solved in this run) and "loaded".
+    None), "best_trajectory", "trajectories" (of every valid schedule), "policy",
+    "solves" (solved in this run) and "loaded".
     """
     if policy is None:
         policy = POLICIES[0]
@@ -403,7 +405,10 @@ def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
         best = records[i]
         best_traj = search.results[order[i]][1]
     return {"candidates": records, "relaxation": search.relaxation, "best": best,
-            "best_trajectory": best_traj, "policy": "fixed" if fixed is not None else policy,
+            "best_trajectory": best_traj,
+            "trajectories": {tuple(r["schedule"]): search.results[s][1]
+                             for s, r in zip(order, records) if r["valid"]},
+            "policy": "fixed" if fixed is not None else policy,
             "solves": search.solved, "loaded": search.loaded,
             "seed_x": search.x_relax if fixed is None else search.last_x}
 
