@@ -335,6 +335,56 @@ def cmd_verify(args) -> int:
     return 1 if failed else 0
 
 
+def cmd_plan(args) -> int:
+    from ocp.collocation import resolve_backend
+    from ocp.plan import PLAN_PICTURES, NoPlan, PlanOptions, plan_climb
+    from ocp.run import NoValidSolution
+    from ocp.step import OCPOptions
+    from .compiled import cache_dir
+    from .stance import PlanRules, check_height, parse_sites
+    scenario = _scenario(args)
+    params, o = scenario.params, scenario.options
+    opts = OCPOptions(N=o.N, design_space=o.design_space,
+                      singularity_margin=o.singularity_margin)
+    resolve_backend(opts.backend)
+    h = params.truss.h
+    height = check_height(args.to_height, h)
+    unusable = scenario.plan.sites(h) | parse_sites(args.unusable or "", h)
+    home = [s for s in unusable if s.height == 0.0]
+    if home:
+        raise InputError(f"--unusable {home[0]}: the robot starts holding 0:0 and 1:0; those "
+                         f"sites must be usable")
+    file_rules = scenario.plan
+    rules = PlanRules(*(file_rules.__dict__[k] if getattr(args, k) is None else getattr(args, k)
+                        for k in ("max_rise", "c_window", "max_offset")))
+    _check_workers(args.workers)
+    popts = PlanOptions(height, unusable, rules, scenario.step_duration)
+    writable_folder(args.out)
+    cache = None if args.cache == "none" else writable_folder(
+        args.cache or cache_dir() / "transitions", "--cache")
+    pictures = () if args.pictures == "none" else tuple(
+        p for p in PLAN_PICTURES if not (args.no_animation and p == "climb.gif"))
+    print(f"climbot plan: to {height:g} m on {_truss_text(params)}, N = {o.N}, collisions "
+          f"{'on' if params.collision.enabled else 'off'}, unusable "
+          f"{', '.join(map(str, sorted(unusable))) or 'none'}, {args.workers} worker(s)",
+          file=sys.stderr)
+    try:
+        summary = plan_climb(params, opts, popts, Path(args.out), cache, args.workers,
+                             args.policy, pictures=pictures)
+    except (NoPlan, NoValidSolution) as exc:
+        print(f"climbot plan: {exc}", file=sys.stderr)
+        return 1
+    _print_steps(summary)
+    plan = summary["plan"]
+    print(f"plan: {len(summary['steps'])} steps to ({plan['goal']}); sequence J = "
+          f"{summary['cycle']['J']:.6f}, edge costs (lower bound) {plan['cost_lower_bound']:.6f}")
+    print(f"search: {plan['states_expanded']} stances expanded of {plan['stances_in_graph']}, "
+          f"{plan['transitions_solved']} transitions solved, {plan['cache_hits']} cache hits")
+    print(f"wrote trajectory.csv, summary.json, plan.md"
+          f"{''.join(', ' + p for p in pictures)} to {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="climbot", description="Design, optimal control and simulation of a truss climber.")
@@ -387,6 +437,35 @@ def build_parser() -> argparse.ArgumentParser:
                         "not for one --step (default auto)")
     p.add_argument("--no-animation", action="store_true", help="skip cycle.gif")
     p.set_defaults(run=cmd_optimise)
+
+    p = sub.add_parser("plan", help="plan a climb to a height: which gripper moves where, "
+                                    "past unusable sites, at least effort")
+    _truss_args(p)
+    p.add_argument("--to-height", type=float, required=True, metavar="Y",
+                   help="reach a stance whose held sites are all at Y m or above")
+    p.add_argument("--unusable", default=None, metavar="SITE,...",
+                   help="sites no gripper may hold, POLE:HEIGHT (e.g. 1:0.1,0:0.3), besides "
+                        "the scenario's [plan] unusable")
+    p.add_argument("--out", default="results/plan", help="output folder")
+    p.add_argument("--cache", default=None,
+                   help="transition cost cache folder (default: the climbot cache's "
+                        "transitions/; 'none' keeps costs in memory only)")
+    p.add_argument("--workers", type=int, default=1, help="processes for the solves")
+    p.add_argument("--N", type=int, default=None, help="collocation intervals per step (40)")
+    p.add_argument("--collisions", default=None, choices=("on", "off"),
+                   help="keep the limbs apart (default on, from the scenario)")
+    p.add_argument("--policy", default=None, choices=("neighbourhood", "enumerate"),
+                   help="the sequence's passive-joint search (default neighbourhood)")
+    p.add_argument("--max-rise", type=int, default=None,
+                   help="rungs gripper a or b may rise in one step (default 2, or [plan])")
+    p.add_argument("--c-window", type=int, default=None,
+                   help="rungs above the lowest held site that c may grasp (default 4)")
+    p.add_argument("--max-offset", type=int, default=None,
+                   help="largest difference in rungs between a's and b's sites (default 1)")
+    p.add_argument("--pictures", default="all", choices=("all", "none"),
+                   help="efforts.png, truss.png and climb.gif (default all)")
+    p.add_argument("--no-animation", action="store_true", help="skip climb.gif")
+    p.set_defaults(run=cmd_plan)
 
     p = sub.add_parser("manipulate", help="feedback linearisation against adaptive force "
                                           "control under the paper's unknown load")

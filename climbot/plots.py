@@ -264,3 +264,56 @@ def plot_sweep(records: list[dict], axes: list[str], out: Path, paper_schedule: 
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return [path]
+
+
+def plot_truss(traj: Trajectory, params, path: Path, unusable=(), sites_held=None,
+               title: str = "") -> Path:
+    """The truss with its grasp sites (usable as dots, unusable as red crosses) and each
+    gripper's path through the trajectory (world frame, m).
+
+    Args:
+        sites_held: per gripper, the sites it holds in order (marked and numbered by
+            step), e.g. {"c": [(1, Site), ...]}: (step, site) pairs.
+    """
+    from .dynamics import model_for
+    from .params import LIMBS
+    model = model_for(params)
+    t = params.truss
+    qs = np.vstack([seg.q for seg in traj.segments])
+    grips = np.asarray(model.grippers.map(qs.shape[0])(qs.T)).reshape(2, 3, -1, order="F")
+    top = float(grips[1].max()) + 2 * t.h
+    fig, ax = plt.subplots(figsize=(4.8, 6.5))
+    for x in (0.0, t.W):
+        ax.plot([x, x], [-0.1, top], color="0.75", lw=5, zorder=0)
+    heights = np.arange(0.0, top, t.h)
+    bad = {(s.pole, round(s.height, 9)) for s in unusable}
+    for pole, x in ((0, 0.0), (1, t.W)):
+        ok = [y for y in heights if (pole, round(y, 9)) not in bad]
+        ax.scatter([x] * len(ok), ok, s=14, color="0.35", zorder=1)
+    if bad:
+        ax.scatter([0.0 if p == 0 else t.W for p, _ in bad], [y for _, y in bad], marker="x",
+                   s=70, color="tab:red", zorder=4, label="unusable site")
+    for ob in params.collision.obstacles:
+        ax.add_patch(plt.Polygon(ob.vertices, closed=True, color="tab:gray", alpha=0.6))
+    colours = dict(zip(LIMBS, ("tab:blue", "tab:orange", "tab:green")))
+    for k, limb in enumerate(LIMBS):
+        ax.plot(grips[0, k], grips[1, k], color=colours[limb], lw=1.4,
+                label=f"gripper {limb}")
+        for step, site in (sites_held or {}).get(limb, []):
+            x, y = site.position(t)
+            ax.scatter([x], [y], s=60, facecolor="none", edgecolor=colours[limb], lw=1.5,
+                       zorder=3)
+            ax.annotate(str(step), (x, y), textcoords="offset points",
+                        xytext=(6 if site.pole == 1 else -12, 2), fontsize=7,
+                        color=colours[limb])
+    ax.set_xlim(-0.3, t.W + 0.3)
+    ax.set_ylim(-0.1, top)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title or "Truss, sites and the grippers' paths", fontsize=9)
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)

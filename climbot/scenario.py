@@ -13,6 +13,8 @@ options, so the file and the Python API share their names:
     [[gait.steps]]  grasping = "ab", target = "1:0.4" (or "1:r4"; omit for none),
                     duration = 1.0, passive = "tau_e", candidates = ["tau_d", "tau_e"]
     [options]    N, design_space, singularity_margin, cycles
+    [plan]       unusable = ["1:0.1", ...] (sites no gripper may hold), max_rise,
+                 c_window, max_offset (climbot.stance.PlanRules)
 
 Every key is optional; a missing one takes its default, and without
 [[gait.steps]] the gait is the paper's cycle on the file's truss.  `load`
@@ -60,6 +62,29 @@ class ScenarioOptions:
 
 
 @dataclass(frozen=True)
+class PlanSettings:
+    """What a scenario says to `climbot plan` (the command line adds to it).
+
+    Attributes:
+        unusable: grasp sites no gripper may hold, as POLE:HEIGHT texts.
+        max_rise, c_window, max_offset: climbot.stance.PlanRules, in rungs.
+    """
+
+    unusable: tuple = ()
+    max_rise: int = 2
+    c_window: int = 4
+    max_offset: int = 1
+
+    def rules(self):
+        from .stance import PlanRules
+        return PlanRules(self.max_rise, self.c_window, self.max_offset)
+
+    def sites(self, h: float) -> frozenset:
+        from .stance import parse_sites
+        return parse_sites(",".join(self.unusable), h)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A robot on a truss with a gait: everything a command needs, validated and frozen.
 
@@ -69,6 +94,7 @@ class Scenario:
         step_duration: seconds per step of the paper's cycle.
         options: ScenarioOptions.
         source: the file it came from ("" for the defaults).
+        plan: PlanSettings.
     """
 
     params: Params = field(default_factory=Params)
@@ -76,6 +102,7 @@ class Scenario:
     step_duration: float = 1.0
     options: ScenarioOptions = field(default_factory=ScenarioOptions)
     source: str = ""
+    plan: PlanSettings = field(default_factory=PlanSettings)
 
     def gait(self) -> Gait:
         """The one-cycle gait on the scenario's truss."""
@@ -153,7 +180,7 @@ def from_dict(data: dict, source: str = "", reach: bool = True) -> Scenario:
         ScenarioError: one line naming the key, its value and what would be valid.
     """
     where = f"{source}: " if source else ""
-    allowed = set(SECTIONS) | {"gait", "options"}
+    allowed = set(SECTIONS) | {"gait", "options", "plan"}
     for key in data:
         if key not in allowed:
             raise ScenarioError(f"{where}[{key}]: unknown table; valid tables are "
@@ -187,7 +214,20 @@ def from_dict(data: dict, source: str = "", reach: bool = True) -> Scenario:
     steps = None
     if "steps" in gait:
         steps = tuple(_step_spec(i, s, params, where) for i, s in enumerate(gait["steps"], 1))
-    scenario = Scenario(params, steps, duration, options, source)
+    plan = _section(data, "plan", PlanSettings, where)
+    for i, text in enumerate(plan.unusable):
+        if not isinstance(text, str):
+            raise ScenarioError(f"{where}plan.unusable[{i}] = {text!r} is invalid: give sites "
+                                f"as POLE:HEIGHT strings, e.g. \"1:0.1\"")
+    try:
+        home = [site for site in plan.sites(params.truss.h) if site.height == 0.0]
+        plan.rules()
+    except InputError as exc:
+        raise ScenarioError(f"{where}plan: {exc}") from None
+    if home:
+        raise ScenarioError(f"{where}plan.unusable: {home[0]} is held at home (the robot "
+                            f"starts on 0:0 and 1:0); those sites must be usable")
+    scenario = Scenario(params, steps, duration, options, source, plan)
     if reach:
         check(scenario)
     return scenario
@@ -275,6 +315,7 @@ def scenario_to_dict(scenario: Scenario) -> dict:
     if scenario.steps is not None:
         data["gait"]["steps"] = [_spec_to_dict(s) for s in scenario.steps]
     data["options"] = dict(scenario.options.__dict__)
+    data["plan"] = {**scenario.plan.__dict__, "unusable": list(scenario.plan.unusable)}
     return data
 
 
@@ -302,7 +343,7 @@ def to_toml(scenario: Scenario, explicit_gait: bool = True) -> str:
                                  paper_specs(scenario.params.truss, scenario.step_duration)]
     lines = ["# climbot scenario: robot, limits, truss, collision model, gait and options.",
              "# SI units (m, kg, s, N, N·m, rad). Every key is optional."]
-    for section in ("robot", "limits", "truss", "collision", "options"):
+    for section in ("robot", "limits", "truss", "collision", "options", "plan"):
         lines += ["", f"[{section}]"]
         for key, value in data[section].items():
             if key == "obstacles":
@@ -346,5 +387,5 @@ def override(scenario: Scenario, **values) -> Scenario:
     return scenario.with_values(data) if data else scenario
 
 
-__all__ = ["Scenario", "ScenarioOptions", "ScenarioError", "load", "from_dict", "to_toml",
-           "override", "check", "scenario_to_dict"]
+__all__ = ["Scenario", "ScenarioOptions", "PlanSettings", "ScenarioError", "load", "from_dict",
+           "to_toml", "override", "check", "scenario_to_dict"]

@@ -1,0 +1,429 @@
+"""The climb planner: which gripper moves next, to which site, to reach a height at least J.
+
+1. **The stance graph** (`climbot.stance`).  Nodes are stances, with the chassis
+   pose free.  Edges are transitions that `PlanRules` allow onto usable sites,
+   where both stances have a pose within the limits (`Reach`).  Before any OCP
+   is solved, a breadth-first pass over this graph checks that some stance
+   reaches the height.  If none does, `Unreachable` names the highest stance
+   that can be reached and the unusable site above it.
+2. **Transition costs.**  An edge costs the J of its own step OCP: both ends
+   free and at rest, the grasps, limits, singularity margin and collision model
+   of the scenario, and all six efforts active.  Every schedule and every pair
+   of switch poses of a sequence is feasible for the sum of its edges' problems,
+   so (up to local optimality) the path's cost is a lower bound on the
+   sequence's J.  The truss is periodic, so costs are keyed by the transition
+   relative to its lowest held site, together with the robot, options, duration
+   and code (`transition_key`).  They are kept on disk (`TransitionCache`, one
+   atomic JSON per transition), so they are reused across rungs and across runs.
+   An interrupted or timed-out solve is never kept.
+3. **The search** is Dijkstra's algorithm from the home stance to the first
+   stance popped whose held sites are all at the height or above.  Ties are
+   broken by the stance's text, so plans are deterministic.  The edges of an
+   expanded stance that are not cached are solved together, on `workers`
+   processes.  A* would need a lower bound on the cost still to go.  The
+   cheapest cycle's cost per metre is no such bound for a partial climb, so none
+   is claimed.
+4. **The sequence.**  The chosen transitions become an open gait
+   (`build_gait(closed=False)`).  It is optimised as one OCP, with free switch
+   poses, and its passive joints are searched as `climbot optimise` does
+   (`ocp.run.optimise`, which writes the MODEL.md files).  `plan.md`,
+   `truss.png` and `climb.gif` are written beside them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import heapq
+import json
+import sys
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+from climbot.baseline import PlanningError
+from climbot.errors import InputError
+from climbot.files import atomic_write_json, atomic_write_text, set_aside
+from climbot.gait import Gait, Step, _actuators, build_gait
+from climbot.params import Params, params_to_dict
+from climbot.stance import (HOME, PlanRules, Reach, Stance, Transition, blocking_site,
+                            highest, transitions)
+
+from .pool import run_parallel
+from .search import code_digest
+from .solution import TRANSIENT_STATUSES
+from .step import OCPOptions, gait_problem
+
+
+class Unreachable(InputError):
+    """No stance that the rules and the unusable sites allow reaches the height."""
+
+
+class NoPlan(RuntimeError):
+    """The stance graph reaches the height, but the transitions' OCPs fail on every path."""
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """What to plan.
+
+    Attributes:
+        to_height: m; the goal is any stance whose held sites are all this high.
+        unusable: Sites that no gripper may hold.
+        rules: the transitions considered (climbot.stance.PlanRules).
+        duration: seconds per step.
+    """
+
+    to_height: float
+    unusable: frozenset = frozenset()
+    rules: PlanRules = PlanRules()
+    duration: float = 1.0
+
+
+@dataclass
+class GraphPlan:
+    """The cheapest path of the stance graph, and what finding it cost.
+
+    Attributes:
+        transitions: the chosen transitions, in order.
+        costs: each one's edge cost (J of its own OCP, ends free, all active).
+        cost: their sum: a lower bound on the sequence's J (module doc).
+        goal: the stance reached.
+        expanded: stances expanded by Dijkstra.
+        stances: stances in the reachable graph (breadth-first pass).
+        solved: transition OCPs solved in this run.
+        cache_hits: transition costs loaded from the cache.
+        failed: transitions whose OCP gave no valid solution (edges dropped).
+        search_time_s: wall seconds of the graph search.
+    """
+
+    transitions: list
+    costs: list
+    cost: float
+    goal: Stance
+    expanded: int
+    stances: int
+    solved: int
+    cache_hits: int
+    failed: list = field(default_factory=list)
+    search_time_s: float = 0.0
+
+    def as_dict(self) -> dict:
+        return {"cost_lower_bound": self.cost, "goal": str(self.goal),
+                "states_expanded": self.expanded, "stances_in_graph": self.stances,
+                "transitions_solved": self.solved, "cache_hits": self.cache_hits,
+                "transitions_failed": self.failed, "search_time_s": self.search_time_s,
+                "transitions": [{"limb": t.limb, "from": str(t.release) if t.release else None,
+                                 "to": str(t.target), "grasping": t.grasping,
+                                 "edge_J": c} for t, c in zip(self.transitions, self.costs)]}
+
+
+# ------------------------------------------------------------------ the graph
+def reachable_graph(params: Params, popts: PlanOptions, reach: Reach) -> dict:
+    """{stance: [feasible transitions]} of every stance reachable from home, expanding only
+    stances below the height.
+
+    Raises:
+        Unreachable: no reachable stance reaches the height; names the highest one and the
+            unusable site that blocks it.
+    """
+    h = params.truss.h
+    usable = lambda site: site not in popts.unusable  # noqa: E731
+    graph, queue = {}, [HOME]
+    while queue:
+        stance = queue.pop(0)
+        if stance in graph:
+            continue
+        if stance.reaches(popts.to_height):
+            graph[stance] = []
+            continue
+        graph[stance] = [t for t in transitions(stance, popts.rules, h, usable)
+                         if reach.feasible(t)]
+        queue += [t.end for t in graph[stance] if t.end not in graph]
+    if not any(s.reaches(popts.to_height) for s in graph):
+        top = highest(graph)
+        block = blocking_site(top, popts.unusable)
+        why = (f"the unusable site {block} blocks it" if block is not None else
+               "no unusable site lies above it: the plan rules or the robot's reach stop it")
+        raise Unreachable(
+            f"height {popts.to_height:g} m cannot be reached: the highest stance the robot can "
+            f"reach is ({top}), lowest held site at {top.base:g} m, and {why} "
+            f"({len(graph)} stances reachable; unusable: "
+            f"{', '.join(str(s) for s in sorted(popts.unusable)) or 'none'})")
+    return graph
+
+
+# ------------------------------------------------------------ edge costs
+def transition_gait(params: Params, reach: Reach, t: Transition, duration: float,
+                    reference: int = 1) -> Gait:
+    """A one-step gait for a transition, between its stances' poses (`Reach`).  Its
+    reference passive joint (which picks the guess's coordinates) is the motor of the
+    pair's first (`reference` 0) or second limb."""
+    pair = t.grasping
+    step = Step(1, pair, _actuators(pair)[reference], duration, t.target,
+                tuple((k, t.start.site(k)) for k in pair), release=t.release,
+                description=str(t))
+    return Gait((step,), params.truss, 0.0, poses=(tuple(reach.pose(t.start).tolist()),
+                                                   tuple(reach.pose(t.end).tolist())))
+
+
+def transition_key(params: Params, opts: OCPOptions, rel: Transition, duration: float) -> str:
+    """Hash of a relative transition with everything that determines its cost."""
+    blob = json.dumps({"params": params_to_dict(params), "opts": asdict(opts),
+                       "transition": [str(rel.start), rel.limb, str(rel.target)],
+                       "duration": duration, "code": code_digest()}, sort_keys=True,
+                      default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+class TransitionCache:
+    """Transition costs on disk, one atomic JSON record per key (None: memory only)."""
+
+    def __init__(self, folder: Path | None, warn=None):
+        self.folder = None if folder is None else Path(folder)
+        self.memory: dict = {}
+        self.warn = warn
+
+    def get(self, key: str) -> dict | None:
+        if key in self.memory:
+            return self.memory[key]
+        if self.folder is None:
+            return None
+        path = self.folder / f"{key}.json"
+        if not path.is_file():
+            return None
+        try:
+            record = json.loads(path.read_text())
+            if not (isinstance(record.get("J"), (int, float)) and isinstance(record.get("valid"),
+                                                                             bool)):
+                raise ValueError("no J or valid flag")
+        except (OSError, ValueError, AttributeError) as exc:
+            set_aside(path)
+            if self.warn is not None:
+                self.warn(f"transition record {path} could not be read ({exc}); set aside as "
+                          f"{path.name}.corrupt, solving it again")
+            return None
+        if record.get("status") in TRANSIENT_STATUSES:
+            return None
+        self.memory[key] = record
+        return record
+
+    def put(self, key: str, record: dict) -> None:
+        self.memory[key] = record
+        if self.folder is not None and record.get("status") not in TRANSIENT_STATUSES:
+            atomic_write_json(self.folder / f"{key}.json", record)
+
+
+def _solve_transition(task: dict) -> dict:
+    """Worker: the J of one relative transition (plain data back).  The guess is planned
+    in the coordinates of the second grasping motor's partition, else of the first's;
+    where neither closes the chain all along, the edge has no guess and is dropped."""
+    params, opts = task["params"], task["opts"]
+    for gait in task["gaits"]:
+        try:
+            problem = gait_problem(gait, 0, 0, opts, params.collision, free_start=True)
+            res = problem.solve(("",), params, gait)
+            break
+        except PlanningError as exc:
+            why = str(exc)
+    else:
+        return {"transition": task["label"], "J": float("nan"), "valid": False,
+                "status": "no_initial_guess", "iterations": 0, "solve_time_s": 0.0,
+                "solver": None, "message": why}
+    return {"transition": task["label"], "J": res.cost, "valid": res.valid,
+            "status": res.status, "iterations": res.iterations,
+            "solve_time_s": res.solve_time, "solver": res.solver.as_dict() if res.solver else None}
+
+
+class _Progress:
+    def __init__(self, progress):
+        self.stream = sys.stderr if progress is True else (progress or None)
+        self.t0 = time.perf_counter()
+
+    def __call__(self, msg: str) -> None:
+        if self.stream is not None:
+            print(f"[{time.perf_counter() - self.t0:7.1f} s] {msg}", file=self.stream,
+                  flush=True)
+
+
+def search_graph(params: Params, opts: OCPOptions, popts: PlanOptions,
+                 cache: TransitionCache, workers: int = 1, progress=True) -> GraphPlan:
+    """Dijkstra over the stance graph from home to the height (module doc).
+
+    Raises:
+        Unreachable: before any OCP, when the graph does not reach the height.
+        NoPlan: when every path to the height has a transition whose OCP failed.
+    """
+    say = _Progress(progress)
+    cache.warn = cache.warn or say
+    t0 = time.perf_counter()
+    reach = Reach(params)
+    graph = reachable_graph(params, popts, reach)
+    say(f"stance graph: {len(graph)} stances reachable, "
+        f"{sum(map(len, graph.values()))} transitions; searching for height "
+        f"{popts.to_height:g} m")
+    costs: dict = {}
+    solved = hits = 0
+    failed = []
+    dist = {HOME: 0.0}
+    back: dict = {}
+    heap = [(0.0, str(HOME), HOME)]
+    done = set()
+    while heap:
+        g, _, stance = heapq.heappop(heap)
+        if stance in done:
+            continue
+        done.add(stance)
+        if stance.reaches(popts.to_height):
+            break
+        edges = graph[stance]
+        todo = {}
+        for t in edges:
+            rel, _ = t.relative()
+            if rel in costs:
+                continue
+            key = transition_key(params, opts, rel, popts.duration)
+            record = cache.get(key)
+            if record is not None:
+                costs[rel] = record
+                hits += 1
+            elif rel not in todo:
+                todo[rel] = {"params": params, "opts": opts, "label": str(rel), "key": key,
+                             "gaits": [transition_gait(params, reach, rel, popts.duration, r)
+                                       for r in (1, 0)]}
+        if todo:
+            tasks = list(todo.values())
+            finished = (((task, _solve_transition(task)) for task in tasks)
+                        if workers <= 1 or len(tasks) <= 1
+                        else run_parallel(_solve_transition, tasks, workers))
+            by_key = {task["key"]: rel for rel, task in todo.items()}
+            for task, record in finished:
+                cache.put(task["key"], record)
+                costs[by_key[task["key"]]] = record
+                solved += 1
+                if not record["valid"]:
+                    failed.append({"transition": record["transition"],
+                                   "status": record["status"]})
+            say(f"expanded {len(done)} stances (at J {g:.4f}: {stance}); "
+                f"{solved} transitions solved, {hits} from the cache")
+        for t in edges:
+            rec = costs[t.relative()[0]]
+            if not rec["valid"]:
+                continue
+            cand = g + rec["J"]
+            end = t.end
+            if cand < dist.get(end, float("inf")) - 1e-12:
+                dist[end] = cand
+                back[end] = (stance, t, rec["J"])
+                heapq.heappush(heap, (cand, str(end), end))
+    else:
+        top = highest(done)
+        raise NoPlan(f"no path of transitions with valid OCPs reaches {popts.to_height:g} m: "
+                     f"the highest stance reached is ({top}); "
+                     f"{len(failed)} transitions failed (see the transition cache)")
+    path, costs_on = [], []
+    node = stance
+    while node in back:
+        prev, t, c = back[node]
+        path.append(t)
+        costs_on.append(c)
+        node = prev
+    path.reverse()
+    costs_on.reverse()
+    return GraphPlan(path, costs_on, dist[stance], stance, len(done), len(graph), solved, hits,
+                     failed, time.perf_counter() - t0)
+
+
+def plan_gait(params: Params, plan: GraphPlan, duration: float) -> Gait:
+    """The open gait of a plan's transitions, from home, with its stances' poses."""
+    gait = build_gait(params.truss, [t.spec(duration) for t in plan.transitions],
+                      closed=False)
+    reach = Reach(params)
+    stances = [HOME] + [t.end for t in plan.transitions]
+    return replace(gait, poses=tuple(tuple(reach.pose(s).tolist()) for s in stances))
+
+
+PLAN_PICTURES = ("efforts.png", "truss.png", "climb.gif")
+
+
+def plan_climb(params: Params, opts: OCPOptions, popts: PlanOptions, out: Path,
+               cache_folder: Path | None, workers: int = 1, policy: str | None = None,
+               progress=True, pictures: tuple[str, ...] = PLAN_PICTURES) -> dict:
+    """Plan a climb to `popts.to_height`, optimise it as one OCP, write its files.
+
+    Writes into `out`: trajectory.csv and summary.json (MODEL.md; the summary's "plan"
+    holds the graph search's counts), candidates/ (the sequence's schedule search),
+    plan.md, and the chosen `pictures`.
+
+    Returns the summary.
+
+    Raises:
+        Unreachable: the height cannot be reached (before any OCP is solved).
+        NoPlan: the transitions' OCPs fail on every path.
+        ocp.run.NoValidSolution: the sequence OCP gives no valid schedule.
+    """
+    from .run import optimise
+    out = Path(out)
+    say = _Progress(progress)
+    graph_plan = search_graph(params, opts, popts, TransitionCache(cache_folder, say),
+                              workers, progress)
+    say(f"plan: {len(graph_plan.transitions)} steps to ({graph_plan.goal}), edge costs sum to "
+        f"{graph_plan.cost:.4f}; {graph_plan.expanded} stances expanded, "
+        f"{graph_plan.solved} transitions solved, {graph_plan.cache_hits} cache hits")
+    gait = plan_gait(params, graph_plan, popts.duration)
+    extra = {"plan": {**graph_plan.as_dict(), "to_height": popts.to_height,
+                      "unusable": sorted(str(s) for s in popts.unusable),
+                      "rules": asdict(popts.rules)}}
+    summary = optimise(params, gait, opts, out, workers=workers, policy=policy,
+                       progress=progress,
+                       pictures=tuple(p for p in pictures if p == "efforts.png"), extra=extra)
+    atomic_write_text(out / "plan.md", plan_markdown(summary, graph_plan, popts))
+    traj = None
+    if "truss.png" in pictures or "climb.gif" in pictures:
+        from climbot.files import read_trajectory
+        traj = read_trajectory(out / "trajectory.csv")
+    if "truss.png" in pictures:
+        from climbot.plots import plot_truss
+        held: dict = {}
+        for st in gait.steps:
+            held.setdefault(st.moving, []).append((st.index, st.target))
+        plot_truss(traj, params, out / "truss.png", popts.unusable, held,
+                   f"Climb to {popts.to_height:g} m: {len(gait.steps)} steps, "
+                   f"J = {summary['cycle']['J']:.4f}")
+    if "climb.gif" in pictures:
+        from climbot.plots import animate_cycle
+        animate_cycle(traj, params, out / "climb.gif")
+    return summary
+
+
+def plan_markdown(summary: dict, graph_plan: GraphPlan, popts: PlanOptions) -> str:
+    """plan.md: the chosen sequence as a table, with the search's figures."""
+    steps = {s["step"]: s for s in summary["steps"]}
+    rows = ["| step | moving limb | from | to | grasping | passive | J | edge J (ends free, "
+            "all active) | duration (s) |", "|---|---|---|---|---|---|---|---|---|"]
+    for st, t, edge in zip(summary["gait"]["steps"], graph_plan.transitions, graph_plan.costs):
+        s = steps[st["step"]]
+        rows.append(f"| {st['step']} | {t.limb} | {st['release'] or 'free'} | {st['target']} | "
+                    f"{st['grasping']} | {s['passive'] or 'none'} | {s['J']:.4f} | {edge:.4f} | "
+                    f"{st['duration']:g} |")
+    p = summary["plan"]
+    best = summary["best"]
+    lines = [
+        f"# Climb to {popts.to_height:g} m", "",
+        f"Goal stance: {p['goal']}. Unusable sites: "
+        f"{', '.join(p['unusable']) or 'none'}.", "",
+        *rows, "",
+        f"Sequence J = {summary['cycle']['J']:.6f} (one OCP, free switch poses, passive "
+        f"joints searched: {summary['search']['policy']}, {summary['search']['solves']} "
+        f"solves; IPOPT {best['status']}).",
+        f"The edge costs sum to {p['cost_lower_bound']:.6f}: each transition alone with both "
+        f"ends free and all six efforts active, a lower bound on the sequence's J up to "
+        f"local optimality.",
+        f"Graph search: {p['stances_in_graph']} stances reachable, {p['states_expanded']} "
+        f"expanded, {p['transitions_solved']} transitions solved, {p['cache_hits']} from the "
+        f"cache, {len(p['transitions_failed'])} failed; {p['search_time_s']:.1f} s.", ""]
+    return "\n".join(lines)
+
+
+__all__ = ["plan_climb", "plan_markdown", "PLAN_PICTURES", "PlanOptions", "GraphPlan",
+           "Unreachable", "NoPlan", "reachable_graph", "search_graph", "transition_key",
+           "TransitionCache", "transition_gait", "plan_gait"]

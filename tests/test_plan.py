@@ -1,0 +1,236 @@
+"""The climb planner: stances and transitions as data, reach, the graph search, the plan."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from climbot.closure import home_pose
+from climbot.errors import InputError
+from climbot.files import read_trajectory
+from climbot.gait import Site
+from climbot.params import Params
+from climbot.stance import (HOME, PlanRules, Reach, Stance, Transition, blocking_site,
+                            parse_sites, transitions)
+from ocp.plan import PlanOptions, TransitionCache, Unreachable, reachable_graph, search_graph
+from ocp.step import OCPOptions
+
+PARAMS = Params()
+H = PARAMS.truss.h
+
+
+def s(text):
+    return Site.parse(text, H)
+
+
+def test_stance_relative_geometry_is_translation_invariant():
+    st = Stance(s("0:0.3"), s("1:0.4"), s("1:0.6"))
+    rel, base = st.relative()
+    assert base == pytest.approx(0.3)
+    assert rel == Stance(s("0:0"), s("1:0.1"), s("1:0.3"))
+    assert rel.raised(base) == st
+    t = Transition(st, "a", s("0:0.5"))
+    rel_t, base_t = t.relative()
+    assert base_t == pytest.approx(0.3)
+    assert rel_t.end == t.end.raised(-0.3)
+    assert t.grasping == "bc" and t.release == s("0:0.3")
+
+
+def test_transitions_follow_the_rules_and_skip_unusable_and_held_sites():
+    rules = PlanRules(max_rise=2, c_window=4, max_offset=1)
+    st = Stance(s("0:0.1"), s("1:0"), s("1:0.4"))
+    bad = {s("0:0.2"), s("1:0.2")}
+    moves = transitions(st, rules, H, lambda site: site not in bad)
+    assert moves, "a stance with three grasps has transitions"
+    for t in moves:
+        end = t.end
+        assert t.target not in bad
+        assert t.target not in st.held().values()
+        assert end.a.pole == 0 and end.b.pole == 1
+        assert abs(end.a.height - end.b.height) <= rules.max_offset * H + 1e-9
+        if t.limb in "ab":
+            rise = t.target.height - t.release.height
+            assert H - 1e-9 <= rise <= rules.max_rise * H + 1e-9
+        else:
+            assert st.base - 1e-9 <= t.target.height <= st.base + rules.c_window * H + 1e-9
+    # a cannot move: 0:0.2 is unusable, and from 0:0.3 b (at 1:0) would be 3 rungs away
+    assert [t.target for t in moves if t.limb == "a"] == []
+    # from home only c can move
+    assert {t.limb for t in transitions(HOME, rules, H)} == {"c"}
+
+
+def test_sites_parse_strictly():
+    assert parse_sites("1:0.1, 0:r3", H) == {Site(1, 0.1), Site(0, 0.3)}
+    for bad in ("2:0.1", "1:0.15", "1:-0.1", "x", "1:abc"):
+        with pytest.raises(InputError) as err:
+            parse_sites(bad, H)
+        assert str(err.value)
+
+
+def test_reach_gives_home_for_home_and_poses_that_hold_the_sites():
+    reach = Reach(PARAMS)
+    np.testing.assert_allclose(reach.pose(HOME), home_pose(PARAMS), atol=1e-12)
+    st = Stance(s("0:0.1"), s("1:0"), s("1:0.4"))
+    q = reach.pose(st)
+    from climbot.dynamics import model_for
+    grips = np.asarray(model_for(PARAMS).grippers(q))
+    for k, limb in enumerate("abc"):
+        np.testing.assert_allclose(grips[:, k], st.site(limb).position(PARAMS.truss), atol=1e-8)
+    # the same relative stance one rung up is the same pose, raised
+    q_up = reach.pose(st.raised(0.1))
+    np.testing.assert_allclose(q_up - q, [0, 0.1, 0, 0, 0, 0, 0, 0, 0], atol=1e-12)
+    # c cannot hold a site 0.9 m above a and b: 0.3 m of limb on 0.3 m of limb and 0.2 of chassis
+    assert reach.pose(Stance(s("0:0"), s("1:0"), s("1:0.9"))) is None
+
+
+@pytest.mark.parametrize("pole", [0, 1])
+def test_a_blocked_pole_is_unreachable_before_any_ocp(pole):
+    unusable = parse_sites(",".join(f"{pole}:0.{k}" for k in (1, 2, 3, 4)), H)
+    popts = PlanOptions(0.5, unusable)
+    with pytest.raises(Unreachable) as err:
+        reachable_graph(PARAMS, popts, Reach(PARAMS))
+    msg = str(err.value)
+    assert "0.5 m cannot be reached" in msg and "highest stance" in msg
+    assert f"unusable site {pole}:0.1 blocks it" in msg
+    # without the unusable sites the same height is reachable
+    graph = reachable_graph(PARAMS, PlanOptions(0.5), Reach(PARAMS))
+    assert any(st.reaches(0.5) for st in graph)
+    top = Stance(s("0:0.1"), s("1:0"), None)
+    assert blocking_site(top, parse_sites("1:0.1,1:0.2", H)) == Site(1, 0.1)
+
+
+def test_plan_command_reports_unreachable_height_in_one_line(tmp_path):
+    run = subprocess.run([sys.executable, "-m", "climbot.cli", "plan", "--to-height", "0.5",
+                          "--unusable", "1:0.1,1:0.2,1:0.3,1:0.4", "--out", str(tmp_path),
+                          "--cache", "none"], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 2, run.stderr
+    lines = [ln for ln in run.stderr.splitlines() if ln.startswith("climbot plan: error")]
+    assert len(lines) == 1 and "cannot be reached" in lines[0] and "1:0.1" in lines[0]
+    assert not (tmp_path / "trajectory.csv").exists()
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--to-height", "-1"], "--to-height"),
+    (["--to-height", "0.3", "--unusable", "1:0.15"], "1:0.15"),
+    (["--to-height", "0.3", "--unusable", "0:0"], "0:0"),
+    (["--to-height", "0.3", "--max-rise", "0"], "max_rise"),
+])
+def test_plan_command_rejects_bad_input(tmp_path, argv, words):
+    run = subprocess.run([sys.executable, "-m", "climbot.cli", "plan", *argv, "--out",
+                          str(tmp_path), "--cache", "none"], capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 2
+    err = run.stderr.strip().splitlines()
+    assert len(err) == 1 and words in err[0], run.stderr
+
+
+def test_optimise_skips_a_schedule_whose_limbs_cross_between_points(tmp_path, monkeypatch):
+    """The cheaper of two valid schedules passes limb a through limb b between its points:
+    optimise writes the other one and lists the first as rejected."""
+    from dataclasses import replace as dc_replace
+
+    from climbot.baseline import BaselineOptions, plan_baseline
+    from climbot.gait import paper_gait
+    from climbot.trajectory import Trajectory
+    from ocp import run
+    gait = paper_gait(PARAMS)
+    clean = plan_baseline(PARAMS, BaselineOptions(variant="consistent"), gait)
+    seg = clean.segments[0]
+    q = seg.q.copy()
+    q[len(q) // 2, 6] = 2 * np.pi - 0.3  # limb a swung into limb b at one sample
+    q[len(q) // 2, 3] = 0.1
+    crossing = Trajectory((dc_replace(seg, q=q), *clean.segments[1:]), clean.info)
+    cheap, dear = ("tau_d",) * 5, ("tau_e",) * 5
+
+    def record(schedule, J):
+        return {"schedule": list(schedule), "label": "-".join(schedule), "valid": True,
+                "J": J, "status": "Solve_Succeeded", "iterations": 1, "solve_time_s": 0.0,
+                "build_time_s": 0.0}
+
+    found = {"candidates": [record(cheap, 1.0), record(dear, 2.0)], "relaxation": None,
+             "best": record(cheap, 1.0), "best_trajectory": crossing,
+             "trajectories": {cheap: crossing, dear: clean}, "policy": "neighbourhood",
+             "solves": 2, "loaded": 0}
+    monkeypatch.setattr(run, "run_search", lambda *a, **k: found)
+    summary = run.optimise(PARAMS, gait, OCPOptions(N=10), tmp_path, pictures=())
+    assert summary["best"]["schedule"] == list(dear)
+    assert [r["label"] for r in summary["rejected_crossing"]] == ["-".join(cheap)]
+    assert not summary["clearance"]["capsules_overlap"]
+
+
+FAST = OCPOptions(N=10)
+"""Coarse collocation for the planner's slow tests: every comparison is made at one N."""
+
+
+@pytest.mark.slow
+def test_a_warm_cache_solves_no_transition_again_and_gives_the_same_plan(tmp_path):
+    popts = PlanOptions(0.1)
+    first = search_graph(PARAMS, FAST, popts, TransitionCache(tmp_path), workers=2,
+                         progress=False)
+    assert first.solved > 0 and first.cache_hits == 0
+    assert len(list(tmp_path.glob("*.json"))) == first.solved
+    assert first.goal.reaches(0.1) and first.transitions[-1].end == first.goal
+    assert first.cost == pytest.approx(sum(first.costs))
+    second = search_graph(PARAMS, FAST, popts, TransitionCache(tmp_path), workers=1,
+                          progress=False)
+    assert second.solved == 0 and second.cache_hits == first.solved
+    assert second.transitions == first.transitions and second.costs == first.costs
+    # a corrupt record is set aside and solved again, not trusted
+    victim = sorted(tmp_path.glob("*.json"))[0]
+    victim.write_text("{not json")
+    third = search_graph(PARAMS, FAST, popts, TransitionCache(tmp_path), workers=1,
+                         progress=False)
+    assert third.solved == 1 and third.transitions == first.transitions
+    assert victim.with_name(victim.name + ".corrupt").exists()
+
+
+@pytest.mark.slow
+def test_plan_to_one_rung_costs_no_more_than_the_optimised_cycle(tmp_path):
+    """The paper's cycle also reaches 0.1 m (after its step 3); the planner may not do worse,
+    and it need not pay the cycle's steps 4 and 5, which return c and pull the chassis up."""
+    from climbot.gait import paper_gait
+    from ocp.plan import plan_climb
+    from ocp.run import optimise
+    cycle = optimise(PARAMS, paper_gait(PARAMS), FAST, tmp_path / "cycle", workers=2,
+                     progress=False, pictures=())
+    plan = plan_climb(PARAMS, FAST, PlanOptions(0.1), tmp_path / "plan", tmp_path / "cache",
+                      workers=2, progress=False, pictures=())
+    assert plan["best"]["valid"] and not plan["clearance"]["capsules_overlap"]
+    assert plan["cycle"]["J"] <= cycle["cycle"]["J"] + 1e-3
+    # the sequence OCP is no cheaper than its lower bound, the sum of its edges
+    assert plan["cycle"]["J"] >= plan["plan"]["cost_lower_bound"] - 1e-6
+    steps = plan["gait"]["steps"]
+    assert all(Site.parse(st["target"], H).height >= 0 for st in steps)
+
+
+@pytest.mark.slow
+def test_a_plan_past_an_unusable_site_holds_no_unusable_site_and_verifies(tmp_path):
+    from climbot.dynamics import model_for
+    from climbot.verify import verify_file
+    from ocp.plan import plan_climb
+    unusable = parse_sites("1:0.1", H)
+    summary = plan_climb(PARAMS, FAST, PlanOptions(0.3, unusable), tmp_path, tmp_path / "c",
+                         workers=2, progress=False, pictures=("truss.png",))
+    steps = summary["gait"]["steps"]
+    held = {site for st in steps for site in [*st["holds"].values(), st["target"]]}
+    assert "1:0.1" not in held
+    assert all(Site.parse(v, H).height >= 0.3 - 1e-9
+               for v in summary["plan"]["goal"].replace(",", "").split()
+               if ":" in v)
+    traj = read_trajectory(tmp_path / "trajectory.csv")
+    model = model_for(PARAMS)
+    bad = np.array(next(iter(unusable)).position(PARAMS.truss))
+    for seg in traj.segments:  # no grasping gripper is ever at the unusable site
+        grips = np.asarray(model.grippers.map(len(seg.t))(seg.q.T)).reshape(2, 3, -1,
+                                                                            order="F")
+        for limb in seg.grasping:
+            d = np.linalg.norm(grips[:, "abc".index(limb), :].T - bad, axis=1)
+            assert d.min() > 0.05
+    rep = verify_file(tmp_path / "trajectory.csv")
+    assert rep.passed, rep.max_relative
+    assert (tmp_path / "plan.md").read_text().count("\n| ") == len(steps) + 1
+    assert (tmp_path / "truss.png").stat().st_size > 10_000
+    data = json.loads((tmp_path / "summary.json").read_text())
+    assert {"states_expanded", "transitions_solved", "cache_hits"} <= set(data["plan"])
