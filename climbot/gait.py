@@ -221,6 +221,8 @@ class Gait:
 
     def base(self) -> "Gait":
         """The one-cycle gait this one repeats."""
+        if self.cycles == 1:
+            return self
         n = len(self.steps) // self.cycles
         return Gait(self.steps[:n], self.truss, self.rise, 1)
 
