@@ -237,3 +237,27 @@ def test_a_plan_past_an_unusable_site_holds_no_unusable_site_and_verifies(tmp_pa
     assert (tmp_path / "truss.png").stat().st_size > 10_000
     data = json.loads((tmp_path / "summary.json").read_text())
     assert {"states_expanded", "transitions_solved", "cache_hits"} <= set(data["plan"])
+
+
+@pytest.mark.parametrize("table, words", [
+    ({"unusable": ["1:0.15"]}, "1:0.15"),
+    ({"unusable": [3]}, "plan.unusable[0]"),
+    ({"unusable": ["0:0"]}, "held at home"),
+    ({"max_rise": 0}, "max_rise"),
+    ({"c_window": 1.5}, "c_window"),
+    ({"reach": 3}, "plan.reach: unknown key"),
+])
+def test_a_scenario_plan_table_is_checked(table, words):
+    from climbot.scenario import ScenarioError, from_dict
+    with pytest.raises(ScenarioError) as err:
+        from_dict({"plan": table}, "s.toml")
+    assert words in str(err.value) and "\n" not in str(err.value)
+
+
+def test_the_damaged_truss_scenario_names_its_unusable_site():
+    from pathlib import Path
+
+    from climbot.scenario import load
+    scenario = load(Path(__file__).parent.parent / "scenarios" / "damaged-truss.toml")
+    assert scenario.plan.sites(H) == {Site(1, 0.1)}
+    assert scenario.plan.rules() == PlanRules()
