@@ -386,8 +386,7 @@ def _boundary_configurations(params: Params, gait: Gait) -> tuple[np.ndarray, ..
     c0 = home_pose(params)
     lo, hi = joint_bounds(params.limits)
     solver = _nearest_pose_solver(params)
-    home = home_pose(params)
-    home_dir = {k: home[2] + home[motor_index(k)] for k in LIMBS}
+    home_dir = {k: c0[2] + c0[motor_index(k)] for k in LIMBS}
     configs = [c0]
     for st in gait.steps:
         if st.target is not None:

@@ -38,12 +38,17 @@ import json
 import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
+from functools import lru_cache
 from pathlib import Path
+
+import numpy as np
 
 from climbot.baseline import PlanningError
 from climbot.errors import InputError
 from climbot.files import atomic_write_json, atomic_write_text, set_aside
-from climbot.gait import Gait, Step, _actuators, build_gait
+from climbot.gait import Gait, Site, Step, _actuators, build_gait
+from climbot import stance as stance_module
+from climbot.collision import inside_polygon
 from climbot.params import Params, params_to_dict
 from climbot.stance import (HOME, PlanRules, Reach, Stance, Transition, blocking_site,
                             highest, transitions)
@@ -118,6 +123,19 @@ class GraphPlan:
 
 
 # ------------------------------------------------------------------ the graph
+def usable_sites(params: Params, popts: PlanOptions):
+    """Whether a site may be held: not listed unusable, and not inside an obstacle of
+    the collision model (a gripper cannot close on a member that a bracket covers)."""
+    polygons = [np.asarray(ob.vertices) for ob in params.collision.obstacles]
+
+    def usable(site) -> bool:
+        if site in popts.unusable:
+            return False
+        point = np.array(site.position(params.truss))
+        return not any(inside_polygon(point, poly) for poly in polygons)
+    return usable
+
+
 def reachable_graph(params: Params, popts: PlanOptions, reach: Reach) -> dict:
     """{stance: [feasible transitions]} of every stance reachable from home, expanding only
     stances below the height.
@@ -127,7 +145,7 @@ def reachable_graph(params: Params, popts: PlanOptions, reach: Reach) -> dict:
             unusable site that blocks it.
     """
     h = params.truss.h
-    usable = lambda site: site not in popts.unusable  # noqa: E731
+    usable = usable_sites(params, popts)
     graph, queue = {}, [HOME]
     while queue:
         stance = queue.pop(0)
@@ -141,7 +159,9 @@ def reachable_graph(params: Params, popts: PlanOptions, reach: Reach) -> dict:
         queue += [t.end for t in graph[stance] if t.end not in graph]
     if not any(s.reaches(popts.to_height) for s in graph):
         top = highest(graph)
-        block = blocking_site(top, popts.unusable)
+        rungs = int(round(popts.to_height / h)) + popts.rules.c_window + 1
+        blocked = [Site(pole, round(k * h, 9)) for k in range(rungs) for pole in (0, 1)]
+        block = blocking_site(top, [site for site in blocked if not usable(site)])
         why = (f"the unusable site {block} blocks it" if block is not None else
                "no unusable site lies above it: the plan rules or the robot's reach stop it")
         raise Unreachable(
@@ -167,12 +187,24 @@ def transition_gait(params: Params, reach: Reach, t: Transition, duration: float
 
 
 def transition_key(params: Params, opts: OCPOptions, rel: Transition, duration: float) -> str:
-    """Hash of a relative transition with everything that determines its cost."""
+    """Hash of a relative transition with everything that determines its cost: the
+    robot, the options, the duration, and the sources of the OCP (`code_digest`) and
+    of the stance poses and the edge problem (`planner_digest`)."""
     blob = json.dumps({"params": params_to_dict(params), "opts": asdict(opts),
                        "transition": [str(rel.start), rel.limb, str(rel.target)],
-                       "duration": duration, "code": code_digest()}, sort_keys=True,
-                      default=str)
+                       "duration": duration, "code": code_digest(),
+                       "planner": planner_digest()}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+@lru_cache(maxsize=1)
+def planner_digest() -> str:
+    """Hash of climbot/stance.py and this module: a change to the stance poses or to the
+    transition problem never reuses an old cost."""
+    h = hashlib.sha256()
+    for path in (Path(stance_module.__file__), Path(__file__)):
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
 
 
 class TransitionCache:

@@ -95,8 +95,8 @@ def gait_to_dict(gait: Gait) -> dict:
 def candidate_key(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
                   schedule: tuple) -> str:
     blob = json.dumps({"params": params_to_dict(params), "gait": gait_to_dict(gait),
-                       "opts": asdict(opts), "span": list(span), "schedule": list(schedule),
-                       "code": code_digest()}, sort_keys=True)
+                       "poses": gait.poses, "opts": asdict(opts), "span": list(span),
+                       "schedule": list(schedule), "code": code_digest()}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 

@@ -261,3 +261,41 @@ def test_the_damaged_truss_scenario_names_its_unusable_site():
     scenario = load(Path(__file__).parent.parent / "scenarios" / "damaged-truss.toml")
     assert scenario.plan.sites(H) == {Site(1, 0.1)}
     assert scenario.plan.rules() == PlanRules()
+
+
+def test_sites_inside_an_obstacle_are_not_held():
+    from climbot.params import CollisionModel, Obstacle
+    box = Obstacle("clamp", ((0.37, 0.07), (0.43, 0.07), (0.43, 0.13), (0.37, 0.13)))
+    params = Params(collision=CollisionModel(obstacles=(box,)))
+    graph = reachable_graph(params, PlanOptions(0.3), Reach(params))
+    held = {site for st in graph for site in st.held().values()}
+    assert Site(1, 0.1) not in held and Site(1, 0.2) in held
+    assert Site(1, 0.1) in {site for st in reachable_graph(PARAMS, PlanOptions(0.3),
+                                                           Reach(PARAMS))
+                            for site in st.held().values()}
+
+
+def test_transition_costs_are_keyed_by_relative_geometry():
+    from ocp.plan import transition_key
+    opts = OCPOptions()
+    t = Transition(Stance(s("0:0"), s("1:0"), s("1:0.4")), "a", s("0:0.1"))
+    up = Transition(t.start.raised(0.3), "a", s("0:0.4"))
+    key = lambda tr, d=1.0: transition_key(PARAMS, opts, tr.relative()[0], d)  # noqa: E731
+    assert key(t) == key(up)
+    assert key(t) != key(t, 1.5)
+    assert key(t) != key(Transition(t.start, "a", s("0:0.2")))
+    assert key(t) != transition_key(PARAMS, OCPOptions(N=20), t.relative()[0], 1.0)
+
+
+def test_candidate_records_of_gaits_with_other_poses_do_not_collide():
+    from dataclasses import replace as dc_replace
+
+    from climbot.gait import paper_gait
+    from ocp.search import candidate_key
+    gait = paper_gait(PARAMS)
+    from climbot.gait import boundary_configurations
+    poses = tuple(tuple(q.tolist()) for q in boundary_configurations(PARAMS, gait))
+    moved = poses[:2] + (tuple(np.add(poses[2], 0.01).tolist()),) + poses[3:]
+    keys = {candidate_key(PARAMS, g, OCPOptions(), (0, 4), ("tau_e",) * 5)
+            for g in (gait, dc_replace(gait, poses=poses), dc_replace(gait, poses=moved))}
+    assert len(keys) == 3
