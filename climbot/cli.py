@@ -423,9 +423,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="optimise this many repeats of the cycle as one climb (default 1)")
     p.add_argument("--collisions", default=None, choices=("on", "off"),
                    help="keep the limbs apart (default on, from the scenario)")
-    p.add_argument("--policy", default=None, choices=("neighbourhood", "enumerate"),
+    p.add_argument("--policy", default=None, choices=("neighbourhood", "enumerate", "rounding"),
                    help="schedule search: neighbourhood (the default: relaxation, rounding, "
-                        "one-step flips) or enumerate (every schedule)")
+                        "one-step flips), enumerate (every schedule) or rounding (the "
+                        "relaxation and its rounding only)")
     p.add_argument("--workers", type=int, default=1, help="processes for the candidate solves")
     p.add_argument("--step", type=int, default=None, help="solve this step alone (1-based)")
     p.add_argument("--passive", default=None,
@@ -454,8 +455,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--N", type=int, default=None, help="collocation intervals per step (40)")
     p.add_argument("--collisions", default=None, choices=("on", "off"),
                    help="keep the limbs apart (default on, from the scenario)")
-    p.add_argument("--policy", default=None, choices=("neighbourhood", "enumerate"),
-                   help="the sequence's passive-joint search (default neighbourhood)")
+    p.add_argument("--policy", default=None, choices=("neighbourhood", "enumerate", "rounding"),
+                   help="the sequence's passive-joint search: neighbourhood (default), "
+                        "enumerate, or rounding (two solves, for long climbs)")
     p.add_argument("--max-rise", type=int, default=None,
                    help="rungs gripper a or b may rise in one step (default 2, or [plan])")
     p.add_argument("--c-window", type=int, default=None,

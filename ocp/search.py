@@ -17,6 +17,10 @@ effort is a bound), so a search costs solves, not builds.  Two policies:
     design space; 2^5 = 32 schedules for the paper's cycle.  On the paper's
     cycle the neighbourhood finds the schedule that enumeration finds
     (a slow test checks it).
+  * "rounding": the relaxation and its rounding, two solves, whatever the
+    length.  For long climbs (a planned climb of 20 steps), where each round of
+    flips costs one solve per step; the gap to the relaxation says what it may
+    have left.
 
 Both first solve the "relaxation": all six efforts active in every step.  Its
 feasible set contains that of every schedule, so its J is a lower bound for
@@ -58,7 +62,7 @@ from .pool import run_parallel
 from .solution import TRANSIENT_STATUSES
 from .step import OCPOptions, candidates, gait_problem, step_candidates
 
-POLICIES = ("neighbourhood", "enumerate")
+POLICIES = ("neighbourhood", "enumerate", "rounding")
 """The search policies, the default first."""
 RESULT_MODULES = ("climbot/params.py", "climbot/kinematics.py", "climbot/dynamics.py",
                   "climbot/closure.py", "climbot/gait.py", "climbot/baseline.py",
@@ -325,8 +329,8 @@ def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
 
     Args:
         span: (first, last) 0-based indices of the steps optimised together.
-        policy: "neighbourhood" or "enumerate" (see the module doc); None is
-            "neighbourhood".
+        policy: "neighbourhood", "enumerate" or "rounding" (see the module doc); None
+            is "neighbourhood".
         fixed: a schedule to solve alone (no relaxation, no search).
         seed: a decision vector to start the relaxation (or the fixed schedule) from,
             instead of the consistent baseline (a sweep's continuation).
@@ -372,7 +376,7 @@ def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
                        f"from the reference schedule {schedule_label(incumbent)}")
         order = [incumbent]
         search.solve_batch([incumbent])
-        while True:
+        while policy == "neighbourhood":
             flips = [incumbent[:k] + (c,) + incumbent[k + 1:]
                      for k, cands in enumerate(per_step) for c in cands
                      if c != incumbent[k] and (c or any(incumbent[:k] + incumbent[k + 1:]))]

@@ -299,3 +299,13 @@ def test_candidate_records_of_gaits_with_other_poses_do_not_collide():
     keys = {candidate_key(PARAMS, g, OCPOptions(), (0, 4), ("tau_e",) * 5)
             for g in (gait, dc_replace(gait, poses=poses), dc_replace(gait, poses=moved))}
     assert len(keys) == 3
+
+
+def test_the_rounding_policy_solves_the_relaxation_and_its_rounding_only():
+    from climbot.gait import paper_gait
+    from ocp.search import run_search
+    found = run_search(PARAMS, paper_gait(PARAMS), OCPOptions(N=10), (0, 1), None,
+                       policy="rounding", progress=False)
+    assert found["solves"] == 2 and found["policy"] == "rounding"
+    assert len(found["candidates"]) == 1 and found["best"]["valid"]
+    assert found["best"]["J"] >= found["relaxation"]["J"] - 1e-9
