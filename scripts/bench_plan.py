@@ -1,7 +1,10 @@
 """Benchmark: planning time against the target height, cold and warm transition cache.
 
-    python scripts/bench_plan.py [--heights 0.1,0.5,1.0] [--workers 2] [--N 40]
+    python scripts/bench_plan.py [--heights 0.1,0.5,1.0:rounding] [--workers 2] [--N 40]
                                  [--json FILE]
+
+A height may name the sequence's search policy (`1.0:rounding`); the default is
+`climbot plan`'s (neighbourhood), whose rounds of flips cost a solve per step.
 
 Each run is a whole `climbot plan --to-height Y` process (imports, graph search,
 sequence OCP, files; no pictures), so the figures are what a user waits for.
@@ -32,10 +35,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def run(height: float, cache: Path, out: Path, workers: int, N: int) -> dict:
+def run(height: float, cache: Path, out: Path, workers: int, N: int, policy: str) -> dict:
     cmd = [sys.executable, "-m", "climbot.cli", "plan", "--to-height", str(height),
            "--cache", str(cache), "--out", str(out), "--workers", str(workers),
-           "--N", str(N), "--pictures", "none"]
+           "--N", str(N), "--pictures", "none", "--policy", policy]
     libraries = set((cache_dir() / "nlp").glob("*.so"))
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
@@ -60,7 +63,7 @@ def cache_dir() -> Path:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--heights", default="0.1,0.5,1.0")
+    ap.add_argument("--heights", default="0.1,0.5,1.0:rounding")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--N", type=int, default=40)
     ap.add_argument("--json", type=Path, default=None)
@@ -68,18 +71,21 @@ def main(argv=None) -> int:
     os.environ.pop("CLIMBOT_BACKEND", None)
     rows = []
     print(f"climbot plan, {args.workers} workers, N = {args.N}, collisions on, default truss")
-    print("| height (m) | run | wall (s) | graph search (s) | sequence (s) | steps | J | "
+    print("| height (m) | policy | run | wall (s) | graph search (s) | sequence (s) | steps | J | "
           "edge bound | expanded | solved | cache hits | sequence solves | NLPs compiled |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for height in (float(h) for h in args.heights.split(",")):
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for item in args.heights.split(","):
+        text, _, policy = item.partition(":")
+        height, policy = float(text), policy or "neighbourhood"
         with tempfile.TemporaryDirectory() as tmp:
             tmp = Path(tmp)
             for label, out in (("cold", "a"), ("warm", "b"), ("rerun", "b")):
-                rec = {"run": label, **run(height, tmp / "cache", tmp / out, args.workers,
-                                           args.N)}
+                rec = {"run": label, "policy": policy,
+                       **run(height, tmp / "cache", tmp / out, args.workers, args.N, policy)}
                 rows.append(rec)
-                print(f"| {height:g} | {label} | {rec['wall_s']:.1f} | {rec['graph_s']:.1f} | "
-                      f"{rec['sequence_s']:.1f} | {rec['steps']} | {rec['J']:.4f} | "
+                print(f"| {height:g} | {policy} | {label} | {rec['wall_s']:.1f} | "
+                      f"{rec['graph_s']:.1f} | {rec['sequence_s']:.1f} | {rec['steps']} | "
+                      f"{rec['J']:.4f} | "
                       f"{rec['lower_bound']:.4f} | {rec['expanded']} | {rec['solved']} | "
                       f"{rec['hits']} | {rec['sequence_solves']} | {rec['compiled']} |",
                       flush=True)
