@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import hashlib
 import heapq
+from collections import deque
 import json
 import sys
 import time
@@ -146,9 +147,9 @@ def reachable_graph(params: Params, popts: PlanOptions, reach: Reach) -> dict:
     """
     h = params.truss.h
     usable = usable_sites(params, popts)
-    graph, queue = {}, [HOME]
+    graph, queue = {}, deque([HOME])
     while queue:
-        stance = queue.pop(0)
+        stance = queue.popleft()
         if stance in graph:
             continue
         if stance.reaches(popts.to_height):
@@ -156,7 +157,7 @@ def reachable_graph(params: Params, popts: PlanOptions, reach: Reach) -> dict:
             continue
         graph[stance] = [t for t in transitions(stance, popts.rules, h, usable)
                          if reach.feasible(t)]
-        queue += [t.end for t in graph[stance] if t.end not in graph]
+        queue.extend(t.end for t in graph[stance] if t.end not in graph)
     if not any(s.reaches(popts.to_height) for s in graph):
         top = highest(graph)
         rungs = int(round(popts.to_height / h)) + popts.rules.c_window + 1
