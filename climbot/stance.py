@@ -30,13 +30,18 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .closure import home_pose
+from .collision import LIMB_PAIRS, limb_axes, segment_distance
+from .dynamics import model_for
 from .errors import InputError
 from .gait import GaitError, Site, StepSpec, _nearest_pose_solver
-from .kinematics import joint_bounds
+from .kinematics import joint_bounds, motor_index
 from .params import LIMBS, Params
 
 POLES = {"a": (0,), "b": (1,), "c": (0, 1)}
 """The poles each gripper may hold (PlanRules)."""
+POSE_SCALE = np.array([1, 1, 1, 1, 1, 1, 0.2, 0.2, 0.2])
+"""Weights of the joint-space distance between poses: 1 m per rad of chassis turn, 0.2 m
+per rad of motor turn (as climbot.gait's nearest-pose problem)."""
 _ROUND = 9
 
 
@@ -198,9 +203,14 @@ def transitions(stance: Stance, rules: PlanRules, h: float, usable=lambda site: 
 class Reach:
     """Which stances have a pose, and that pose: one per relative stance, cached.
 
-    The pose of a stance with all three grippers on sites is the one nearest the
-    home pose raised to the stance's lowest site (weighted joint-space norm,
-    `climbot.gait`'s nearest-pose problem), within the strokes and motor ranges.
+    The pose of a stance with all three grippers on sites holds them within the
+    strokes and motor ranges (`climbot.gait`'s nearest-pose problem, a weighted
+    joint-space norm).  It is sought from the home pose raised to the lower of a's
+    and b's sites, to their mean, and to the mean of all three, each as it is and
+    with every limb turned towards its site.  Of the poses found, those whose limbs
+    keep the collision model's gap come first, and among them the one nearest the
+    upright home pose at a's and b's lower site: from one seed alone, the nearest
+    pose can hang the chassis below its grippers.
     A stance with c free must have a and b at one height: it is home raised.
     """
 
@@ -230,19 +240,46 @@ class Reach:
             return home_pose(self.params, lift=held["a"].height)
         if self._solver is None:
             self._solver = _nearest_pose_solver(self.params)
+            self._model = model_for(self.params)
         truss = self.params.truss
         lo, hi = joint_bounds(self.params.limits)
         sites = np.concatenate([held[k].position(truss) for k in LIMBS])
-        for lift in sorted({0.0, min(held["a"].height, held["b"].height),
-                            (held["a"].height + held["b"].height) / 2}):
+        heights = [held[k].height for k in LIMBS]
+        found = []
+        upright = home_pose(self.params, lift=min(heights[:2]))
+        gap = self.params.collision.limb_gap
+        for lift in sorted({round(x, _ROUND) for x in (min(heights[:2]), sum(heights[:2]) / 2,
+                                                         sum(heights) / 3)}):
             seed = home_pose(self.params, lift=lift)
-            self.calls += 1
-            sol = self._solver(x0=seed, p=np.concatenate([seed, sites]), lbx=lo, ubx=hi,
-                               lbg=0, ubg=0)
-            viol = float(np.abs(np.asarray(sol["g"])).max())
-            if self._solver.stats()["success"] and viol < 1e-9:
-                return np.asarray(sol["x"]).ravel()
-        return None
+            for k, pointed in enumerate((False, True)):
+                x0 = self._pointed(seed, held, lo, hi) if pointed else seed
+                self.calls += 1
+                sol = self._solver(x0=x0, p=np.concatenate([x0, sites]), lbx=lo, ubx=hi,
+                                   lbg=0, ubg=0)
+                viol = float(np.abs(np.asarray(sol["g"])).max())
+                if self._solver.stats()["success"] and viol < 1e-9:
+                    q = np.asarray(sol["x"]).ravel()
+                    far = float(np.sum(((q - upright) * POSE_SCALE) ** 2))
+                    found.append((self._clearance(q) < gap, round(far, 9), lift, k, q))
+        return min(found, key=lambda f: f[:4])[4] if found else None
+
+    def _pointed(self, seed: np.ndarray, held: dict, lo, hi) -> np.ndarray:
+        """The seed with every limb turned from its vertex towards its site."""
+        q = seed.copy()
+        verts = np.asarray(self._model.vertices(seed))
+        for i, k in enumerate(LIMBS):
+            x, y = held[k].position(self.params.truss)
+            j = motor_index(k)
+            angle = math.atan2(y - verts[1, i], x - verts[0, i]) - seed[2]
+            mid = (lo[j] + hi[j]) / 2
+            angle = mid + (angle - mid + math.pi) % (2 * math.pi) - math.pi
+            q[j] = min(max(angle, lo[j]), hi[j])
+        return q
+
+    def _clearance(self, q: np.ndarray) -> float:
+        """Smallest distance between two limbs' axes at q, m."""
+        axes = limb_axes(self._model, q)
+        return min(segment_distance(*axes[i], *axes[j])[0] for i, j in LIMB_PAIRS)
 
     def feasible(self, t: Transition) -> bool:
         return self.pose(t.start) is not None and self.pose(t.end) is not None
