@@ -213,9 +213,10 @@ def test_a_plan_past_an_unusable_site_holds_no_unusable_site_and_verifies(tmp_pa
     unusable = parse_sites("1:0.1", H)
     # at N = 10 every schedule of this plan brings two limbs closer than the collision model
     # allows between collocation points (optimise refuses them); N = 20 keeps them apart
+    # (the passive search is "rounding": this test is about the sites held, not the schedule)
     summary = plan_climb(PARAMS, OCPOptions(N=20), PlanOptions(0.3, unusable), tmp_path,
-                         tmp_path / "c",
-                         workers=2, progress=False, pictures=("truss.png",))
+                         tmp_path / "c", workers=2, policy="rounding", progress=False,
+                         pictures=("truss.png",))
     steps = summary["gait"]["steps"]
     held = {site for st in steps for site in [*st["holds"].values(), st["target"]]}
     assert "1:0.1" not in held
