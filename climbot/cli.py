@@ -341,33 +341,23 @@ def cmd_plan(args) -> int:
     from ocp.run import NoValidSolution
     from ocp.step import OCPOptions
     from .compiled import cache_dir
-    from .stance import PlanRules, check_height, parse_sites
+    from .stance import parse_sites
     scenario = _scenario(args)
     params, o = scenario.params, scenario.options
     opts = OCPOptions(N=o.N, design_space=o.design_space,
                       singularity_margin=o.singularity_margin)
     resolve_backend(opts.backend)
     h = params.truss.h
-    height = check_height(args.to_height, h)
-    unusable = scenario.plan.sites(h) | parse_sites(args.unusable or "", h)
-    home = [s for s in unusable if s.height == 0.0]
-    if home:
-        raise InputError(f"--unusable {home[0]}: the robot starts holding 0:0 and 1:0; those "
-                         f"sites must be usable")
-    file_rules = scenario.plan
-    rules = PlanRules(*(file_rules.__dict__[k] if getattr(args, k) is None else getattr(args, k)
-                        for k in ("max_rise", "c_window", "max_offset")))
+    settings = scenario.plan.with_flags(max_rise=args.max_rise, c_window=args.c_window,
+                                        max_offset=args.max_offset)
+    popts = PlanOptions(args.to_height, settings.sites(h) | parse_sites(args.unusable or "", h),
+                        settings.rules(), scenario.step_duration)
     _check_workers(args.workers)
-    popts = PlanOptions(height, unusable, rules, scenario.step_duration)
     writable_folder(args.out)
     cache = None if args.cache == "none" else writable_folder(
         args.cache or cache_dir() / "transitions", "--cache")
     pictures = () if args.pictures == "none" else tuple(
         p for p in PLAN_PICTURES if not (args.no_animation and p == "climb.gif"))
-    print(f"climbot plan: to {height:g} m on {_truss_text(params)}, N = {o.N}, collisions "
-          f"{'on' if params.collision.enabled else 'off'}, unusable "
-          f"{', '.join(map(str, sorted(unusable))) or 'none'}, {args.workers} worker(s)",
-          file=sys.stderr)
     try:
         summary = plan_climb(params, opts, popts, Path(args.out), cache, args.workers,
                              args.policy, pictures=pictures)

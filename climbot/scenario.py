@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -82,6 +82,10 @@ class PlanSettings:
     def sites(self, h: float) -> frozenset:
         from .stance import parse_sites
         return parse_sites(",".join(self.unusable), h)
+
+    def with_flags(self, **values) -> "PlanSettings":
+        """A copy with the rules given (not None) replaced, as the command line sets them."""
+        return replace(self, **{k: v for k, v in values.items() if v is not None})
 
 
 @dataclass(frozen=True)
@@ -215,18 +219,16 @@ def from_dict(data: dict, source: str = "", reach: bool = True) -> Scenario:
     if "steps" in gait:
         steps = tuple(_step_spec(i, s, params, where) for i, s in enumerate(gait["steps"], 1))
     plan = _section(data, "plan", PlanSettings, where)
+    from .stance import check_unusable
     for i, text in enumerate(plan.unusable):
         if not isinstance(text, str):
             raise ScenarioError(f"{where}plan.unusable[{i}] = {text!r} is invalid: give sites "
                                 f"as POLE:HEIGHT strings, e.g. \"1:0.1\"")
     try:
-        home = [site for site in plan.sites(params.truss.h) if site.height == 0.0]
+        check_unusable(plan.sites(params.truss.h))
         plan.rules()
     except InputError as exc:
         raise ScenarioError(f"{where}plan: {exc}") from None
-    if home:
-        raise ScenarioError(f"{where}plan.unusable: {home[0]} is held at home (the robot "
-                            f"starts on 0:0 and 1:0); those sites must be usable")
     scenario = Scenario(params, steps, duration, options, source, plan)
     if reach:
         check(scenario)

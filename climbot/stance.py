@@ -299,12 +299,19 @@ def blocking_site(stance: Stance, unusable) -> Site | None:
     return min(above, key=lambda s: (s.height, s.pole)) if above else None
 
 
-def check_height(height: float, h: float) -> float:
-    if not (isinstance(height, (int, float)) and math.isfinite(height) and height > 0):
-        raise InputError(f"--to-height {height!r} is invalid: give a height in metres > 0 "
-                         f"(the robot starts with its grippers at 0; rungs every {h:g} m)")
-    return float(height)
+def check_unusable(sites) -> frozenset:
+    """The unusable sites, checked: the home stance's sites must stay usable.
+
+    Raises:
+        InputError: naming the home site and why.
+    """
+    sites = frozenset(sites)
+    home = sorted(s for s in sites if s in HOME.held().values())
+    if home:
+        raise InputError(f"unusable site {home[0]} is held at home (the robot starts on 0:0 "
+                         f"and 1:0): those sites must be usable")
+    return sites
 
 
 __all__ = ["Stance", "Transition", "PlanRules", "Reach", "HOME", "POLES", "transitions",
-           "parse_sites", "rung_of", "highest", "blocking_site", "check_height"]
+           "parse_sites", "rung_of", "highest", "blocking_site", "check_unusable"]

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import hashlib
 import heapq
+import math
 from collections import deque
 import json
 import sys
@@ -52,7 +53,7 @@ from climbot import stance as stance_module
 from climbot.collision import inside_polygon
 from climbot.params import Params, params_to_dict
 from climbot.stance import (HOME, PlanRules, Reach, Stance, Transition, blocking_site,
-                            highest, transitions)
+                            check_unusable, highest, transitions)
 
 from .pool import run_parallel
 from .search import code_digest
@@ -83,6 +84,19 @@ class PlanOptions:
     unusable: frozenset = frozenset()
     rules: PlanRules = PlanRules()
     duration: float = 1.0
+
+    def __post_init__(self):
+        h = self.to_height
+        if not (isinstance(h, (int, float)) and not isinstance(h, bool) and math.isfinite(h)
+                and h > 0):
+            raise InputError(f"height {h!r} is invalid: give a height in metres > 0 (the "
+                             f"robot starts with its grippers at 0)")
+        object.__setattr__(self, "unusable", check_unusable(self.unusable))
+        if not isinstance(self.rules, PlanRules):
+            raise InputError(f"rules = {self.rules!r} is invalid: give a PlanRules")
+        if not (isinstance(self.duration, (int, float)) and math.isfinite(self.duration)
+                and self.duration > 0):
+            raise InputError(f"duration = {self.duration!r} s is invalid: it must be > 0")
 
 
 @dataclass
@@ -291,9 +305,10 @@ def search_graph(params: Params, opts: OCPOptions, popts: PlanOptions,
     t0 = time.perf_counter()
     reach = Reach(params)
     graph = reachable_graph(params, popts, reach)
-    say(f"stance graph: {len(graph)} stances reachable, "
-        f"{sum(map(len, graph.values()))} transitions; searching for height "
-        f"{popts.to_height:g} m")
+    say(f"plan to {popts.to_height:g} m (N = {opts.N}, collisions "
+        f"{'on' if params.collision.enabled else 'off'}, unusable "
+        f"{', '.join(map(str, sorted(popts.unusable))) or 'none'}, {workers} worker(s)): "
+        f"{len(graph)} stances reachable, {sum(map(len, graph.values()))} transitions")
     costs: dict = {}
     solved = hits = 0
     failed = []

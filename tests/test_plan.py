@@ -106,13 +106,15 @@ def test_plan_command_reports_unreachable_height_in_one_line(tmp_path):
                           "--unusable", "1:0.1,1:0.2,1:0.3,1:0.4", "--out", str(tmp_path),
                           "--cache", "none"], capture_output=True, text=True, timeout=300)
     assert run.returncode == 2, run.stderr
-    lines = [ln for ln in run.stderr.splitlines() if ln.startswith("climbot plan: error")]
-    assert len(lines) == 1 and "cannot be reached" in lines[0] and "1:0.1" in lines[0]
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("climbot plan: error")
+    assert "cannot be reached" in lines[0] and "1:0.1" in lines[0]
     assert not (tmp_path / "trajectory.csv").exists()
 
 
 @pytest.mark.parametrize("argv, words", [
-    (["--to-height", "-1"], "--to-height"),
+    (["--to-height", "-1"], "height -1"),
+    (["--to-height", "nan"], "height nan"),
     (["--to-height", "0.3", "--unusable", "1:0.15"], "1:0.15"),
     (["--to-height", "0.3", "--unusable", "0:0"], "0:0"),
     (["--to-height", "0.3", "--max-rise", "0"], "max_rise"),
