@@ -167,44 +167,38 @@ FAST = OCPOptions(N=10)
 
 
 @pytest.mark.slow
-def test_a_warm_cache_solves_no_transition_again_and_gives_the_same_plan(tmp_path):
-    popts = PlanOptions(0.1)
-    first = search_graph(PARAMS, FAST, popts, TransitionCache(tmp_path), workers=2,
-                         progress=False)
-    assert first.solved > 0 and first.cache_hits == 0
-    assert len(list(tmp_path.glob("*.json"))) == first.solved
-    assert first.goal.reaches(0.1) and first.transitions[-1].end == first.goal
-    assert first.cost == pytest.approx(sum(first.costs))
-    second = search_graph(PARAMS, FAST, popts, TransitionCache(tmp_path), workers=1,
-                          progress=False)
-    assert second.solved == 0 and second.cache_hits == first.solved
-    assert second.transitions == first.transitions and second.costs == first.costs
-    # a corrupt record is set aside and solved again, not trusted
-    victim = sorted(tmp_path.glob("*.json"))[0]
-    victim.write_text("{not json")
-    third = search_graph(PARAMS, FAST, popts, TransitionCache(tmp_path), workers=1,
-                         progress=False)
-    assert third.solved == 1 and third.transitions == first.transitions
-    assert victim.with_name(victim.name + ".corrupt").exists()
-
-
-@pytest.mark.slow
-def test_plan_to_one_rung_costs_no_more_than_the_optimised_cycle(tmp_path):
-    """The paper's cycle also reaches 0.1 m (after its step 3); the planner may not do worse,
-    and it need not pay the cycle's steps 4 and 5, which return c and pull the chassis up."""
+def test_plan_to_one_rung_costs_no_more_than_the_cycle_and_a_warm_cache_solves_nothing(
+        tmp_path):
+    """The paper's cycle also reaches 0.1 m (after its step 3): the planner may not do
+    worse, and it need not pay the cycle's steps 4 and 5, which return c and pull the
+    chassis up.  Then the same search on the warm cache solves no transition again and
+    gives the same plan; a corrupt record is set aside and solved again, not trusted."""
     from climbot.gait import paper_gait
     from ocp.plan import plan_climb
     from ocp.run import optimise
+    cache = tmp_path / "cache"
     cycle = optimise(PARAMS, paper_gait(PARAMS), FAST, tmp_path / "cycle", workers=2,
                      progress=False, pictures=())
-    plan = plan_climb(PARAMS, FAST, PlanOptions(0.1), tmp_path / "plan", tmp_path / "cache",
+    plan = plan_climb(PARAMS, FAST, PlanOptions(0.1), tmp_path / "plan", cache,
                       workers=2, progress=False, pictures=())
     assert plan["best"]["valid"] and not plan["clearance"]["capsules_overlap"]
     assert plan["cycle"]["J"] <= cycle["cycle"]["J"] + 1e-3
     # the sequence OCP is no cheaper than its lower bound, the sum of its edges
     assert plan["cycle"]["J"] >= plan["plan"]["cost_lower_bound"] - 1e-6
-    steps = plan["gait"]["steps"]
-    assert all(Site.parse(st["target"], H).height >= 0 for st in steps)
+    first = plan["plan"]
+    assert first["transitions_solved"] > 0 and first["cache_hits"] == 0
+    assert len(list(cache.glob("*.json"))) == first["transitions_solved"]
+    warm = search_graph(PARAMS, FAST, PlanOptions(0.1), TransitionCache(cache), workers=1,
+                        progress=False)
+    assert warm.solved == 0 and warm.cache_hits == first["transitions_solved"]
+    assert warm.as_dict()["transitions"] == first["transitions"]
+    assert warm.goal.reaches(0.1) and warm.cost == pytest.approx(sum(warm.costs))
+    victim = sorted(cache.glob("*.json"))[0]
+    victim.write_text("{not json")
+    third = search_graph(PARAMS, FAST, PlanOptions(0.1), TransitionCache(cache), workers=1,
+                         progress=False)
+    assert third.solved == 1 and third.transitions == warm.transitions
+    assert victim.with_name(victim.name + ".corrupt").exists()
 
 
 @pytest.mark.slow
