@@ -179,6 +179,9 @@ class SymbolicModel:
                                                       for b in kin.bodies])], ["q"], ["P"])
         self.body_names = tuple(b.name for b in kin.bodies)
         self._fn = fn
+        # h = C qd + g by virtual work (M a + h at a = 0): a quarter of the Christoffel
+        # form's operations, for the forward dynamics that a simulation evaluates per stage
+        self._h_work = self.generalised_force(q, qd, ca.DM.zeros(NQ), theta)
 
         self.B = np.zeros((NQ, len(EFFORTS)))
         for j, name in enumerate(EFFORTS):
@@ -302,7 +305,7 @@ class SymbolicModel:
         force = ca.SX.sym("F", 3)
         _, _, a, drift = self._grasp_sx(pair)
         jee = ca.jacobian(self.kin.ee_pose(moving_limb(pair)), q)
-        applied = ca.DM(self.B) @ u - jee.T @ force - self._h
+        applied = ca.DM(self.B) @ u - jee.T @ force - self._h_work
         if passive is None:
             kkt = ca.blockcat([[self._M, -a.T], [a, ca.SX.zeros(4, 4)]])
             sol = ca.solve(kkt, ca.vertcat(applied, -drift))

@@ -5,6 +5,7 @@ Trajectory CSV columns, one row per sample:
     x, y, psi, d_a, d_b, d_c, phi_a, phi_b, phi_c,   (the same with _dot, _ddot)
     F_a, F_b, F_c, tau_d, tau_e, tau_f
     [ee_x, ee_y, ee_phi, ee_x_ref, ee_y_ref, ee_phi_ref, Fx, Fy, Mz, Fx_hat, Fy_hat, Mz_hat]
+    [x_ref, y_ref, ..., phi_c_ref]   (a tracked run's reference configuration)
 Numbers are written with 17 significant digits, so a file read back gives
 the same doubles.  Every write is atomic: written to a temporary file in the
 same folder, then renamed.
@@ -33,6 +34,8 @@ OPTIONAL_COLUMNS = ("cycle",)
 """Columns a reader does without (files of MODEL.md's first edition have no `cycle`)."""
 LOAD_COLUMNS = ["ee_x", "ee_y", "ee_phi", "ee_x_ref", "ee_y_ref", "ee_phi_ref",
                 "Fx", "Fy", "Mz", "Fx_hat", "Fy_hat", "Mz_hat"]
+REFERENCE_COLUMNS = [f"{c}_ref" for c in COORDINATES]
+"""A tracked run's reference configuration, beside the flown one (`climbot track`)."""
 
 
 class TrajectoryFileError(InputError):
@@ -113,8 +116,10 @@ def _fmt(value) -> str:
 
 def trajectory_csv_text(traj: Trajectory) -> str:
     """The trajectory as MODEL.md CSV text."""
-    with_load = any(seg.extra for seg in traj.segments)
-    columns = BASE_COLUMNS + (LOAD_COLUMNS if with_load else [])
+    with_load = any("Fx" in seg.extra for seg in traj.segments)
+    with_ref = any("x_ref" in seg.extra for seg in traj.segments)
+    extras = (LOAD_COLUMNS if with_load else []) + (REFERENCE_COLUMNS if with_ref else [])
+    columns = BASE_COLUMNS + extras
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(columns)
@@ -122,8 +127,7 @@ def trajectory_csv_text(traj: Trajectory) -> str:
         for k in range(len(seg.t)):
             row = [seg.t[k], seg.step, seg.cycle, seg.grasping, seg.moving, seg.passive,
                    *seg.q[k], *seg.qd[k], *seg.qdd[k], *seg.u[k]]
-            if with_load:
-                row += [seg.extra[c][k] if c in seg.extra else None for c in LOAD_COLUMNS]
+            row += [seg.extra[c][k] if c in seg.extra else None for c in extras]
             writer.writerow([_fmt(v) for v in row])
     return buf.getvalue()
 

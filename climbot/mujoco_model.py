@@ -36,13 +36,18 @@ def _import_mujoco():
     return mujoco
 
 
-def mjcf(robot: RobotParams, grasping: str) -> str:
+def mjcf(robot: RobotParams, grasping: str, timestep: float = 0.002,
+         solref: tuple | None = None, solimp: tuple | None = None) -> str:
     """MJCF text of the planar robot with the grippers of `grasping` pinned.
 
     The robot moves in MuJoCo's x-y plane, gravity along -y.  The chassis has
     slide joints x, y and a hinge psi about z at its centroid; each limb a
     hinge phi_k at its vertex (zero along the chassis x axis, so its angle is
-    phi_k) and a piston sliding along the limb by d_k.
+    phi_k) and a piston sliding along the limb by d_k.  Each pin is a `connect`
+    to the world at the gripper's position in the reference pose (qpos0); a
+    simulation moves it with eq_data[3:6].  timestep (s), solref and solimp
+    (MuJoCo's constraint softness; its defaults when None) matter only to a
+    simulation with mj_step.
     """
     r = robot.vertex_radius
     inertia = lambda i: f"{i:.17g} {i:.17g} {i:.17g}"  # noqa: E731 - only Izz acts in the plane
@@ -62,11 +67,17 @@ def mjcf(robot: RobotParams, grasping: str) -> str:
         </body>
       </body>""")
     grip = robot.L1 + robot.L2
+    soft = ""
+    if solref is not None:
+        soft += ' solref="' + " ".join(f"{v:.17g}" for v in solref) + '"'
+    if solimp is not None:
+        soft += ' solimp="' + " ".join(f"{v:.17g}" for v in solimp) + '"'
     pins = "\n".join(
-        f'    <connect body1="piston_{k}" body2="world" anchor="{grip:.17g} 0 0"/>'
-        for k in grasping)
+        f'    <connect name="grasp_{k}" body1="piston_{k}" body2="world" '
+        f'anchor="{grip:.17g} 0 0"{soft}/>' for k in grasping)
     return f"""<mujoco model="climbot">
-  <option gravity="0 {-robot.gravity:.17g} 0" jacobian="dense" integrator="RK4">
+  <option timestep="{timestep:.17g}" gravity="0 {-robot.gravity:.17g} 0" jacobian="dense"
+          integrator="RK4">
     <flag contact="disable"/>
   </option>
   <worldbody>

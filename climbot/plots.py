@@ -317,3 +317,43 @@ def plot_truss(traj: Trajectory, params, path: Path, unusable=(), sites_held=Non
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return Path(path)
+
+
+def plot_tracking(result, path: Path) -> Path:
+    """tracking.png of a `climbot.track.TrackResult`: the moving gripper's error against
+    the reference and the capture distance (top); each effort, applied, against its
+    limit (below); step boundaries as vertical lines."""
+    s = result.series
+    o = result.options
+    fig, axes = plt.subplots(3, 3, figsize=(13, 8.5), gridspec_kw={"height_ratios": [1.3, 1, 1]})
+    top = fig.add_subplot(3, 1, 1)
+    for ax in axes[0]:
+        ax.remove()
+    if s["t"]:
+        t, err, u = (np.concatenate(s[k]) for k in ("t", "grip_err", "u"))
+    else:
+        t, err, u = np.zeros(1), np.zeros(1), np.zeros((1, 6))
+    top.semilogy(t, np.maximum(err, 1e-12), lw=1)
+    top.axhline(o.capture, color="r", ls="--", lw=1, label=f"capture {o.capture * 1e3:g} mm")
+    for rec in result.steps[1:]:
+        top.axvline(rec["t_start"], color="0.8", lw=0.8, zorder=0)
+    top.set_ylabel("moving gripper error (m)")
+    top.set_title(f"{o.controller} on the {o.engine} plant (payload {o.payload:g} kg): "
+                  f"{result.status}" + (f": {result.reason}" if result.reason else ""),
+                  fontsize=9)
+    top.legend(loc="lower right")
+    top.grid(alpha=0.3)
+    for j, ax in enumerate(axes[1:].flat):
+        ax.plot(t, u[:, j], lw=0.9)
+        lim = s["u_max"][j]
+        ax.axhline(lim, color="r", ls="--", lw=0.8)
+        ax.axhline(-lim, color="r", ls="--", lw=0.8)
+        ax.set_title(EFFORTS[j], fontsize=9)
+        ax.set_ylabel(EFFORT_UNITS[EFFORTS[j]])
+        ax.grid(alpha=0.3)
+    for ax in axes[2]:
+        ax.set_xlabel("t (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

@@ -107,7 +107,7 @@ def verify_file(path: Path, tol: float = 1e-6, plot: bool = True) -> VerifyRepor
     for seg in traj.segments:
         rep = replicas.setdefault(seg.grasping, MujocoReplica(params.robot, seg.grasping))
         load = None
-        if seg.extra:
+        if "Fx" in seg.extra:
             load = np.column_stack([np.nan_to_num(seg.extra[c]) for c in ("Fx", "Fy", "Mz")])
         for k in range(len(seg.t)):
             force = None if load is None else load[k]

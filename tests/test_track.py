@@ -1,0 +1,224 @@
+"""Closed-loop tracking of a climb: invariants, the plant equal to the model, and MuJoCo.
+
+The optimised cycle is the main job's best schedule at N = 20 (one solve).  (The paper's
+schedule at N = 20 is not flyable: its step 2 asks for 2000 rad/s² between collocation
+points, and even a plant equal to the model saturates there.)  Every run here is
+interpreted (no gcc): a 5 s cycle at 1 kHz takes about a second.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from climbot.cli import main
+from climbot.dynamics import model_for
+from climbot.files import read_trajectory
+from climbot.gait import paper_gait
+from climbot.params import Params
+from climbot.reference import Reference
+from climbot.track import TrackOptions, track, with_payload
+from climbot.trajectory import Segment, Trajectory
+from climbot.verify import verify_file
+
+PARAMS = Params()
+SCHEDULE = ("tau_d", "tau_e", "tau_d", "tau_d", "tau_d")
+"""`climbot optimise`'s best schedule at N = 40 with collisions on."""
+HEAVIER = Params(robot=PARAMS.robot.__class__(**{**PARAMS.robot.__dict__, "m_piston": 2.2}))
+"""The issue's plant: pistons 10 % heavier than the model's."""
+
+
+@pytest.fixture(scope="module")
+def cycle(tmp_path_factory) -> Trajectory:
+    from ocp.run import optimise
+    from ocp.step import OCPOptions
+    out = tmp_path_factory.mktemp("cycle")
+    optimise(PARAMS, paper_gait(PARAMS), OCPOptions(N=20), out, schedule=SCHEDULE,
+             progress=False, pictures=())
+    return out / "trajectory.csv"
+
+
+def _fast(**kw) -> TrackOptions:
+    return TrackOptions(compiled=False, **kw)
+
+
+def test_the_reference_reproduces_a_quintic_exactly_and_passes_through_every_sample():
+    rng = np.random.default_rng(3)
+    coeffs = rng.normal(size=(6, 9))
+    t = np.sort(np.r_[0.0, rng.uniform(0, 1, 5), 1.0])
+    powers = lambda tt, d: np.array([[np.prod(range(k - d + 1, k + 1)) * x ** (k - d)  # noqa: E731
+                                      if k >= d else 0.0 for k in range(6)] for x in tt])
+    q, qd, qdd = (powers(t, d) @ coeffs for d in (0, 1, 2))
+    seg = Segment(1, "ab", "c", "tau_e", t, q, qd, qdd, np.zeros((len(t), 6)))
+    ref = Reference.of(seg)
+    probe = rng.uniform(0, 1, 50)
+    got = ref.at(probe)
+    for d in range(3):
+        assert np.allclose(got[d], powers(probe, d) @ coeffs, atol=1e-9)
+    at_samples = ref.at(t)
+    assert np.allclose(at_samples[0], q) and np.allclose(at_samples[2], qdd)
+
+
+@pytest.mark.parametrize("controller", ["fbl", "ctm", "adaptive"])
+def test_the_plant_equal_to_the_model_reproduces_the_optimised_cycle(cycle, controller):
+    """No mismatch, no payload, the law evaluated at every RK4 stage: the flown climb is
+    the plan to 1e-6 m at every sample of the file, and its efforts are the optimiser's
+    to 1e-6 of each rating.  The difference is RK4's: it falls 16-fold per halved step
+    (at 1 ms: 7e-8 m, and 1.4e-6 (FBL) to 9.5e-5 (CTM, adaptive: their velocity
+    feedback is stiffer) of the ratings; at 0.25 ms, used here, 3e-7 at most)."""
+    plan = read_trajectory(cycle)
+    res = track(plan, PARAMS, PARAMS, _fast(controller=controller, hold="continuous",
+                                            dt=2.5e-4, sample_every=1))
+    assert res.status == "ok" and all(s["target_reached"] for s in res.steps)
+    ratings = np.array(PARAMS.limits.ratings())
+    worst_q = worst_u = 0.0
+    matched = 0
+    for flown, planned in zip(res.trajectory.segments, plan.segments):
+        for k, t in enumerate(planned.t[:-1]):
+            j = int(np.argmin(np.abs(flown.t - t)))
+            assert abs(flown.t[j] - t) < 1e-9  # the periods land on every sample
+            worst_q = max(worst_q, np.abs(flown.q[j] - planned.q[k]).max())
+            worst_u = max(worst_u, (np.abs(flown.u[j] - planned.u[k]) / ratings).max())
+            matched += 1
+    assert matched == sum(len(s.t) - 1 for s in plan.segments)
+    assert worst_q < 1e-6
+    assert worst_u < 1e-6
+    # between samples the reference gripper comes from the interpolated configuration,
+    # whose dependent coordinates leave the grasps by ~1e-6 m: a floor of the measure
+    assert max(s["gripper_max_m"] for s in res.steps) < 1e-5
+
+
+def test_an_unknown_payload_defeats_fixed_model_laws_but_not_the_adaptive_one(cycle):
+    """10 % heavier pistons and 1 kg on the chassis: FBL's error is the unmodelled gravity
+    over its gains and misses a grasp target by more than 1 mm; the adaptive law learns
+    the masses and reaches every target, with a ten times smaller gripper error."""
+    plan = read_trajectory(cycle)
+    plant = with_payload(HEAVIER, 1.0)
+    fbl = track(plan, PARAMS, plant, _fast(controller="fbl", payload=1.0,
+                                           continue_on_miss=True))
+    ada = track(plan, PARAMS, plant, _fast(controller="adaptive", payload=1.0))
+    assert fbl.status == "missed_grasp" and len(fbl.steps) == len(plan.segments)
+    assert not all(s["target_reached"] for s in fbl.steps)
+    assert ada.status == "ok" and all(s["target_reached"] for s in ada.steps)
+    rms = lambda r: max(s["gripper_rms_m"] for s in r.steps)  # noqa: E731
+    assert rms(ada) < rms(fbl) / 10
+    # what it learnt: the chassis estimate moved towards the payload's side
+    assert ada.steps[-1]["estimate_end"]["m_chassis"] > PARAMS.robot.m_chassis
+
+
+def test_mujocos_plant_flies_the_same_climb_as_climbots(cycle):
+    """The same controller on MuJoCo's integration (grasps by eq_active) and on climbot's
+    rigid model: the states agree to well under the capture distance, and so do the
+    grasp reactions; MuJoCo's soft grasps hold to 1e-8 m."""
+    pytest.importorskip("mujoco")
+    plan = read_trajectory(cycle)
+    plant = with_payload(HEAVIER, 1.0)
+    runs = {e: track(plan, PARAMS, plant, _fast(engine=e, payload=1.0)) for e in
+            ("climbot", "mujoco")}
+    a, b = runs["climbot"], runs["mujoco"]
+    assert a.status == b.status == "ok"
+    for sa, sb in zip(a.trajectory.segments, b.trajectory.segments):
+        assert np.array_equal(sa.t, sb.t)
+        assert np.abs(sa.q - sb.q).max() < 1e-5
+    for ra, rb in zip(a.steps, b.steps):
+        assert rb["grasp_drift_m"] < 1e-8
+        assert abs(ra["largest_reaction_N"] - rb["largest_reaction_N"]) < 0.5
+
+
+def test_track_writes_files_that_pass_verify_against_the_plant(cycle, tmp_path, capsys):
+    plant = tmp_path / "heavier.toml"
+    plant.write_text("[robot]\nm_piston = 2.2\n")
+    for engine in ("climbot", "mujoco"):
+        out = tmp_path / engine
+        assert main(["track", str(cycle), "--plant", str(plant), "--payload", "1",
+                     "--plant-engine", engine, "--interpreted", "--out", str(out)]) == 0
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["params"]["robot"]["m_chassis"] == pytest.approx(5.0)
+        assert summary["params"]["robot"]["m_piston"] == pytest.approx(2.2)
+        assert summary["model_params"]["robot"]["m_piston"] == pytest.approx(2.0)
+        assert summary["climbed"] and summary["tracking"]["targets_reached"] == 5
+        for step in summary["steps"]:
+            assert step["tracking"]["target_miss_m"] < 1e-3
+            assert set(step["tracking"]["saturated_s"]) == set(step["peak_abs"])
+        header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
+        assert "phi_c_ref" in header and "x_ref" in header
+        assert (out / "tracking.png").stat().st_size > 10_000
+        rep = verify_file(out / "trajectory.csv", plot=False)
+        assert rep.passed, (engine, rep.max_relative, rep.coverage_gap)
+    capsys.readouterr()
+
+
+def test_saturation_is_applied_and_timed(cycle):
+    """With the jacks limited to 60 N the commands exceed the limit: the applied efforts
+    never do, and the time above the limit is counted."""
+    from dataclasses import replace
+    plan = read_trajectory(cycle)
+    weak = replace(PARAMS, limits=replace(PARAMS.limits, jack_force_max=60.0))
+    res = track(Trajectory(plan.segments[:1]), PARAMS, weak,
+                _fast(controller="fbl", continue_on_miss=True))
+    step = res.steps[0]
+    assert step["peak_abs"]["F_a"] <= 60.0 + 1e-9
+    assert step["saturated_s"]["F_a"] + step["saturated_s"]["F_b"] > 0.01
+
+
+def test_a_missed_target_stops_the_climb_with_the_step_named(cycle):
+    plan = read_trajectory(cycle)
+    res = track(plan, PARAMS, PARAMS, _fast(capture=1e-12))
+    assert res.status == "missed_grasp" and len(res.steps) == 1
+    assert res.reason.startswith("step 1: gripper c ended")
+    assert not res.summary()["climbed"]
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--controller", "pid"], "invalid choice: 'pid'"),
+    (["--payload", "-1"], "--payload -1.0 kg is invalid"),
+    (["--wrench", "1,2"], "--wrench '1,2' is invalid"),
+    (["--dt", "0.5"], "--dt 0.5 s is invalid"),
+    (["--plant", "LONG"], "--plant robot.L2 = 0.12 m differs from the trajectory's 0.1 m"),
+    (["--out", "FILE"], "is a file; give a folder"),
+])
+def test_bad_track_input_exits_2_in_one_line(cycle, tmp_path, capsys, argv, words):
+    long = tmp_path / "long.toml"
+    long.write_text("[robot]\nL2 = 0.12\n")
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    argv = [str(long) if a == "LONG" else str(afile) if a == "FILE" else a for a in argv]
+    with pytest.raises(SystemExit) if "choice" in words else _no_raise():
+        code = main(["track", str(cycle), "--interpreted", "--out", str(tmp_path / "o"), *argv])
+        assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert words in err[-1]
+    assert not (tmp_path / "o" / "summary.json").exists()
+
+
+class _no_raise:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+def test_the_mujoco_twin_connect_anchor_moves_with_eq_data():
+    """The MuJoCo plant moves a grasp by eq_data[3:6]: the constraint then holds at the
+    new point (efc_pos is zero there) and not at the old one."""
+    mujoco = pytest.importorskip("mujoco")
+    from climbot.closure import home_pose
+    from climbot.mujoco_model import mjcf
+    m = mujoco.MjModel.from_xml_string(mjcf(PARAMS.robot, "abc"))
+    d = mujoco.MjData(m)
+    perm = [m.jnt_dofadr[m.joint(n).id] for n in
+            ("x", "y", "psi", "d_a", "d_b", "d_c", "phi_a", "phi_b", "phi_c")]
+    q = home_pose(PARAMS)
+    d.qpos[perm] = q
+    mujoco.mj_forward(m, d)
+    grips = np.asarray(model_for(PARAMS).grippers(q))
+    m.eq_data[2, 3:6] = [*grips[:, 2], 0.0]
+    mujoco.mj_forward(m, d)
+    rows = d.efc_id[:d.nefc] == 2
+    assert np.abs(d.efc_pos[:d.nefc][rows]).max() < 1e-12
+    m.eq_data[2, 3:6] = [grips[0, 2] + 0.01, grips[1, 2], 0.0]
+    mujoco.mj_forward(m, d)
+    assert np.abs(d.efc_pos[:d.nefc][d.efc_id[:d.nefc] == 2]).max() > 0.009
