@@ -264,6 +264,16 @@ def cmd_sweep(args) -> int:
     from .plots import plot_sweep
     _check_workers(args.workers)
     scenario = _scenario(args)
+    track = None
+    if args.track:
+        from .scenario import Scenario
+        from .track import TrackOptions
+        from ocp.sweep import TrackSweep
+        track = TrackSweep.of(args.track, TrackOptions(controller=args.controller,
+                                                       engine=args.plant_engine,
+                                                       compiled=not args.interpreted))
+        if not args.config:  # the plant starts as the file's own model
+            scenario = Scenario(params=track.model)
     axes = {}
     for name in ("W", "h", "H"):
         text = getattr(args, f"{name}_axis")
@@ -277,8 +287,13 @@ def cmd_sweep(args) -> int:
     if not axes:
         axes["truss.W"] = [scenario.params.truss.W]
     for key, values in axes.items():  # an unknown key or a bad value fails here, at once
+        if key == "track.payload":
+            if track is None:
+                raise InputError("--vary track.payload is an axis of a tracking sweep only: "
+                                 "add --track TRAJECTORY")
+            continue
         scenario.with_values({key: values[0]}, reach=False)
-    opts = SweepOptions(OCPOptions(), args.schedules, args.point_time_limit)
+    opts = SweepOptions(OCPOptions(), args.schedules, args.point_time_limit, track)
     resolve_backend(opts.ocp.backend)
     size = int(np.prod([len(v) for v in axes.values()]))
     if size > LARGE_SWEEP and not args.large:
@@ -288,14 +303,26 @@ def cmd_sweep(args) -> int:
     writable_folder(args.out)
     shown = lambda v: (f"{v}" if len(v) <= 8 else  # noqa: E731
                        f"[{v[0]:g} .. {v[-1]:g}, {len(v)} values]")
+    what = (f"tracking {args.track} with {args.controller} on the {args.plant_engine} plant"
+            if track else f"schedules: {args.schedules}, N = {scenario.options.N}")
     print(f"climbot sweep: {size} points ("
           + ", ".join(f"{k} {shown(v)}" for k, v in axes.items())
-          + f"), schedules: {args.schedules}, "
-          f"N = {scenario.options.N}, "
+          + f"), {what}, "
           f"{'Dask at ' + args.scheduler if args.scheduler else f'{args.workers} worker(s)'}",
           file=sys.stderr)
     records = run_sweep(scenario, axes, opts, Path(args.out), args.workers,
                         client, args.overwrite, continuation=args.continuation)
+    if track:
+        from .plots import plot_track_sweep
+        plot_track_sweep(records, list(axes), Path(args.out))
+        ok = [r for r in records if r["status"] == "climbed"]
+        print(f"{len(ok)} of {len(records)} points climbed; wrote sweep.csv, maps.png, "
+              f"records/ and points/ to {args.out}")
+        for r in records:
+            if r["status"] != "climbed":
+                where = " ".join(f"{k}={r[k]}" for k in axes)
+                print(f"  {where}: {r['status']}: {r['reason'][:160]}")
+        return 0
     plot_sweep(records, list(axes), Path(args.out), "-".join(PAPER_PASSIVE))
     ok = [r for r in records if r["status"] == "ok"]
     print(f"{len(ok)} of {len(records)} points solved; wrote sweep.csv, maps.png, records/ "
@@ -573,6 +600,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="search (32 schedules + relaxation per point) or paper (one solve)")
     p.add_argument("--point-time-limit", type=float, default=1800.0,
                    help="wall seconds per point (default 1800)")
+    p.add_argument("--track", default=None, metavar="TRAJECTORY",
+                   help="fly this trajectory.csv in closed loop at every point instead of "
+                        "optimising: the axes are the plant's values (and track.payload, "
+                        "kg); maps where the climb fails")
+    p.add_argument("--controller", default="adaptive", choices=("ctm", "fbl", "adaptive"),
+                   help="with --track: the controller (default adaptive)")
+    p.add_argument("--plant-engine", default="climbot", choices=("climbot", "mujoco"),
+                   help="with --track: the plant (default climbot)")
+    p.add_argument("--interpreted", action="store_true",
+                   help="with --track: do not compile the loop (no C compiler needed)")
     p.add_argument("--continuation", action="store_true",
                    help="warm-start each point from its nearest solved neighbour (in waves "
                         "from the grid's centre); off by default, see scripts/bench_sweep.py")

@@ -357,3 +357,54 @@ def plot_tracking(result, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
+
+
+def plot_track_sweep(records: list[dict], axes: list[str], out: Path) -> list[Path]:
+    """maps.png of a tracking sweep over the first two axes (the others at their first
+    value): whether the climb succeeded, the gripper error, the largest grasp reaction
+    and the largest peak effort over its limit; one axis gives line plots."""
+    out = Path(out)
+    xname = axes[0]
+    yname = axes[1] if len(axes) > 1 else None
+    rest = {a: records[0][a] for a in axes[2:]}
+    rows = [r for r in records if all(r[a] == v for a, v in rest.items())]
+    xs = sorted({r[xname] for r in rows})
+    ys = sorted({r[yname] for r in rows}) if yname else [0.0]
+
+    def grid(value):
+        g = np.full((len(ys), len(xs)), np.nan)
+        for r in rows:
+            v = value(r)
+            g[ys.index(r[yname]) if yname else 0, xs.index(r[xname])] = (
+                np.nan if v is None else v)
+        return g
+
+    panels = [("climbed (1) or failed (0)", grid(lambda r: float(r["status"] == "climbed")),
+               "RdYlGn"),
+              ("log10 gripper RMS error (m)",
+               grid(lambda r: None if not r.get("gripper_rms_m") else
+                    np.log10(r["gripper_rms_m"])), "viridis"),
+              ("largest grasp reaction (N)", grid(lambda r: r.get("largest_reaction_N")),
+               "magma"),
+              ("largest peak effort / limit", grid(lambda r: r.get("peak_over_limit")),
+               "magma")]
+    fig, axs = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.8))
+    for ax, (title, g, cmap) in zip(axs, panels):
+        if yname is None:
+            ax.plot(xs, g[0], "o-")
+        else:
+            im = ax.imshow(g, origin="lower", aspect="auto", cmap=cmap)
+            ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])
+            ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
+            ax.set_ylabel(yname)
+            fig.colorbar(im, ax=ax, shrink=0.8)
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel(xname)
+    fig.suptitle("Tracking sweep" + (" at " + ", ".join(f"{k} = {v:g}"
+                                                         for k, v in rest.items())
+                                     if rest else ""))
+    fig.tight_layout()
+    path = out / "maps.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return [path]

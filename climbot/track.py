@@ -426,6 +426,20 @@ def check_reachable_start(traj: Trajectory, plant: Params, model: Params) -> Non
                              f"differ in masses, inertias, gravity and limits only")
 
 
+def prepare(path, model: Params, opts: TrackOptions) -> None:
+    """Build (and compile) the Functions of every step of a trajectory file, e.g. before
+    a pool's workers fork, so that they load them instead of building them."""
+    from .files import read_trajectory
+    theta = model.robot.vector()
+    for seg in read_trajectory(Path(path)).segments:
+        st = structure_for(seg.grasping, seg.passive, seg.q[0], theta)
+        if opts.engine == "climbot":
+            horizon_functions(st, opts.controller, opts.hold, opts.compiled)
+        elif opts.compiled:
+            from .compiled import compile_function
+            compile_function(control_function(st, opts.controller))
+
+
 def periods(t: np.ndarray, dt: float) -> int:
     """Control periods of a step sampled at times t: the period is the largest <= dt that
     puts every sample on a period boundary when the samples are evenly spaced (as the

@@ -19,6 +19,13 @@ Failures are data.  An unreachable geometry, a point whose solves all fail,
 and a point over its wall-clock limit are each recorded with the reason, and
 the sweep goes on.
 
+A sweep can also fly one trajectory file in closed loop at every point
+(`SweepOptions.track`, `climbot sweep --track FILE`): the scenario values
+are then the *plant's* (e.g. robot.m_piston, the controller keeping the
+file's model), `track.payload` is an axis of the unknown payload (kg), and
+each record says whether the climb succeeded, with its tracking errors,
+peaks and reactions (`TRACK_COLUMNS`).  Same keys, records and resume.
+
 Executors: a local process pool (default; BLAS threads at 1 per worker), or an
 existing Dask distributed cluster (`scheduler="tcp://host:port"`).  Both
 dispatch one point at a time, because solve times vary between points.
@@ -41,6 +48,7 @@ from pathlib import Path
 import numpy as np
 
 from climbot.closure import UnreachableError
+from climbot.errors import InputError
 from climbot.files import atomic_write_json, atomic_write_text, set_aside
 from climbot.gait import PAPER_PASSIVE, BoundaryError, boundary_configurations
 from climbot.kinematics import EFFORTS
@@ -56,17 +64,27 @@ RESULT_COLUMNS = ["status", "reason", "schedule", "J", "work",
                   "solve_time_s", "key"]
 
 
+TRACK_COLUMNS = ["status", "reason", "targets_reached", "gripper_rms_m", "gripper_max_m",
+                 "largest_reaction_N", "peak_over_limit", "saturated_s", "J",
+                 "solve_time_s", "key"]
+"""The record columns of a tracking sweep (status: climbed, missed_grasp, diverged)."""
+TRACK_AXES = ("track.payload",)
+"""Axes of a tracking sweep that are not scenario values."""
+
+
 def parse_vary(text: str) -> tuple[str, list[float]]:
     """`section.key=AXIS` of --vary, e.g. robot.m_piston=1:3:5 or limits.d_max=0.08,0.1."""
     name, sep, axis = text.partition("=")
     if not sep or "." not in name:
         raise ScenarioError(f"--vary {text!r} is invalid: write SECTION.KEY=AXIS, e.g. "
                             f"robot.m_piston=1:3:5 or limits.d_max=0.08,0.1,0.12")
-    return name.strip(), parse_axis(name.strip(), axis)
+    return name.strip(), parse_axis(name.strip(), axis,
+                                    allow_zero=name.strip() in TRACK_AXES)
 
 
-def parse_axis(name: str, text: str) -> list[float]:
-    """Values of one sweep axis: "START:STOP:NUM" (inclusive, NUM >= 1) or "a,b,c".
+def parse_axis(name: str, text: str, allow_zero: bool = False) -> list[float]:
+    """Values of one sweep axis: "START:STOP:NUM" (inclusive, NUM >= 1) or "a,b,c";
+    positive, or (allow_zero) non-negative.
 
     Raises:
         ValueError: naming the axis, the text and the two accepted forms.
@@ -88,8 +106,10 @@ def parse_axis(name: str, text: str) -> list[float]:
             values = [float(v) for v in text.split(",")]
     except ValueError:
         raise ScenarioError(form) from None
-    if not values or not all(np.isfinite(values)) or min(values) <= 0:
-        raise ScenarioError(form + "; every value must be a positive number")
+    if not values or not all(np.isfinite(values)) or min(values) < 0 or (
+            min(values) == 0 and not allow_zero):
+        raise ScenarioError(form + "; every value must be a " + (
+            "number >= 0" if allow_zero else "positive number"))
     values = [round(float(v), 12) for v in values]
     twice = sorted(v for v, n in collections.Counter(values).items() if n > 1)
     if twice:
@@ -108,11 +128,13 @@ class SweepOptions:
             or "paper" (the paper's schedule only: one solve per point).
         point_time_limit: wall seconds per point; solves stop there (IPOPT's
             max_wall_time), and the point is recorded as "timeout".
+        track: fly this trajectory at every point instead of optimising (None).
     """
 
     ocp: OCPOptions = OCPOptions()
     schedules: str = "search"
     point_time_limit: float = 1800.0
+    track: "TrackSweep | None" = None
 
     def __post_init__(self):
         if self.schedules not in SCHEDULES:
@@ -122,9 +144,49 @@ class SweepOptions:
             raise ValueError(f"point_time_limit = {self.point_time_limit!r} s must be > 0")
 
 
-def point_key(scenario: Scenario, opts: SweepOptions) -> str:
-    blob = json.dumps({"scenario": scenario_to_dict(scenario), "ocp": asdict(opts.ocp),
-                       "schedules": opts.schedules, "code": code_digest()}, sort_keys=True)
+@dataclass(frozen=True)
+class TrackSweep:
+    """What a tracking sweep flies: a trajectory file (its text's digest in every key),
+    its model's parameters (from the summary.json beside it) and the tracking options."""
+
+    trajectory: str
+    digest: str
+    model: object
+    options: object
+
+    @classmethod
+    def of(cls, path, options) -> "TrackSweep":
+        from climbot.files import read_trajectory
+        from climbot.verify import summary_beside
+        path = Path(path)
+        read_trajectory(path)  # a malformed file fails here, before any point
+        model, _ = summary_beside(path)
+        blob = path.read_bytes()
+        if path.with_name("summary.json").is_file():
+            blob += path.with_name("summary.json").read_bytes()
+        return cls(str(path.resolve()), hashlib.sha256(blob).hexdigest()[:16], model, options)
+
+
+def track_digest() -> str:
+    """Hash of the tracking sources with the physics' (code_digest)."""
+    root = Path(__file__).resolve().parent.parent
+    h = hashlib.sha256(code_digest().encode())
+    for rel in ("climbot/track.py", "climbot/tracking.py", "climbot/reference.py",
+                "climbot/mujoco_model.py"):
+        h.update((root / rel).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def point_key(scenario: Scenario, opts: SweepOptions, values: dict | None = None) -> str:
+    if opts.track is not None:
+        t = opts.track
+        blob = json.dumps({"scenario": scenario_to_dict(scenario), "trajectory": t.digest,
+                           "track": repr(t.options), "values": values or {},
+                           "code": track_digest()}, sort_keys=True, default=str)
+    else:
+        blob = json.dumps({"scenario": scenario_to_dict(scenario), "ocp": asdict(opts.ocp),
+                           "schedules": opts.schedules, "code": code_digest()},
+                          sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -141,6 +203,8 @@ def solve_point(task: dict) -> dict:
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     scenario, sweep = task["scenario"], task["sweep"]
+    if sweep.track is not None:
+        return track_point(task)
     record = {**task["values"], "key": task["key"], "status": "", "reason": "",
               "schedule": "", "J": None, "work": None, "solve_time_s": 0.0, "solves": 0,
               **{f"peak_{n}": None for n in EFFORTS}}
@@ -177,6 +241,35 @@ def solve_point(task: dict) -> dict:
     return {**record, "status": "ok", "schedule": schedule_label(best["schedule"]),
             "J": summary["cycle"]["J"], "work": summary["cycle"]["work"],
             "solve_time_s": elapsed, **{f"peak_{n}": peaks[n] for n in EFFORTS}}
+
+
+def track_point(task: dict) -> dict:
+    """Worker: fly the sweep's trajectory on this point's plant; its record (never raises
+    on a failed climb: that is the result)."""
+    from dataclasses import replace as _replace
+    from climbot.files import read_trajectory
+    from climbot.track import track, with_payload
+    t0 = time.perf_counter()
+    t = task["sweep"].track
+    payload = float(task["values"].get("track.payload", t.options.payload))
+    opts = _replace(t.options, payload=payload)
+    record = {**task["values"], "key": task["key"], "status": "", "reason": ""}
+    try:
+        plant = with_payload(task["scenario"].params, payload)
+        result = track(read_trajectory(Path(t.trajectory)), t.model, plant, opts,
+                       source=t.trajectory)
+    except InputError as exc:
+        return {**record, "status": "unreachable", "reason": str(exc),
+                "solve_time_s": time.perf_counter() - t0}
+    summary = result.write(Path(task["out"]) / "points" / task["key"])
+    tr = summary["tracking"]
+    status = "climbed" if summary["climbed"] else result.status
+    return {**record, "status": status, "reason": result.reason,
+            "targets_reached": tr["targets_reached"], "gripper_rms_m": tr["gripper_rms_m"],
+            "gripper_max_m": tr["gripper_max_m"], "largest_reaction_N": tr["largest_reaction_N"],
+            "peak_over_limit": max(tr["peak_over_limit"].values()),
+            "saturated_s": sum(tr["saturated_s"].values()), "J": summary["cycle"]["J"],
+            "solve_time_s": time.perf_counter() - t0}
 
 
 def _load_record(path: Path, warn) -> dict | None:
@@ -250,14 +343,15 @@ def connect(scheduler: str, timeout: float = 10.0):
                             f"running one, tcp://host:port") from None
 
 
-def sweep_csv(records: list[dict], axes: list[str]) -> str:
+def sweep_csv(records: list[dict], axes: list[str], columns=None) -> str:
+    columns = RESULT_COLUMNS if columns is None else columns
     buf = io.StringIO()
-    w = csv.DictWriter(buf, axes + RESULT_COLUMNS, lineterminator="\n", extrasaction="ignore")
+    w = csv.DictWriter(buf, axes + columns, lineterminator="\n", extrasaction="ignore")
     w.writeheader()
     for r in records:
         w.writerow({c: ("" if r.get(c) is None else
                         repr(r[c]) if isinstance(r.get(c), float) else r.get(c))
-                    for c in axes + RESULT_COLUMNS})
+                    for c in axes + columns})
     return buf.getvalue()
 
 
@@ -287,8 +381,14 @@ def run_sweep(base: Scenario, axes: dict, opts: SweepOptions, out: Path, workers
     stream = sys.stderr if progress is True else (progress or None)
     names = list(axes)
     grid = [dict(zip(names, vals)) for vals in itertools.product(*axes.values())]
-    points = [base.with_values(values, reach=False) for values in grid]  # bad keys: at once
-    keys = [point_key(p, opts) for p in points]
+    if opts.track is None and any(n in TRACK_AXES for n in names):
+        raise ScenarioError(f"{', '.join(n for n in names if n in TRACK_AXES)} is an axis of "
+                            f"a tracking sweep only: add --track TRAJECTORY")
+    points = [base.with_values({k: v for k, v in values.items() if k not in TRACK_AXES},
+                               reach=False) for values in grid]  # bad keys: at once
+    keys = [point_key(p, opts, {k: v for k, v in g.items() if k in TRACK_AXES})
+            for p, g in zip(points, grid)]
+    columns = RESULT_COLUMNS if opts.track is None else TRACK_COLUMNS
     client = connect(scheduler) if isinstance(scheduler, str) else scheduler  # before writing
     (out / "records").mkdir(parents=True, exist_ok=True)
     order, neighbour = waves(tuple(len(v) for v in axes.values())) if continuation else (
@@ -323,14 +423,20 @@ def run_sweep(base: Scenario, axes: dict, opts: SweepOptions, out: Path, workers
         records[record["key"]] = record
         atomic_write_json(out / "records" / f"{record['key']}.json", record)
         atomic_write_text(out / "sweep.csv", sweep_csv([records[k] for k in keys
-                                                        if k in records], names))
+                                                        if k in records], names, columns))
         elapsed = time.perf_counter() - t_start
         eta = elapsed / done * (len(todo) - done)
         bar = "#" * int(20 * done / len(todo))
         where = " ".join(f"{n}={record[n]:g}" for n in names)
-        say(f"[{bar:20s}] {done}/{len(todo)} {where}: {record['status']}"
-            + (f", J = {record['J']:.4f} ({record['schedule']})" if record["J"] else
-               f" ({record['reason'][:80]})") + f"; ETA {eta:.0f} s")
+        if opts.track is not None:
+            detail = (f", gripper RMS {record['gripper_rms_m']:.2e} m"
+                      if record.get("gripper_rms_m") is not None else "") + (
+                f" ({record['reason'][:80]})" if record["reason"] else "")
+        else:
+            detail = (f", J = {record['J']:.4f} ({record['schedule']})" if record["J"] else
+                      f" ({record['reason'][:80]})")
+        say(f"[{bar:20s}] {done}/{len(todo)} {where}: {record['status']}{detail}"
+            f"; ETA {eta:.0f} s")
 
     done = 0
     if scheduler:
@@ -347,8 +453,13 @@ def run_sweep(base: Scenario, axes: dict, opts: SweepOptions, out: Path, workers
             arrived(solve_point(task), done)
     else:
         try:  # built before the fork, so every worker inherits it
-            gait = base.climb()
-            gait_problem(gait, 0, len(gait.steps) - 1, _ocp(base, opts), base.params.collision)
+            if opts.track is not None:
+                from climbot.track import prepare
+                prepare(opts.track.trajectory, opts.track.model, opts.track.options)
+            else:
+                gait = base.climb()
+                gait_problem(gait, 0, len(gait.steps) - 1, _ocp(base, opts),
+                             base.params.collision)
         except ScenarioError:
             pass  # the base point itself may be unreachable; its record will say so
         for wave in todo_waves:
@@ -356,5 +467,5 @@ def run_sweep(base: Scenario, axes: dict, opts: SweepOptions, out: Path, workers
                 done += 1
                 arrived(record, done)
     ordered = [records[k] for k in keys]
-    atomic_write_text(out / "sweep.csv", sweep_csv(ordered, names))
+    atomic_write_text(out / "sweep.csv", sweep_csv(ordered, names, columns))
     return ordered

@@ -8,6 +8,8 @@ interpreted (no gcc): a 5 s cycle at 1 kHz takes about a second.
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 
 import numpy as np
@@ -222,3 +224,31 @@ def test_the_mujoco_twin_connect_anchor_moves_with_eq_data():
     m.eq_data[2, 3:6] = [grips[0, 2] + 0.01, grips[1, 2], 0.0]
     mujoco.mj_forward(m, d)
     assert np.abs(d.efc_pos[:d.nefc][d.efc_id[:d.nefc] == 2]).max() > 0.009
+
+
+def test_a_tracking_sweep_maps_failure_and_resumes(cycle, tmp_path, capsys):
+    """Pistons 2 and 2.4 kg times payloads 0 and 3 kg under FBL: each record is what a
+    direct run gives, a rerun loads all four, and --vary track.payload needs --track."""
+    argv = ["sweep", "--track", str(cycle), "--controller", "fbl", "--interpreted",
+            "--vary", "robot.m_piston=2,2.4", "--vary", "track.payload=0,3",
+            "--out", str(tmp_path / "sw")]
+    assert main(argv) == 0
+    first = (tmp_path / "sw" / "sweep.csv").read_text()
+    rows = list(csv.DictReader(io.StringIO(first)))
+    assert [(r["robot.m_piston"], r["track.payload"]) for r in rows] == [
+        ("2.0", "0.0"), ("2.0", "3.0"), ("2.4", "0.0"), ("2.4", "3.0")]
+    assert rows[0]["status"] == "climbed"
+    plan = read_trajectory(cycle)
+    heavy = with_payload(Params(robot=PARAMS.robot.__class__(
+        **{**PARAMS.robot.__dict__, "m_piston": 2.4})), 3.0)
+    direct = track(plan, PARAMS, heavy, _fast(controller="fbl", payload=3.0))
+    assert rows[3]["status"] == ("climbed" if direct.status == "ok" else direct.status)
+    assert float(rows[3]["gripper_rms_m"]) == pytest.approx(direct.summary()["tracking"][
+        "gripper_rms_m"], rel=1e-12)
+    assert (tmp_path / "sw" / "maps.png").stat().st_size > 10_000
+    capsys.readouterr()
+    assert main(argv) == 0
+    assert "4 of 4 points loaded" in capsys.readouterr().err
+    assert (tmp_path / "sw" / "sweep.csv").read_text() == first
+    assert main(["sweep", "--vary", "track.payload=0,1", "--out", str(tmp_path / "x")]) == 2
+    assert "add --track TRAJECTORY" in capsys.readouterr().err
