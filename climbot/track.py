@@ -47,7 +47,8 @@ from .kinematics import COORDINATES, EFFORT_COORDINATE, EFFORTS, NQ, joint_bound
 from .params import LIMBS, Params, params_to_dict
 from .reference import Reference
 from .trajectory import Segment, Trajectory
-from .tracking import (CHUNK, CONTROLLERS, ESTIMATED, ESTIMATED_MASSES, HOLDS, NA, NREF,
+from .compiled import BufferCall
+from .tracking import (CHUNKS, CONTROLLERS, ESTIMATED, ESTIMATED_MASSES, HOLDS, NA, NREF,
                        control_function,
                        horizon_functions, pack_constants, step_gains, structure_for)
 
@@ -161,24 +162,35 @@ class ClimbotPlant:
         sym = symbolic_model()
         self._mass, self._grippers = sym.mass_matrix, sym.grippers
         self._sym = sym
+        self._buffers: dict = {}
 
     def start(self, q, qd, pair):
         self.q, self.qd = np.asarray(q, float), np.asarray(qd, float)
 
     def prepare(self, st, controller):
         """Build (or load) the step's Functions: outside the timed loop."""
-        return horizon_functions(st, controller, self.opts.hold, self.opts.compiled)
+        self._calls(st, controller)
+
+    def _calls(self, st, controller) -> dict:
+        key = (st, controller)
+        if key not in self._buffers:
+            fns = horizon_functions(st, controller, self.opts.hold, self.opts.compiled)
+            self._buffers[key] = {n: BufferCall(f) for n, f in fns.items()}
+        return self._buffers[key]
 
     def run(self, st, controller, refs, c, ahat, h):
         """Periods of one step: X (n+1, NX) states at t_k, OUT (n, NOUT)."""
-        chunk, single = self.prepare(st, controller)
+        calls = self._calls(st, controller)
         x = np.concatenate([self.q, self.qd, ahat])
         xs, outs = [x[None, :]], []
         n, k = len(refs), 0
         while k < n:
-            fn, m = (chunk, CHUNK) if n - k >= CHUNK else (single, 1)
-            X, OUT = fn(x, refs[k:k + m].T, c)
-            X, OUT = np.asarray(X).T, np.asarray(OUT).T
+            m = next(size for size in CHUNKS if size <= n - k)
+            call = calls[m]
+            call.inputs[0][:, 0] = x
+            call.inputs[1][:] = refs[k:k + m].T
+            call.inputs[2][:] = c[:, None]
+            X, OUT = (o.reshape(-1, m, order="F").T.copy() for o in call())
             xs.append(X)
             outs.append(OUT)
             x = X[-1]
@@ -284,7 +296,7 @@ class MujocoPlant:
         key = (st, controller)
         if key not in self._law:
             law = control_function(st, controller)
-            self._law[key] = compile_function(law) if self.opts.compiled else law
+            self._law[key] = BufferCall(compile_function(law) if self.opts.compiled else law)
         return self._law[key]
 
     def run(self, st, controller, refs, c, ahat, h):
@@ -299,8 +311,9 @@ class MujocoPlant:
         for k in range(n):
             q, qd = d.qpos[self.perm].copy(), d.qvel[self.perm].copy()
             X[k] = np.concatenate([q, qd, ahat])
-            u, u_cmd, ahat_dot = (np.asarray(v).ravel()
-                                  for v in law(q, qd, ahat, refs[k, :NREF], c))
+            for i, value in enumerate((q, qd, ahat, refs[k, :NREF], c)):
+                law.inputs[i][:, 0] = value
+            u, u_cmd, ahat_dot = (o.ravel().copy() for o in law())
             applied = np.zeros(m.nv)
             for j, name in enumerate(EFFORTS):
                 applied[self.perm[EFFORT_COORDINATE[name]]] = u[j]

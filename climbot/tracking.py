@@ -192,16 +192,22 @@ def plant_function(pair: str, dependent: str) -> ca.Function:
     """plant(q, qd, u, c) -> q_next, qd_next, qdd (at the start), lam (4, N): RK4 over dt
     with u held, on the rigid-grasp dynamics of the plant's parameters theta_p.
 
-    The first stage solves the full KKT system (it gives the reactions); the other three
-    the same equations in the step's independent coordinates (`dependent` names the
-    eliminated coordinate's effort), half the work and the same q̈ where both exist."""
+    Every stage solves the equations in the step's independent coordinates
+    (`dependent` names the eliminated coordinate's effort: the forward dynamics'
+    partitioned form, the KKT system's q̈ at half its work).  The reactions at the
+    first stage come from the dependent rows of the equations of motion,
+    A[:, dep]ᵀ λ = (M q̈ + h − B u + J_eeᵀ F)[dep], as the inverse dynamics find them."""
     sym = symbolic_model()
-    kkt = sym.forward_dynamics_function(pair, None)
     part = sym.forward_dynamics_function(pair, dependent)
     q, qd, u, c = ca.SX.sym("q", NQ), ca.SX.sym("qd", NQ), ca.SX.sym("u", 6), ca.SX.sym("c", NC)
     _, th_p, _, _, f_p, *_, dt, _ = _unpack(c)
     acc = lambda qq, vv: part(qq, vv, u, f_p, th_p)  # noqa: E731
-    a1, lam = kkt(q, qd, u, f_p, th_p)
+    a1 = acc(q, qd)
+    dep = [i for i in range(NQ) if i not in independent_indices(dependent)]
+    moving = next(k for k in "abc" if k not in pair)
+    jee = sym.end_effector(moving)(q, qd, th_p)[1]
+    rows = sym.generalised_force(q, qd, a1, th_p) - ca.DM(sym.B) @ u + jee.T @ f_p
+    lam = ca.solve(sym.grasp(pair).jacobian(q, th_p)[:, dep].T, rows[dep])
     k1q, k1v = qd, a1
     k2q, k2v = qd + dt / 2 * k1v, acc(q + dt / 2 * k1q, qd + dt / 2 * k1v)
     k3q, k3v = qd + dt / 2 * k2v, acc(q + dt / 2 * k2q, qd + dt / 2 * k2v)
@@ -249,19 +255,20 @@ def loop_function(st: StepStructure, controller: str, hold: str) -> ca.Function:
                        ["x", "ref", "c"], ["x_next", "out"])
 
 
-CHUNK = 100
-"""Control periods per call of the compiled horizon (0.1 s at 1 kHz)."""
+CHUNKS = (100, 10, 1)
+"""Control periods per call of the horizon Functions, largest first (0.1 s at 1 kHz)."""
 
 
 @lru_cache(maxsize=None)
-def horizon_functions(st: StepStructure, controller: str, hold: str, compiled: bool):
-    """(chunk, single): CHUNK periods and one period, each (x0, refs, c) -> X, OUT."""
+def horizon_functions(st: StepStructure, controller: str, hold: str, compiled: bool) -> dict:
+    """{periods: Function (x0, refs, c) -> X, OUT} for each of CHUNKS (`mapaccum`s of the
+    loop), compiled or not."""
     loop = loop_function(st, controller, hold)
-    chunk = loop.mapaccum(f"{loop.name()}_x{CHUNK}", CHUNK)
+    out = {n: loop.mapaccum(f"{loop.name()}_x{n}", n) if n > 1 else loop for n in CHUNKS}
     if compiled:
         from .compiled import compile_function
-        chunk, loop = compile_function(chunk), compile_function(loop)
-    return chunk, loop
+        out = {n: compile_function(f) for n, f in out.items()}
+    return out
 
 
 @lru_cache(maxsize=None)

@@ -252,3 +252,15 @@ def test_a_tracking_sweep_maps_failure_and_resumes(cycle, tmp_path, capsys):
     assert (tmp_path / "sw" / "sweep.csv").read_text() == first
     assert main(["sweep", "--vary", "track.payload=0,1", "--out", str(tmp_path / "x")]) == 2
     assert "add --track TRAJECTORY" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_the_compiled_loop_flies_what_the_interpreted_one_does(cycle):
+    """The compiled horizon (gcc, what `climbot track` uses) against the interpreted SX:
+    the same states and efforts to rounding, on one step."""
+    plan = Trajectory(read_trajectory(cycle).segments[:1])
+    plant = with_payload(HEAVIER, 1.0)
+    a = track(plan, PARAMS, plant, TrackOptions(payload=1.0))
+    b = track(plan, PARAMS, plant, _fast(payload=1.0))
+    sa, sb = a.trajectory.segments[0], b.trajectory.segments[0]
+    assert np.abs(sa.q - sb.q).max() < 1e-12 and np.abs(sa.u - sb.u).max() < 1e-8
