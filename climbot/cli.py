@@ -367,7 +367,7 @@ def cmd_track(args) -> int:
     result = track(traj, model, plant, opts, source=str(args.trajectory), progress=sys.stderr)
     summary = result.write(out)
     t = summary["tracking"]
-    print(f"{result.status}: {t['targets_reached']} of {t['steps_planned']} grasp targets "
+    print(f"{summary['status']}: {t['targets_reached']} of {t['steps_planned']} grasp targets "
           f"reached within {opts.capture * 1e3:g} mm; moving gripper error RMS "
           f"{t['gripper_rms_m']:.3e} m, max {t['gripper_max_m']:.3e} m")
     print("peak |effort| / limit: " + ", ".join(f"{n} {v:.2f}"
@@ -378,8 +378,8 @@ def cmd_track(args) -> int:
     print(f"largest grasp reaction {t['largest_reaction_N']:.1f} N; "
           f"{result.simulated:.2f} s flown in {result.wall_time:.3f} s "
           f"({result.real_time_factor:.0f} x real time)")
-    if result.reason:
-        print(f"stopped: {result.reason}")
+    if summary["reason"]:
+        print(f"failed: {summary['reason']}")
     print(f"wrote trajectory.csv, summary.json, tracking.png to {out}")
     return 0 if summary["climbed"] else 1
 

@@ -53,6 +53,11 @@ from .tracking import (CHUNKS, CONTROLLERS, ESTIMATED, ESTIMATED_MASSES, HOLDS, 
                        horizon_functions, pack_constants, step_gains, structure_for)
 
 ENGINES = ("climbot", "mujoco")
+LIMIT_TOLERANCE = 1e-3
+"""Largest excursion beyond a joint range (m or rad) of a run whose limits held.  An
+optimised plan rides its bounds (a jack at full stroke), and the flown robot passes them
+by its tracking error, 1e-7 to 1e-4 here; a reference that leaves a range by more (the
+literal baseline: 0.1 m) is reported as limits_exceeded.  The excess is always reported."""
 
 
 @dataclass(frozen=True)
@@ -353,8 +358,9 @@ class TrackResult:
         model, plant: the controller's parameters and the plant's (payload included).
         trajectory: the flown trajectory at the samples (reference columns in extra).
         steps: per-step tracking records (see `summary`).
-        status: "ok", "missed_grasp" (a gripper ended beyond `capture` of its target)
-            or "diverged" (non-finite state).
+        status: "ok", "missed_grasp" (a gripper ended beyond `capture` of its target),
+            "limits_exceeded" (a joint left the plant's stroke or motor range) or
+            "diverged" (non-finite state); the summary adds "collision" (limbs overlap).
         reason: why the run stopped early ("" when ok).
         wall_time: seconds in the plant loop (the builds excluded).
         simulated: seconds of climb flown.
@@ -382,14 +388,19 @@ class TrackResult:
         from .reports import run_summary
         o = self.options
         clear = clearances(model_for(self.plant), self.trajectory, self.plant.collision)
+        status, reason = self.status, self.reason
+        if status == "ok" and clear.crossing():
+            status, reason = "collision", (
+                f"two limbs (or a limb and an obstacle) overlap at t = "
+                f"{clear.as_dict()['min_limb_limb_at'][0]:g} s")
         summary = run_summary(self.trajectory, self.plant, "track", {
             "source": self.source, "controller": o.controller, "engine": o.engine,
             "dt": o.dt, "payload_kg": o.payload, "wrench": list(map(float, o.wrench)),
             "capture_m": o.capture, "gains": o.gains.__dict__,
             "mujoco": o.mujoco.__dict__ if o.engine == "mujoco" else None,
             "model_params": params_to_dict(self.model),
-            "status": self.status, "reason": self.reason,
-            "climbed": self.status == "ok" and all(s["target_reached"] for s in self.steps),
+            "status": status, "reason": reason,
+            "climbed": status == "ok" and all(s["target_reached"] for s in self.steps),
             "wall_time_s": self.wall_time, "simulated_s": self.simulated,
             "real_time_factor": self.real_time_factor, "clearance": clear.as_dict()})
         for rec, step in zip(summary["steps"], self.steps):
@@ -403,6 +414,7 @@ class TrackResult:
             "peak_over_limit": {n: max(s["peak_abs"][n] / s["limit"][n] for s in self.steps)
                                 for n in EFFORTS},
             "targets_reached": sum(s["target_reached"] for s in self.steps),
+            "joint_limit_excess": max(s.get("joint_limit_excess", 0.0) for s in self.steps),
             "steps_planned": self.series.get("steps_planned", len(self.steps))}
         return summary
 
@@ -563,7 +575,13 @@ def track(traj: Trajectory, model: Params, plant: Params, opts: TrackOptions,
                   f"RMS {rec['gripper_rms_m']:.2e} m, max {rec['gripper_max_m']:.2e} m, "
                   f"target {'reached' if rec['target_reached'] else 'MISSED'} "
                   f"({miss * 1e3:.3f} mm)", file=progress, flush=True)
-        if not rec["target_reached"] and status == "ok":
+        if rec["joint_limit_excess"] > LIMIT_TOLERANCE and status == "ok":
+            worst = COORDINATES[3 + int(np.argmax(over.max(axis=0)))]
+            status = "limits_exceeded"
+            reason = (f"step {seg.step}: {worst} leaves the plant's range by "
+                      f"{rec['joint_limit_excess']:.4g} (m or rad): the reference asks for "
+                      f"a stroke or angle the robot does not have")
+        if not rec["target_reached"] and status in ("ok", "limits_exceeded"):
             status = "missed_grasp"
             reason = (f"step {seg.step}: gripper {moving} ended {miss * 1e3:.2f} mm from its "
                       f"target, beyond the {opts.capture * 1e3:g} mm capture distance")

@@ -1,6 +1,6 @@
 """Benchmark: real-time factor of a tracked cycle at a 1 kHz control rate.
 
-    python scripts/bench_track.py [--trajectory results/optimise/trajectory.csv]
+    python scripts/bench_track.py [--trajectory results/optimised/trajectory.csv]
                                   [--repeats 3] [--json results/bench/track.json]
 
 The same closed loop (the file's five steps, a digital 1 kHz law, pistons 10 %
@@ -36,7 +36,7 @@ WAYS = {"mujoco (peer)": dict(engine="mujoco"),
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--trajectory", default="results/optimise/trajectory.csv")
+    ap.add_argument("--trajectory", default="results/optimised/trajectory.csv")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--json", type=Path, default=Path("results/bench/track.json"))
     args = ap.parse_args(argv)

@@ -1,12 +1,13 @@
 """The three controllers on a robot that is not the model, and MuJoCo against climbot's plant.
 
-    python scripts/track_study.py [--cycle results/optimise/trajectory.csv]
-                                  [--baseline results/baseline/trajectory.csv]
+    python scripts/track_study.py [--cycle results/optimised/trajectory.csv]
+                                  [--baseline results/baseline-consistent/trajectory.csv]
                                   [--out results/track]
 
 1. Controllers: pistons 10 % heavier than the model's and a 1 kg payload at the
    chassis centroid, both unknown to the controller, on the optimised cycle and on
-   the paper's baseline.  Every run flies all five steps (`continue_on_miss`), so each
+   the paper's baseline (its consistent variant: the literal one asks for 0.2 m of a
+   0.1 m stroke).  Every run flies all five steps (`continue_on_miss`), so each
    target's outcome is reported.  Writes controllers.md and controllers.json.
 2. Plants: the same runs on MuJoCo (grasps by eq_active) against climbot's plant, and
    MuJoCo's grasp softness (solref time constant, solimp impedance) against the
@@ -48,13 +49,15 @@ def row(name, controller, result) -> dict:
             "gripper_rms_m": t["gripper_rms_m"], "gripper_max_m": t["gripper_max_m"],
             "peak_over_limit": t["peak_over_limit"], "saturated_s": t["saturated_s"],
             "largest_reaction_N": t["largest_reaction_N"], "J": s["cycle"]["J"],
+            "joint_limit_excess": t["joint_limit_excess"],
             "estimate_end": result.steps[-1].get("estimate_end")}
 
 
 def controllers_md(rows) -> str:
     lines = ["| trajectory | controller | targets reached (miss, mm) | gripper RMS | gripper "
-             "max | peak / limit (largest) | saturated | largest reaction | J flown |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "max | peak / limit (largest) | saturated | largest reaction | beyond a joint "
+             "range | J flown |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         misses = ", ".join(f"{m:.2f}" for m in r["misses_mm"])
         worst = max(r["peak_over_limit"], key=r["peak_over_limit"].get)
@@ -83,8 +86,10 @@ def compare(a, b) -> dict:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--cycle", default="results/optimise/trajectory.csv")
-    ap.add_argument("--baseline", default="results/baseline/trajectory.csv")
+    ap.add_argument("--cycle", default="results/optimised/trajectory.csv")
+    ap.add_argument("--baseline", default="results/baseline-consistent/trajectory.csv",
+                    help="the paper's baseline within the strokes (climbot baseline --variant "
+                         "consistent); the literal one leaves them, and track says so")
     ap.add_argument("--out", default="results/track")
     args = ap.parse_args()
     out = Path(args.out)

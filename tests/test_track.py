@@ -264,3 +264,24 @@ def test_the_compiled_loop_flies_what_the_interpreted_one_does(cycle):
     b = track(plan, PARAMS, plant, _fast(payload=1.0))
     sa, sb = a.trajectory.segments[0], b.trajectory.segments[0]
     assert np.abs(sa.q - sb.q).max() < 1e-12 and np.abs(sa.u - sb.u).max() < 1e-8
+
+
+def test_the_literal_baseline_leaves_the_strokes_and_track_says_so(tmp_path, capsys):
+    """The paper's literal baseline asks jack c for more than its 0.1 m stroke in step 1:
+    the flown run reaches its targets, but it is reported as limits_exceeded (exit 1),
+    never as a climb; the consistent baseline stays inside and climbs."""
+    for variant, code in (("literal", 1), ("consistent", 0)):
+        base = tmp_path / variant
+        assert main(["baseline", "--variant", variant, "--out", str(base)]) == 0
+        out = tmp_path / f"track-{variant}"
+        assert main(["track", str(base / "trajectory.csv"), "--interpreted",
+                     "--out", str(out)]) == code
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["climbed"] == (code == 0)
+        if code:
+            assert summary["status"] == "limits_exceeded"
+            assert summary["reason"].startswith("step 1: d_c leaves the plant's range by")
+            assert summary["tracking"]["joint_limit_excess"] > 0.01
+        else:
+            assert summary["tracking"]["joint_limit_excess"] <= 1e-3
+    capsys.readouterr()
