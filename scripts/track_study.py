@@ -66,7 +66,7 @@ def controllers_md(rows) -> str:
                      f"{len(r['targets'])} ({misses}) | {r['gripper_rms_m'] * 1e3:.3f} mm | "
                      f"{r['gripper_max_m'] * 1e3:.3f} mm | {r['peak_over_limit'][worst]:.2f} "
                      f"({worst}) | {sat:.3f} s | {r['largest_reaction_N']:.1f} N | "
-                     f"{r['J']:.4f} |")
+                     f"{r['joint_limit_excess'] * 1e3:.3f} mm | {r['J']:.4f} |")
     return "\n".join(lines) + "\n"
 
 
