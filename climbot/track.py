@@ -579,8 +579,9 @@ def track(traj: Trajectory, model: Params, plant: Params, opts: TrackOptions,
             worst = COORDINATES[3 + int(np.argmax(over.max(axis=0)))]
             status = "limits_exceeded"
             reason = (f"step {seg.step}: {worst} leaves the plant's range by "
-                      f"{rec['joint_limit_excess']:.4g} (m or rad): the reference asks for "
-                      f"a stroke or angle the robot does not have")
+                      f"{rec['joint_limit_excess']:.4g} (m or rad): it would hit its end "
+                      f"stop (the reference leaves the range, or the tracking error "
+                      f"carries it past a bound the plan rides)")
         if not rec["target_reached"] and status in ("ok", "limits_exceeded"):
             status = "missed_grasp"
             reason = (f"step {seg.step}: gripper {moving} ended {miss * 1e3:.2f} mm from its "
