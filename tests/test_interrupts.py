@@ -107,7 +107,7 @@ def test_killed_ten_times_and_resumed_it_ends_as_an_uninterrupted_run(tmp_path):
     rng = random.Random(20261213)
     for _ in range(10):
         proc = start([*args, "--out", str(out)], log)
-        time.sleep(rng.uniform(2.0, 12.0))
+        time.sleep(rng.uniform(1.5, 6.0))
         if proc.poll() is not None:
             break
         os.killpg(proc.pid, signal.SIGKILL)

@@ -166,28 +166,38 @@ FAST = OCPOptions(N=10)
 """Coarse collocation for the planner's slow tests: every comparison is made at one N."""
 
 
+@pytest.fixture(scope="module")
+def catalogue(tmp_path_factory):
+    """One cold plan to one rung at N = 10: its summary, its transition cache (shared by
+    the planner's slow tests, which then solve only what the first plan did not) and the
+    number of records the cold run left there."""
+    from ocp.plan import plan_climb
+    root = tmp_path_factory.mktemp("catalogue")
+    cache = root / "cache"
+    plan = plan_climb(PARAMS, FAST, PlanOptions(0.1), root / "plan", cache, workers=2,
+                      progress=False, pictures=())
+    return plan, cache, len(list(cache.glob("*.json")))
+
+
 @pytest.mark.slow
 def test_plan_to_one_rung_costs_no_more_than_the_cycle_and_a_warm_cache_solves_nothing(
-        tmp_path):
+        tmp_path, catalogue):
     """The paper's cycle also reaches 0.1 m (after its step 3): the planner may not do
     worse, and it need not pay the cycle's steps 4 and 5, which return c and pull the
     chassis up.  Then the same search on the warm cache solves no transition again and
     gives the same plan; a corrupt record is set aside and solved again, not trusted."""
     from climbot.gait import paper_gait
-    from ocp.plan import plan_climb
     from ocp.run import optimise
-    cache = tmp_path / "cache"
+    plan, cache, records = catalogue
     cycle = optimise(PARAMS, paper_gait(PARAMS), FAST, tmp_path / "cycle", workers=2,
                      progress=False, pictures=())
-    plan = plan_climb(PARAMS, FAST, PlanOptions(0.1), tmp_path / "plan", cache,
-                      workers=2, progress=False, pictures=())
     assert plan["best"]["valid"] and not plan["clearance"]["capsules_overlap"]
     assert plan["cycle"]["J"] <= cycle["cycle"]["J"] + 1e-3
     # the sequence OCP is no cheaper than its lower bound, the sum of its edges
     assert plan["cycle"]["J"] >= plan["plan"]["cost_lower_bound"] - 1e-6
     first = plan["plan"]
     assert first["transitions_solved"] > 0 and first["cache_hits"] == 0
-    assert len(list(cache.glob("*.json"))) == first["transitions_solved"]
+    assert records == first["transitions_solved"]
     warm = search_graph(PARAMS, FAST, PlanOptions(0.1), TransitionCache(cache), workers=1,
                         progress=False)
     assert warm.solved == 0 and warm.cache_hits == first["transitions_solved"]
@@ -202,21 +212,24 @@ def test_plan_to_one_rung_costs_no_more_than_the_cycle_and_a_warm_cache_solves_n
 
 
 @pytest.mark.slow
-def test_a_plan_past_an_unusable_site_holds_no_unusable_site_and_verifies(tmp_path):
+def test_a_plan_past_an_unusable_site_holds_no_unusable_site_and_verifies(tmp_path,
+                                                                          catalogue):
+    """With 1:0.1 unusable, b must step from 1:0 straight to 1:0.2.  The plan to 0.2 m
+    reuses the one-rung plan's transition costs (it solves only the new ones)."""
     from climbot.dynamics import model_for
     from climbot.verify import verify_file
     from ocp.plan import plan_climb
+    _, cache, _ = catalogue
     unusable = parse_sites("1:0.1", H)
-    # at N = 10 every schedule of this plan brings two limbs closer than the collision model
-    # allows between collocation points (optimise refuses them); N = 20 keeps them apart
-    # (the passive search is "rounding": this test is about the sites held, not the schedule)
-    summary = plan_climb(PARAMS, OCPOptions(N=20), PlanOptions(0.3, unusable), tmp_path,
-                         tmp_path / "c", workers=2, policy="rounding", progress=False,
+    # the passive search is "rounding": this test is about the sites held, not the schedule
+    summary = plan_climb(PARAMS, FAST, PlanOptions(0.2, unusable), tmp_path, cache,
+                         workers=2, policy="rounding", progress=False,
                          pictures=("truss.png",))
     steps = summary["gait"]["steps"]
     held = {site for st in steps for site in [*st["holds"].values(), st["target"]]}
-    assert "1:0.1" not in held
-    assert all(Site.parse(v, H).height >= 0.3 - 1e-9
+    assert "1:0.1" not in held and "1:0.2" in held
+    assert summary["plan"]["cache_hits"] > summary["plan"]["transitions_solved"]
+    assert all(Site.parse(v, H).height >= 0.2 - 1e-9
                for v in summary["plan"]["goal"].replace(",", "").split()
                if ":" in v)
     traj = read_trajectory(tmp_path / "trajectory.csv")
