@@ -11,11 +11,15 @@ acceleration.  For an optimiser's file the samples are the Hermite-Simpson
 collocation points (nodes and midpoints), so the reference passes through the
 collocation solution exactly, including its accelerations, where the dynamics
 were imposed; the feedforward efforts at those points are then the optimiser's.
-The collocation polynomial of separated Hermite-Simpson itself cannot serve:
-its position cubic has a piecewise-linear second derivative that differs from
-the decided accelerations at the nodes, so a second-order plant driven by it
-would not follow the optimised efforts.  Linear interpolation of q is worse
-still (q̈ = 0 between samples).  Times are s; q in canonical order (m, rad).
+The collocation polynomials of separated Hermite-Simpson cannot serve as one
+reference: its position cubic (through q and q̇ at the nodes, meeting q at the
+midpoint) and its velocity cubic (through q̇ and q̈, meeting q̇ at the midpoint)
+are not derivatives of each other.  The position cubic's q̈ is linear and
+misses the decided accelerations; integrating the velocity cubic instead (the
+acceleration quadratic is exact at all three points) misses the midpoint's q,
+by 3.6e-4 (m or rad) on the main job's first step at N = 40, while the quintic
+meets every point.  Linear interpolation of q is worse still (q̈ = 0 between
+samples).  Times are s; q in canonical order (m, rad).
 """
 
 from __future__ import annotations
