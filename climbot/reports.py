@@ -43,9 +43,17 @@ def run_summary(traj: Trajectory, params: Params, command: str, extra: dict | No
 
 
 def write_run(out: Path, traj: Trajectory, summary: dict) -> None:
-    """trajectory.csv and summary.json into `out` (atomic writes)."""
+    """trajectory.csv, summary.json (with its "actuators" record) and actuators.md into
+    `out` (atomic writes); the actuators are measured against the summary's limits."""
+    from .actuators import actuator_report, actuators_markdown
+    from .params import params_from_dict
     out = Path(out)
+    limits = params_from_dict(summary["params"]).limits if "params" in summary else None
+    report = actuator_report(traj, limits or Params().limits)
+    summary["actuators"] = report
     write_trajectory(out / "trajectory.csv", traj)
+    atomic_write_text(out / "actuators.md", actuators_markdown(report, summary.get(
+        "command", "")))
     atomic_write_json(out / "summary.json", summary)
 
 

@@ -115,7 +115,7 @@ def test_optimise_one_step_writes_its_files_and_passes_verify(tmp_path, capsys):
     assert main(["optimise", "--step", "1", "--passive", "tau_e", "--out", str(out),
                  "--pictures", "all", "--no-animation"]) == 0
     for name in ("trajectory.csv", "summary.json", "comparison.md", "comparison.csv",
-                 "efforts.png"):
+                 "efforts.png", "actuators.md"):
         assert (out / name).stat().st_size > 0, name
     assert not (out / "cycle.gif").exists()
     summary = json.loads((out / "summary.json").read_text())

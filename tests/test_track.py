@@ -147,6 +147,13 @@ def test_track_writes_files_that_pass_verify_against_the_plant(cycle, tmp_path, 
         header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
         assert "phi_c_ref" in header and "x_ref" in header
         assert (out / "tracking.png").stat().st_size > 10_000
+        # the sizing report: the same samples as the per-step peaks, nothing over a limit
+        act = summary["actuators"]["actuators"]
+        for name, a in act.items():
+            assert a["peak"] == pytest.approx(max(s["peak_abs"][name]
+                                                  for s in summary["steps"]))
+            assert not a["over_limit"]
+        assert "Every actuator stays within its limit." in (out / "actuators.md").read_text()
         rep = verify_file(out / "trajectory.csv", plot=False)
         assert rep.passed, (engine, rep.max_relative, rep.coverage_gap)
     capsys.readouterr()
