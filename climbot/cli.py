@@ -146,6 +146,48 @@ def _print_steps(summary: dict) -> None:
     print(f"cycle J = {c['J']:.4f}, work = {c['work']:.3f} J")
 
 
+def _objective(args):
+    """The Objective of --objective and the --max-* bounds (None: MODEL.md's effort J in
+    the problem without the measures, today's main job)."""
+    from ocp.objectives import Objective
+    bounds = {f"max_{m}": getattr(args, f"max_{m}", None)
+              for m in ("effort", "energy", "peak", "time")}
+    name = getattr(args, "objective", "effort") or "effort"
+    step_time = getattr(args, "step_time", None)
+    if name == "effort" and all(v is None for v in bounds.values()) and step_time is None:
+        return None
+    extra = {}
+    if step_time is not None:
+        try:
+            lo, hi = (float(v) for v in step_time.split(","))
+        except ValueError:
+            raise InputError(f"--step-time {step_time!r} is invalid: give SHORTEST,LONGEST "
+                             f"seconds, e.g. 0.25,4") from None
+        extra["step_time"] = (lo, hi)
+    return Objective(name, **bounds, **extra)
+
+
+def _print_measures(summary: dict, objective) -> None:
+    m = summary["measures"]
+    print(f"measures: effort J {m['effort']:.6f}, energy {m['energy']:.3f} J, peak "
+          f"{m['peak']:.4f} of the rating, time {m['time']:.4f} s (minimised: "
+          f"{objective.minimise if objective else 'effort'})")
+
+
+def _objective_args(p) -> None:
+    p.add_argument("--objective", default="effort",
+                   choices=("effort", "energy", "peak", "time"),
+                   help="what to minimise: effort J (default), electrical energy (the "
+                        "[drives] model), the peak |effort| over its rating, or the time")
+    for m, unit in (("effort", ""), ("energy", " J"), ("peak", " (of the rating)"),
+                    ("time", " s")):
+        p.add_argument(f"--max-{m}", type=float, default=None, dest=f"max_{m}",
+                       help=f"keep the {m} at or below this{unit}")
+    p.add_argument("--step-time", default=None, metavar="SHORTEST,LONGEST",
+                   help="bounds of each step's duration when the time is free, s "
+                        "(default 0.25,4)")
+
+
 def cmd_optimise(args) -> int:
     from ocp.collocation import resolve_backend
     from ocp.run import NoValidSolution, optimise, pictures_for
@@ -154,7 +196,7 @@ def cmd_optimise(args) -> int:
     scenario = _scenario(args)
     params, o = scenario.params, scenario.options
     opts = OCPOptions(N=o.N, design_space=o.design_space,
-                      singularity_margin=o.singularity_margin)
+                      singularity_margin=o.singularity_margin, objective=_objective(args))
     resolve_backend(opts.backend)  # a bad CLIMBOT_BACKEND fails here, before any work
     gait = scenario.climb()
     n = len(gait.steps)
@@ -190,6 +232,7 @@ def cmd_optimise(args) -> int:
         print(f"climbot optimise: {exc}", file=sys.stderr)
         return 1
     _print_steps(summary)
+    _print_measures(summary, opts.objective)
     best = summary["best"]
     paper = summary["paper_schedule"]
     print(f"passive joints chosen: {', '.join(p or 'none' for p in best['schedule'])}"
@@ -209,6 +252,59 @@ def cmd_optimise(args) -> int:
           f"{'comparison.md, comparison.csv, ' if comparison.is_file() else ''}"
           + "".join(f"{p}, " for p in summary["pictures"]) + f"and candidates/ to {args.out}")
     return 0
+
+
+def cmd_pareto(args) -> int:
+    from ocp.collocation import resolve_backend
+    from ocp.pareto import pareto_front
+    from ocp.search import check_schedule
+    from ocp.step import OCPOptions
+    from .baseline import BaselineOptions, plan_baseline
+    from .measures import run_measures
+    scenario = _scenario(args)
+    params, o = scenario.params, scenario.options
+    opts = OCPOptions(N=o.N, design_space=o.design_space,
+                      singularity_margin=o.singularity_margin)
+    resolve_backend(opts.backend)
+    gait = scenario.climb()
+    _check_workers(args.workers)
+    span = (0, len(gait.steps) - 1)
+    schedule = None if args.schedule is None else check_schedule(
+        gait, span, tuple(p.strip() for p in args.schedule.split(",")), o.design_space)
+    step_time = _objective(args).step_time if args.step_time else (0.1, 4.0)
+    from .gait import boundary_configurations
+    boundary_configurations(params, gait)
+    writable_folder(args.out)
+    refs = {}
+    for variant in ("literal", "consistent"):
+        traj = plan_baseline(params, BaselineOptions(variant=variant))
+        refs[f"paper baseline ({variant})"] = run_measures(traj, params)
+    if args.optimum:
+        from .files import read_trajectory
+        from .verify import summary_beside
+        opt_params, _ = summary_beside(Path(args.optimum))
+        refs["optimised cycle (fixed time)"] = run_measures(read_trajectory(
+            Path(args.optimum)), opt_params)
+    print(f"climbot pareto: min {args.y} subject to {args.x} <= eps, {args.points} points, "
+          f"N = {o.N}", file=sys.stderr)
+    try:
+        summary = pareto_front(params, gait, opts, args.x, args.y, args.points,
+                               Path(args.out), schedule, args.workers, references=refs,
+                               step_time=step_time)
+    except RuntimeError as exc:
+        print(f"climbot pareto: {exc}", file=sys.stderr)
+        return 1
+    x, y = summary["x"], summary["y"]
+    for r in summary["points"]:
+        print(f"  {x} <= {r['eps']:.5g}: {r['status']}"
+              + (f", {x} {r[x]:.5g}, {y} {r[y]:.5g}" if r["valid"] else ""))
+    print(f"front: {summary['valid_points']} of {len(summary['points'])} points valid, "
+          f"{'monotone' if summary['monotone'] else 'NOT monotone'}")
+    for name, m in summary["references"].items():
+        print(f"{name}: {x} {m[x]:.5g}, {y} {m[y]:.5g}: "
+              f"{'dominated by the front' if m['dominated'] else 'not dominated'}")
+    print(f"wrote pareto.csv, pareto.json, pareto.png and points/ to {args.out}")
+    return 0 if summary["valid_points"] == len(summary["points"]) else 1
 
 
 def cmd_config(args) -> int:
@@ -482,6 +578,7 @@ def build_parser() -> argparse.ArgumentParser:
                                         "effort, with the passive joints chosen")
     _truss_args(p)
     p.add_argument("--out", default="results/optimised", help="output folder")
+    _objective_args(p)
     p.add_argument("--N", type=int, default=None, help="collocation intervals per step (40)")
     p.add_argument("--design-space", default=None, choices=("paper", "extended"),
                    help="paper (a grasping motor passive; default) or extended (any grasping "
@@ -563,6 +660,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--interpreted", action="store_true",
                    help="do not compile the loop (no C compiler needed; about 8 times slower)")
     p.set_defaults(run=cmd_track)
+
+    p = sub.add_parser("pareto", help="the trade-off between two measures (time, effort, "
+                                      "energy, peak) by the epsilon-constraint method")
+    _truss_args(p)
+    p.add_argument("--x", default="time", choices=("effort", "energy", "peak", "time"),
+                   help="the bounded measure (default time)")
+    p.add_argument("--y", default="effort", choices=("effort", "energy", "peak", "time"),
+                   help="the minimised measure (default effort)")
+    p.add_argument("--points", type=int, default=8, help="points on the front (default 8)")
+    p.add_argument("--schedule", default=None, metavar="a,b,c,d,e",
+                   help="fix the passive joints (default: searched once, for min y)")
+    p.add_argument("--step-time", default=None, metavar="SHORTEST,LONGEST",
+                   help="bounds of each step's duration, s (default 0.1,4)")
+    p.add_argument("--optimum", default=None, metavar="TRAJECTORY",
+                   help="a fixed-time optimised trajectory.csv to mark (e.g. the main job's)")
+    p.add_argument("--N", type=int, default=None, help="collocation intervals per step (40)")
+    p.add_argument("--collisions", default=None, choices=("on", "off"),
+                   help="keep the limbs apart (default on)")
+    p.add_argument("--workers", type=int, default=1, help="processes for the search")
+    p.add_argument("--out", default="results/pareto", help="output folder")
+    p.set_defaults(run=cmd_pareto)
 
     p = sub.add_parser("manipulate", help="feedback linearisation against adaptive force "
                                           "control under the paper's unknown load")

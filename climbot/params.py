@@ -234,6 +234,43 @@ class CollisionModel:
 
 
 @dataclass(frozen=True)
+class Drives:
+    """The DC motor and gear behind each actuator, seen at its joint (for the energy).
+
+    An actuator's current is i = u / K with u its effort (N or N·m) and K its constant;
+    its electrical power is R i² + u q̇ (copper loss and mechanical power).
+
+    Attributes:
+        jack_constant: force per ampere at a jack, N/A (motor constant × gear and screw).
+        jack_resistance: a jack motor's winding resistance, Ω.
+        motor_constant: torque per ampere at a revolute joint, N·m/A (with its gear).
+        motor_resistance: a revolute motor's winding resistance, Ω.
+        regeneration: negative electrical power is recovered (default False: it is not,
+            and the energy counts max(P, 0) per actuator and instant).
+    """
+
+    jack_constant: float = 50.0
+    jack_resistance: float = 1.0
+    motor_constant: float = 2.0
+    motor_resistance: float = 1.0
+    regeneration: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("jack_constant", "jack_resistance", "motor_constant",
+                     "motor_resistance"):
+            _check_positive(self, name)
+        if not isinstance(self.regeneration, bool):
+            raise ValueError(f"Drives.regeneration = {self.regeneration!r} must be true or "
+                             f"false")
+
+    def vector(self) -> list[float]:
+        """K (6) and R (6) of the actuators in EFFORTS order, then regeneration (0 or 1)."""
+        ks = [self.jack_constant] * 3 + [self.motor_constant] * 3
+        rs = [self.jack_resistance] * 3 + [self.motor_resistance] * 3
+        return [*ks, *rs, float(self.regeneration)]
+
+
+@dataclass(frozen=True)
 class Params:
     """Everything the model needs, in one immutable object."""
 
@@ -241,9 +278,11 @@ class Params:
     limits: Limits = field(default_factory=Limits)
     truss: Truss = field(default_factory=Truss)
     collision: CollisionModel = field(default_factory=CollisionModel)
+    drives: Drives = field(default_factory=Drives)
 
 
-SECTIONS = {"robot": RobotParams, "limits": Limits, "truss": Truss, "collision": CollisionModel}
+SECTIONS = {"robot": RobotParams, "limits": Limits, "truss": Truss, "collision": CollisionModel,
+            "drives": Drives}
 """The parameter sections, by the names that files and the Python API share."""
 
 

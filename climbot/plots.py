@@ -408,3 +408,25 @@ def plot_track_sweep(records: list[dict], axes: list[str], out: Path) -> list[Pa
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return [path]
+
+
+def plot_pareto(summary: dict, path: Path) -> Path:
+    """pareto.png: the front (min y under x <= eps), with reference motions marked and
+    labelled with whether the front dominates them."""
+    x, y = summary["x"], summary["y"]
+    pts = sorted((r for r in summary["points"] if r["valid"]), key=lambda r: r[x])
+    fig, ax = plt.subplots(figsize=(7, 5))
+    ax.plot([r[x] for r in pts], [r[y] for r in pts], "o-", label="Pareto front")
+    for i, (name, m) in enumerate(summary["references"].items()):
+        ax.plot(m[x], m[y], "s^vD"[i % 4], ms=9,
+                label=f"{name}{' (dominated)' if m['dominated'] else ''}")
+    ax.set_xlabel(f"{x} ({summary['units'][x]})")
+    ax.set_ylabel(f"{y} ({summary['units'][y]})")
+    ax.set_title(f"min {y} subject to {x} <= eps, schedule {'-'.join(summary['schedule'])}",
+                 fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

@@ -35,11 +35,14 @@ def versions() -> dict:
 
 def run_summary(traj: Trajectory, params: Params, command: str, extra: dict | None = None
                 ) -> dict:
-    """The summary.json record of a run: parameters, versions, per-step and cycle efforts."""
+    """The summary.json record of a run: parameters, versions, per-step and cycle efforts,
+    and the four measures (`climbot.measures`: effort, energy, peak, time)."""
+    from .measures import run_measures
     eff = trajectory_effort(traj, params.limits)
     return {"command": command, "params": params_to_dict(params), "versions": versions(),
             **(extra or {}), "steps": step_summaries(traj, eff),
-            "cycle": {"J": eff["J"], "work": eff["work"], "peak_abs": eff["peak_abs"]}}
+            "cycle": {"J": eff["J"], "work": eff["work"], "peak_abs": eff["peak_abs"]},
+            "measures": run_measures(traj, params)}
 
 
 def write_run(out: Path, traj: Trajectory, summary: dict) -> None:

@@ -86,7 +86,8 @@ from climbot.collision import LIMB_PAIRS
 from climbot.errors import InputError
 from climbot.interrupts import StopCallback
 from climbot.dynamics import RobotModel, moving_limb, normalise_pair, symbolic_model
-from climbot.kinematics import EFFORT_COORDINATE, MOTOR_OF, NQ, motor_index
+from climbot.kinematics import EFFORT_COORDINATE, EFFORTS, MOTOR_OF, NQ, motor_index
+from climbot.measures import power_function
 from climbot.params import LIMBS, ROBOT_FIELDS
 
 from .solver import DEFAULT_OPTIONS
@@ -95,6 +96,8 @@ DYNAMICS_SCALE = np.array([100, 100, 10, 100, 100, 100, 10, 10, 10], float)
 """Row scaling of the dynamics residual: 100 N for force rows, 10 N·m for torque rows."""
 REACTION_SCALE = 100.0
 """Grasp reactions are decided in units of 100 N."""
+MEASURE_NAMES = ("effort", "energy", "peak", "time")
+"""The measures of a problem built with them, in the order of its weights and rows."""
 
 
 @dataclass(frozen=True)
@@ -176,13 +179,18 @@ class ParameterLayout:
 
     p = (theta (robot, ROBOT_FIELDS order), u_ref (6 ratings), T_1..T_P (s),
          site positions (x, y per slot, m), limb gap (m), obstacle gap (m),
-         obstacle vertices (x, y each, m))
+         obstacle vertices (x, y each, m)
+         [, objective weights of (effort, energy, peak, time), drives (Drives.vector())])
+    (the last two in a problem with the measures, `Transcription(measures=True)`)
     """
 
-    def __init__(self, n_phases: int, n_slots: int, collision: CollisionStructure):
+    def __init__(self, n_phases: int, n_slots: int, collision: CollisionStructure,
+                 measures: bool = False):
         sizes = [("theta", len(ROBOT_FIELDS)), ("u_ref", 6), ("durations", n_phases),
                  ("sites", 2 * n_slots), ("limb_gap", 1), ("obstacle_gap", 1),
                  ("obstacles", 2 * sum(collision.obstacles))]
+        if measures:
+            sizes += [("weights", len(MEASURE_NAMES)), ("drives", 13)]
         self.slices, n = {}, 0
         for name, size in sizes:
             self.slices[name] = slice(n, n + size)
@@ -416,7 +424,7 @@ class Transcription:
     def __init__(self, phases, N: int, n_slots: int, fixed: tuple[int, ...] = (),
                  collision: CollisionStructure = CollisionStructure(),
                  ipopt_options: dict | None = None, backend: str = "auto",
-                 form: str = "separated"):
+                 form: str = "separated", measures: bool = False):
         if not (isinstance(N, int) and N >= 2):
             raise ValueError(f"N = {N!r} is invalid: use an integer >= 2 intervals per step")
         backend = resolve_backend(backend)
@@ -434,7 +442,12 @@ class Transcription:
         self.fixed = tuple(sorted(set(i % S for i in fixed)))
         if any(s % 2 for s in self.fixed):
             raise ValueError(f"fixed = {fixed!r}: only nodes (even state points) can be fixed")
-        self.layout = layout = ParameterLayout(P, n_slots, collision)
+        if measures and form == "reduced":
+            raise ValueError("the measures (energy, peak, free time) need the separated or "
+                             "lagrangian form: the reduced one has no velocities at the "
+                             "midpoints")
+        self.measures = measures
+        self.layout = layout = ParameterLayout(P, n_slots, collision, measures)
         nl = 2 * collision.n_lines
         blocks = _Blocks()
         if form != "reduced":
@@ -452,6 +465,11 @@ class Transcription:
                 blocks.add(f"A{k}", 5, npp)    # independent accelerations at every point
                 blocks.add(f"W{k}", 6, npp)
         blocks.add("L", nl, S)
+        if measures:
+            blocks.add("T", 1, P)  # step durations, s (fixed by their bounds unless free)
+            blocks.add("Z", 1, 1)  # the peak's epigraph: |w| <= z at every point
+            for k in range(P):     # drawn power >= 0 and >= P per actuator and point, W
+                blocks.add(f"S{k}", 6, npp)
         self.blocks, self.nx = blocks, blocks.size
         x = sym.sym("x", blocks.size)
         blk = blocks.matrices(x)
@@ -466,12 +484,15 @@ class Transcription:
         self._g, self._lbg, self._ubg, self._ng = [], [], [], 0
         self.joint_rows = []  # (first g row, coordinate indices, columns): bounded like q
         objective = 0
+        energy = 0
+        energy_exact = 0  # ∫ Σ max(P, 0) (or ∫ Σ P with regeneration): for the reports
+        self.power_rows = []  # per phase: first row of P - S <= 0 (6 x (2N+1) rows)
         self.vars = []
         q_state = []  # per phase: configurations at its 2N+1 points (9 x npp)
         values = []
         for k, ph in enumerate(self.phases):
             pv = PhaseVars()
-            hstep = part["durations"][k] / N
+            hstep = (blk["T"][0, k] if measures else part["durations"][k]) / N
             simpson = np.ones(npp)
             simpson[1::2] = 4.0
             simpson[2:npp - 1:2] = 2.0
@@ -491,6 +512,20 @@ class Transcription:
             for i, j in enumerate(free):
                 pv.margin_rows[j] = [(motors[0], start + 2 * i), (motors[1], start + 2 * i + 1)]
             objective += hstep / 3 * ca.dot(ca.DM(simpson / 2), run.T)
+            if measures:
+                qk_, vk_, ak_, wk_, _ = values[-1]
+                u = wk_ * ca.repmat(u_ref, 1, npp)
+                rates = vk_[[EFFORT_COORDINATE[n] for n in EFFORTS], :]
+                power = power_function().map(npp)(u, rates, part["drives"])
+                drawn = blk[f"S{k}"] + part["drives"][12] * power  # regeneration: S = 0
+                self.power_rows.append(self._add(power - blk[f"S{k}"], -np.inf, 0.0))
+                energy += hstep / 6 * ca.dot(ca.DM(simpson), ca.sum1(drawn).T)
+                regen = part["drives"][12]
+                exact = regen * power + (1 - regen) * ca.fmax(power, 0)
+                energy_exact += hstep / 6 * ca.dot(ca.DM(simpson), ca.sum1(exact).T)
+                z = blk["Z"][0, 0]
+                self._add(wk_ - z, -np.inf, 0.0)
+                self._add(-wk_ - z, -np.inf, 0.0)
             if ph.end_angle:
                 q_end = qk[:, npp - 1]
                 pv.angle_row = self._add(q_end[2] + q_end[motor_index(ph.moving)],
@@ -516,6 +551,17 @@ class Transcription:
             sep = separation_function(collision).map(S)(
                 Q, blk["L"], theta, part["limb_gap"], part["obstacle_gap"], part["obstacles"])
             self._add(sep, 0.0, np.inf)
+        if measures:
+            total_time = ca.sum2(blk["T"])
+            effort = objective
+            values_m = ca.vertcat(effort, energy, blk["Z"][0, 0], total_time)
+            # rows bounding effort, energy and time (set at solve time; peak: Z's bound)
+            self.measure_rows = {name: self._add(values_m[i], -np.inf, np.inf)
+                                 for i, name in enumerate(MEASURE_NAMES) if name != "peak"}
+            objective = ca.dot(part["weights"], values_m)
+            peak = ca.mmax(ca.fabs(ca.horzcat(*[blk[f"W{k}"] for k in range(P)])))
+            self.measures_function = ca.Function(
+                "measures", [x, p], [ca.vertcat(effort, energy_exact, peak, total_time)])
         self.lbg, self.ubg = np.concatenate(self._lbg), np.concatenate(self._ubg)
         g = ca.vertcat(*self._g)
         del self._g, self._lbg, self._ubg
@@ -625,6 +671,10 @@ class Transcription:
         return [sorted(d.items()) for d in pins]
 
     # ------------------------------------------------------------- solving
+    def durations(self, x: np.ndarray) -> list[float]:
+        """The step durations in x (a problem with the measures), s."""
+        return [float(x[self.blocks.col("T", k)][0]) for k in range(len(self.phases))]
+
     def state_points(self, k: int) -> range:
         """State-point indices of phase k (2N+1 of them; ends shared with neighbours)."""
         return range(k * 2 * self.N, (k + 1) * 2 * self.N + 1)

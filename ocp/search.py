@@ -176,7 +176,7 @@ def _solve_one(task: dict) -> tuple[dict, dict]:
     first, last = task["span"]
     problem = gait_problem(gait, first, last, opts, params.collision)
     x0 = None if task["x0"] is None else np.asarray(task["x0"])
-    res = problem.solve(tuple(task["schedule"]), params, gait, x0)
+    res = problem.solve(tuple(task["schedule"]), params, gait, x0, objective=opts.objective)
     arrays, meta = pack(res.trajectory)
     return _record(res, task["schedule"]), {"arrays": arrays, "meta": meta,
                                              "x": res.x if task.get("want_x") else None}

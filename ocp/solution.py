@@ -25,7 +25,7 @@ from climbot.kinematics import EFFORTS, MOTOR_OF, joint_bounds
 from climbot.params import LIMBS, CollisionModel, Limits
 from climbot.trajectory import Segment, Trajectory
 
-from .collocation import Transcription, chain_dets
+from .collocation import MEASURE_NAMES, Transcription, chain_dets
 from .solver import SolverStats, ipopt_stats
 
 VALID_VIOLATION = 1e-7
@@ -67,6 +67,8 @@ class OCPResult:
         x: the raw decision vector (for warm starts).
         config: plain data describing the problem and options.
         solver: the solver's normalised statistics (ocp.solver.SolverStats).
+        measures: effort, energy, peak and time at the collocation points, in a problem
+            built with the measures (None otherwise; reports measure every run's samples).
     """
 
     success: bool
@@ -84,6 +86,7 @@ class OCPResult:
     lam_g: np.ndarray = field(repr=False, default=None)
     config: dict = field(default_factory=dict)
     solver: SolverStats | None = None
+    measures: dict | None = None
 
     def stats(self) -> dict:
         """JSON-ready solver statistics."""
@@ -93,7 +96,8 @@ class OCPResult:
                 "constraint_violation": self.constraint_violation,
                 "dynamics_residual": self.dynamics_residual,
                 "passive": list(self.passive),
-                "solver": self.solver.as_dict() if self.solver else None}
+                "solver": self.solver.as_dict() if self.solver else None,
+                **({"measures": self.measures} if self.measures else {})}
 
 
 def bounds_for(tr: Transcription, limits: Limits, passive: tuple, fixed_q: dict,
@@ -195,12 +199,17 @@ def solve(tr: Transcription, model: RobotModel, limits: Limits, p: np.ndarray, b
                      np.max(np.maximum(g - ubg, 0.0), initial=0.0),
                      np.max(np.maximum(lbx - x, 0.0), initial=0.0),
                      np.max(np.maximum(x - ubx, 0.0), initial=0.0)))
+    measures = None
+    if tr.measures:  # the durations are decided: the samples' times follow them
+        times = collocation_times(tr.N, tr.durations(x), float(times[0][0]))
+        measures = dict(zip(MEASURE_NAMES, np.asarray(tr.measures_function(x, p)).ravel()
+                            .tolist()))
     traj, dyn_res = extract(tr, model, limits, x, p, times, passive, steps, cycles)
     valid = bool(stats["success"]) and viol < VALID_VIOLATION and dyn_res < VALID_DYNAMICS
     return OCPResult(bool(stats["success"]), stats["return_status"], valid,
                      float(sol["f"]), int(stats["iter_count"]), solve_time, tr.build_time,
                      viol, dyn_res, tuple(passive), traj, x,
-                     np.asarray(sol["lam_g"]).ravel(), config, normalised)
+                     np.asarray(sol["lam_g"]).ravel(), config, normalised, measures)
 
 
 def extract(tr: Transcription, model: RobotModel, limits: Limits, x: np.ndarray,

@@ -41,8 +41,9 @@ from climbot.gait import Gait, boundary_configurations
 from climbot.kinematics import EFFORTS, JACK_OF, MOTOR_OF
 from climbot.params import LIMBS, CollisionModel, Params
 
-from .collocation import (BACKENDS, FORMS, CollisionStructure, PhaseDef, Transcription,
-                          chain_dets)
+from .collocation import (BACKENDS, FORMS, CollisionStructure, PhaseDef,
+                          Transcription, chain_dets)
+from .objectives import Objective
 from .solution import (Guess, OCPResult, bounds_for, collocation_times, det_signs,
                        pack_guess, solve)
 
@@ -64,6 +65,8 @@ class OCPOptions:
         form: "separated" (the default), "reduced" or "lagrangian" transcription
             (the same solution; see ocp.collocation).
         ipopt: extra IPOPT options, as (name, value) pairs.
+        objective: an `ocp.objectives.Objective` (energy, peak or time, bounds on the
+            measures), or None for MODEL.md's effort J in a problem without the measures.
     """
 
     N: int = 40
@@ -72,6 +75,7 @@ class OCPOptions:
     backend: str = "auto"
     ipopt: tuple = ()
     form: str = "separated"
+    objective: Objective | None = None
 
     def __post_init__(self):
         if not (isinstance(self.N, int) and not isinstance(self.N, bool) and self.N >= 2):
@@ -170,9 +174,13 @@ class GaitProblem:
             if free_start:
                 raise ValueError("a problem with a free start must end with a grasp")
             fixed.append(n_state - 1)
+        measures = opts.objective is not None
+        # gcc takes many minutes over the NLP with the measures (N = 10: over 5 min, where
+        # the plain cycle's takes one at N = 40), so "auto" interprets it
+        backend = "sx" if measures and opts.backend == "auto" else opts.backend
         self.transcription = Transcription(phases, opts.N, n_slots, tuple(fixed),
-                                           self.structure, dict(opts.ipopt), opts.backend,
-                                           opts.form)
+                                           self.structure, dict(opts.ipopt), backend,
+                                           opts.form, measures=measures)
         self.fixed = tuple(fixed)
 
     # -------------------------------------------------------------- pieces
@@ -182,8 +190,10 @@ class GaitProblem:
                              "pairs, targets, reference passive joints); build a new one")
         return gait.steps[self.first:self.last + 1]
 
-    def p(self, params: Params, gait: Gait) -> np.ndarray:
-        """The NLP's parameter vector for a robot, its collision model and a gait."""
+    def p(self, params: Params, gait: Gait, objective: Objective | None = None
+          ) -> np.ndarray:
+        """The NLP's parameter vector for a robot, its collision model and a gait (and,
+        in a problem with the measures, the objective's weights and the drives)."""
         truss, col = params.truss, params.collision
         sites = []
         for st in self._steps(gait):
@@ -196,12 +206,51 @@ class GaitProblem:
         if self.structure != CollisionStructure.of(col):
             raise ValueError("this problem was built for another collision model shape "
                              "(planar, obstacles or on/off); build a new one")
+        extra = {}
+        if self.transcription.measures:
+            extra = {"weights": (objective or Objective()).weights(),
+                     "drives": params.drives.vector()}
         return self.transcription.layout.pack(
             theta=params.robot.vector(), u_ref=params.limits.ratings(),
             durations=[st.duration for st in self._steps(gait)],
             sites=np.array(sites).T.ravel(order="F") if sites else [],
             limb_gap=col.limb_gap, obstacle_gap=col.obstacle_gap,
-            obstacles=np.array(obstacles).ravel() if obstacles else [])
+            obstacles=np.array(obstacles).ravel() if obstacles else [], **extra)
+
+    def _measure_bounds(self, bounds, start, objective: Objective, steps, params) -> None:
+        """Durations (fixed, or free within step_time), the peak's epigraph and the rows
+        bounding effort, energy and time, in place; the start's durations and z too."""
+        tr = self.transcription
+        lbx, ubx, lbg, ubg = bounds
+        lo, hi = objective.step_time
+        for k, st in enumerate(steps):
+            sl = tr.blocks.col("T", k)
+            if objective.free_time:
+                lbx[sl], ubx[sl] = lo, hi
+            else:
+                lbx[sl] = ubx[sl] = st.duration
+            start[sl] = min(max(st.duration, lbx[sl][0]), ubx[sl][0])
+        z = tr.blocks.col("Z", 0)
+        if objective.minimise == "peak" or objective.max_peak is not None:
+            lbx[z], ubx[z] = 0.0, objective.bound("peak")
+            w = np.concatenate([start[sl] for pv in tr.vars for sl in pv.w_sl])
+            start[z] = min(float(np.abs(w).max()), ubx[z][0])
+        else:  # z at the effort limits' ratio: its rows repeat the effort bounds
+            w_max = max(a / b for a, b in zip(params.limits.effort_limits(),
+                                              params.limits.ratings()))
+            lbx[z] = ubx[z] = start[z] = w_max
+        for name, row in tr.measure_rows.items():
+            lbg[row], ubg[row] = -np.inf, objective.bound(name)
+        npp = 2 * tr.N + 1
+        for k in range(len(steps)):  # the drawn power's slacks
+            rows = slice(tr.power_rows[k], tr.power_rows[k] + 6 * npp)
+            cols = slice(tr.blocks.offsets[f"S{k}"], tr.blocks.offsets[f"S{k}"] + 6 * npp)
+            if params.drives.regeneration or not objective.energy_active:
+                lbx[cols] = ubx[cols] = start[cols] = 0.0  # the energy is not shaped by
+                ubg[rows] = np.inf                            # S: its rows are lifted
+            else:
+                lbx[cols], ubx[cols] = 0.0, np.inf
+                start[cols] = 1.0
 
     def _fixed_q(self, configs) -> dict:
         tr = self.transcription
@@ -223,7 +272,8 @@ class GaitProblem:
 
     # --------------------------------------------------------------- solve
     def solve(self, passive: tuple, params: Params, gait: Gait,
-              x0: np.ndarray | None = None) -> OCPResult:
+              x0: np.ndarray | None = None, objective: Objective | None = None
+              ) -> OCPResult:
         """Solve for one passive schedule (one name or "" per step) on one robot and gait.
 
         Args:
@@ -231,6 +281,8 @@ class GaitProblem:
             params: the robot, its limits, the truss and the collision model.
             gait: the gait on params.truss (with this problem's structure).
             x0: a warm start (a previous result's x); default: the consistent baseline.
+            objective: what to minimise, in a problem built with the measures (default:
+                the options' objective).
         """
         steps = self._steps(gait)
         if len(passive) != len(steps):
@@ -251,13 +303,20 @@ class GaitProblem:
                             end_angle, self.margins(params, configs),
                             det_signs(tr, model, guess))
         start = (pack_guess(tr, guess, model, params.limits, params.collision) if x0 is None
-                 else np.clip(x0, bounds[0], bounds[1]))
+                 else np.array(x0, float))
+        objective = objective or self.opts.objective
+        if tr.measures:
+            self._measure_bounds(bounds, start, objective or Objective(), steps, params)
+        start = np.clip(start, bounds[0], bounds[1])
         times = collocation_times(self.opts.N, [st.duration for st in steps],
                                   gait.start_times()[self.first])
         config = {"steps": [st.index for st in steps], "N": self.opts.N,
                   "singularity_margin": self.opts.singularity_margin,
                   "collisions": params.collision.enabled, "nlp_size": list(tr.nlp_size)}
-        return solve(tr, model, params.limits, self.p(params, gait), bounds, start, times,
+        if objective is not None:
+            config["objective"] = objective.__dict__
+        return solve(tr, model, params.limits, self.p(params, gait, objective), bounds, start,
+                     times,
                      tuple(passive), tuple(st.index for st in steps),
                      tuple(st.cycle for st in steps), config)
 
@@ -284,7 +343,9 @@ _PROBLEMS: dict = {}
 
 
 def _gait_problem(signature, first, last, opts, structure, gait, collision) -> GaitProblem:
-    key = (signature, first, last, opts, structure)
+    # an objective's numbers are data: one problem with the measures serves them all
+    key = (signature, first, last,
+           replace(opts, objective=None if opts.objective is None else Objective()), structure)
     if key not in _PROBLEMS:
         if len(_PROBLEMS) >= 8:
             _PROBLEMS.pop(next(iter(_PROBLEMS)))
