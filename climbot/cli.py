@@ -146,6 +146,18 @@ def _print_steps(summary: dict) -> None:
     print(f"cycle J = {c['J']:.4f}, work = {c['work']:.3f} J")
 
 
+def _ocp_options(scenario, objective=None):
+    """The OCP options of a scenario's [options] (N, design space, margin), with its
+    backend resolved here, so that a bad CLIMBOT_BACKEND fails before any work."""
+    from ocp.collocation import resolve_backend
+    from ocp.step import OCPOptions
+    o = scenario.options
+    opts = OCPOptions(N=o.N, design_space=o.design_space,
+                      singularity_margin=o.singularity_margin, objective=objective)
+    resolve_backend(opts.backend)
+    return opts
+
+
 def _objective(args):
     """The Objective of --objective and the --max-* bounds (None: MODEL.md's effort J in
     the problem without the measures, today's main job)."""
@@ -189,15 +201,11 @@ def _objective_args(p) -> None:
 
 
 def cmd_optimise(args) -> int:
-    from ocp.collocation import resolve_backend
     from ocp.run import NoValidSolution, optimise, pictures_for
     from ocp.search import check_schedule
-    from ocp.step import OCPOptions
     scenario = _scenario(args)
     params, o = scenario.params, scenario.options
-    opts = OCPOptions(N=o.N, design_space=o.design_space,
-                      singularity_margin=o.singularity_margin, objective=_objective(args))
-    resolve_backend(opts.backend)  # a bad CLIMBOT_BACKEND fails here, before any work
+    opts = _ocp_options(scenario, _objective(args))
     gait = scenario.climb()
     n = len(gait.steps)
     if args.step is not None and not 1 <= args.step <= n:
@@ -255,17 +263,13 @@ def cmd_optimise(args) -> int:
 
 
 def cmd_pareto(args) -> int:
-    from ocp.collocation import resolve_backend
     from ocp.pareto import pareto_front
     from ocp.search import check_schedule
-    from ocp.step import OCPOptions
     from .baseline import BaselineOptions, plan_baseline
     from .measures import run_measures
     scenario = _scenario(args)
     params, o = scenario.params, scenario.options
-    opts = OCPOptions(N=o.N, design_space=o.design_space,
-                      singularity_margin=o.singularity_margin)
-    resolve_backend(opts.backend)
+    opts = _ocp_options(scenario)
     gait = scenario.climb()
     _check_workers(args.workers)
     span = (0, len(gait.steps) - 1)
@@ -411,23 +415,20 @@ def cmd_sweep(args) -> int:
     if track:
         from .plots import plot_track_sweep
         plot_track_sweep(records, list(axes), Path(args.out))
-        ok = [r for r in records if r["status"] == "climbed"]
-        print(f"{len(ok)} of {len(records)} points climbed; wrote sweep.csv, maps.png, "
-              f"records/ and points/ to {args.out}")
-        for r in records:
-            if r["status"] != "climbed":
-                where = " ".join(f"{k}={r[k]}" for k in axes)
-                print(f"  {where}: {r['status']}: {r['reason'][:160]}")
-        return 0
-    plot_sweep(records, list(axes), Path(args.out), "-".join(PAPER_PASSIVE))
-    ok = [r for r in records if r["status"] == "ok"]
-    print(f"{len(ok)} of {len(records)} points solved; wrote sweep.csv, maps.png, records/ "
+        good, verb = "climbed", "climbed"
+    else:
+        plot_sweep(records, list(axes), Path(args.out), "-".join(PAPER_PASSIVE))
+        good, verb = "ok", "solved"
+    ok = [r for r in records if r["status"] == good]
+    print(f"{len(ok)} of {len(records)} points {verb}; wrote sweep.csv, maps.png, records/ "
           f"and points/ to {args.out}")
     for r in records:
-        if r["status"] != "ok":
+        if r["status"] != good:
             where = " ".join(f"{k}={r[k]}" for k in axes)
             print(f"  {where}: {r['status']}: {r['reason'][:160]}")
-    return 0 if ok else 1
+    # a tracking sweep's failed climbs are its findings; an optimisation with no point
+    # solved is an error
+    return 0 if ok or track else 1
 
 
 def _wrench(text: str | None) -> tuple:
@@ -509,17 +510,13 @@ def cmd_verify(args) -> int:
 
 
 def cmd_plan(args) -> int:
-    from ocp.collocation import resolve_backend
     from ocp.plan import PLAN_PICTURES, NoPlan, PlanOptions, plan_climb
     from ocp.run import NoValidSolution
-    from ocp.step import OCPOptions
     from .compiled import cache_dir
     from .stance import parse_sites
     scenario = _scenario(args)
-    params, o = scenario.params, scenario.options
-    opts = OCPOptions(N=o.N, design_space=o.design_space,
-                      singularity_margin=o.singularity_margin)
-    resolve_backend(opts.backend)
+    params = scenario.params
+    opts = _ocp_options(scenario)
     h = params.truss.h
     settings = scenario.plan.with_flags(max_rise=args.max_rise, c_window=args.c_window,
                                         max_offset=args.max_offset)

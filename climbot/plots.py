@@ -213,10 +213,11 @@ def plot_manipulation(results: dict, out: Path) -> list[Path]:
     return paths
 
 
-def plot_sweep(records: list[dict], axes: list[str], out: Path, paper_schedule: str
-               ) -> list[Path]:
-    """Maps over the first two axes (the others at their first value): J, peak F_a,
-    peak tau_f, status and schedule change; one axis gives line plots."""
+def _sweep_maps(records: list[dict], axes: list[str], out: Path, panels, title: str
+                ) -> list[Path]:
+    """maps.png over the first two axes (the others at their first value), one image per
+    panel; one axis gives line plots.  `panels(grid, rows)` returns (title, values, cmap)
+    per panel, where grid(value_of_record) is the (y, x) array of a record's value."""
     out = Path(out)
     xname = axes[0]
     yname = axes[1] if len(axes) > 1 else None
@@ -224,7 +225,6 @@ def plot_sweep(records: list[dict], axes: list[str], out: Path, paper_schedule: 
     rows = [r for r in records if all(r[a] == v for a, v in rest.items())]
     xs = sorted({r[xname] for r in rows})
     ys = sorted({r[yname] for r in rows}) if yname else [0.0]
-    statuses = sorted({r["status"] for r in rows})
 
     def grid(value):
         g = np.full((len(ys), len(xs)), np.nan)
@@ -234,16 +234,9 @@ def plot_sweep(records: list[dict], axes: list[str], out: Path, paper_schedule: 
                 np.nan if v is None else v)
         return g
 
-    panels = [("J = ∫Σ(u/u_ref)² dt", grid(lambda r: r["J"]), "viridis"),
-              ("peak |F_a| (N)", grid(lambda r: r["peak_F_a"]), "magma"),
-              ("peak |tau_f| (N·m)", grid(lambda r: r["peak_tau_f"]), "magma"),
-              ("status: " + ", ".join(f"{i} = {s}" for i, s in enumerate(statuses)),
-               grid(lambda r: statuses.index(r["status"])), "tab10"),
-              ("schedule differs from the paper's (1) or not (0)",
-               grid(lambda r: None if not r["schedule"] else
-                    float(r["schedule"] != paper_schedule)), "coolwarm")]
-    fig, axs = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.8))
-    for ax, (title, g, cmap) in zip(axs, panels):
+    chosen = panels(grid, rows)
+    fig, axs = plt.subplots(1, len(chosen), figsize=(4.2 * len(chosen), 3.8))
+    for ax, (name, g, cmap) in zip(axs, chosen):
         if yname is None:
             ax.plot(xs, g[0], "o-")
         else:
@@ -255,15 +248,32 @@ def plot_sweep(records: list[dict], axes: list[str], out: Path, paper_schedule: 
                 ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
             ax.set_ylabel(yname)
             fig.colorbar(im, ax=ax, shrink=0.8)
-        ax.set_title(title, fontsize=9)
+        ax.set_title(name, fontsize=9)
         ax.set_xlabel(xname)
-    fig.suptitle("Sweep" + (" at " + ", ".join(f"{k} = {v:g}" for k, v in rest.items())
-                            if rest else ""))
+    fig.suptitle(title + (" at " + ", ".join(f"{k} = {v:g}" for k, v in rest.items())
+                          if rest else ""))
     fig.tight_layout()
     path = out / "maps.png"
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return [path]
+
+
+def plot_sweep(records: list[dict], axes: list[str], out: Path, paper_schedule: str
+               ) -> list[Path]:
+    """Maps of an optimisation sweep: J, peak F_a, peak tau_f, status and schedule
+    change (`_sweep_maps`)."""
+    def panels(grid, rows):
+        statuses = sorted({r["status"] for r in rows})
+        return [("J = ∫Σ(u/u_ref)² dt", grid(lambda r: r["J"]), "viridis"),
+                ("peak |F_a| (N)", grid(lambda r: r["peak_F_a"]), "magma"),
+                ("peak |tau_f| (N·m)", grid(lambda r: r["peak_tau_f"]), "magma"),
+                ("status: " + ", ".join(f"{i} = {s}" for i, s in enumerate(statuses)),
+                 grid(lambda r: statuses.index(r["status"])), "tab10"),
+                ("schedule differs from the paper's (1) or not (0)",
+                 grid(lambda r: None if not r["schedule"] else
+                      float(r["schedule"] != paper_schedule)), "coolwarm")]
+    return _sweep_maps(records, axes, out, panels, "Sweep")
 
 
 def plot_truss(traj: Trajectory, params, path: Path, unusable=(), sites_held=None,
@@ -360,54 +370,19 @@ def plot_tracking(result, path: Path) -> Path:
 
 
 def plot_track_sweep(records: list[dict], axes: list[str], out: Path) -> list[Path]:
-    """maps.png of a tracking sweep over the first two axes (the others at their first
-    value): whether the climb succeeded, the gripper error, the largest grasp reaction
-    and the largest peak effort over its limit; one axis gives line plots."""
-    out = Path(out)
-    xname = axes[0]
-    yname = axes[1] if len(axes) > 1 else None
-    rest = {a: records[0][a] for a in axes[2:]}
-    rows = [r for r in records if all(r[a] == v for a, v in rest.items())]
-    xs = sorted({r[xname] for r in rows})
-    ys = sorted({r[yname] for r in rows}) if yname else [0.0]
-
-    def grid(value):
-        g = np.full((len(ys), len(xs)), np.nan)
-        for r in rows:
-            v = value(r)
-            g[ys.index(r[yname]) if yname else 0, xs.index(r[xname])] = (
-                np.nan if v is None else v)
-        return g
-
-    panels = [("climbed (1) or failed (0)", grid(lambda r: float(r["status"] == "climbed")),
-               "RdYlGn"),
-              ("log10 gripper RMS error (m)",
-               grid(lambda r: None if not r.get("gripper_rms_m") else
-                    np.log10(r["gripper_rms_m"])), "viridis"),
-              ("largest grasp reaction (N)", grid(lambda r: r.get("largest_reaction_N")),
-               "magma"),
-              ("largest peak effort / limit", grid(lambda r: r.get("peak_over_limit")),
-               "magma")]
-    fig, axs = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.8))
-    for ax, (title, g, cmap) in zip(axs, panels):
-        if yname is None:
-            ax.plot(xs, g[0], "o-")
-        else:
-            im = ax.imshow(g, origin="lower", aspect="auto", cmap=cmap)
-            ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])
-            ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
-            ax.set_ylabel(yname)
-            fig.colorbar(im, ax=ax, shrink=0.8)
-        ax.set_title(title, fontsize=9)
-        ax.set_xlabel(xname)
-    fig.suptitle("Tracking sweep" + (" at " + ", ".join(f"{k} = {v:g}"
-                                                         for k, v in rest.items())
-                                     if rest else ""))
-    fig.tight_layout()
-    path = out / "maps.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return [path]
+    """Maps of a tracking sweep: whether the climb succeeded, the gripper error, the
+    largest grasp reaction and the largest peak effort over its limit (`_sweep_maps`)."""
+    def panels(grid, rows):
+        return [("climbed (1) or failed (0)",
+                 grid(lambda r: float(r["status"] == "climbed")), "RdYlGn"),
+                ("log10 gripper RMS error (m)",
+                 grid(lambda r: None if not r.get("gripper_rms_m") else
+                      np.log10(r["gripper_rms_m"])), "viridis"),
+                ("largest grasp reaction (N)", grid(lambda r: r.get("largest_reaction_N")),
+                 "magma"),
+                ("largest peak effort / limit", grid(lambda r: r.get("peak_over_limit")),
+                 "magma")]
+    return _sweep_maps(records, axes, out, panels, "Tracking sweep")
 
 
 def plot_pareto(summary: dict, path: Path) -> Path:
