@@ -263,10 +263,11 @@ def cmd_optimise(args) -> int:
 
 
 def cmd_pareto(args) -> int:
-    from ocp.pareto import pareto_front
+    from ocp.pareto import check_front, pareto_front
     from ocp.search import check_schedule
     from .baseline import BaselineOptions, plan_baseline
     from .measures import run_measures
+    check_front(args.x, args.y, args.points)
     scenario = _scenario(args)
     params, o = scenario.params, scenario.options
     opts = _ocp_options(scenario)

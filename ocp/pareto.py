@@ -53,6 +53,15 @@ def _key(params, gait, opts, x, y, eps, schedule) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+def check_front(x: str, y: str, points: int) -> None:
+    """Raises InputError unless x and y are two different measures and points >= 2."""
+    if x not in MEASURES or y not in MEASURES or x == y:
+        raise InputError(f"--x {x!r} --y {y!r} are invalid: give two different measures "
+                         f"of {', '.join(MEASURES)}")
+    if not (isinstance(points, int) and points >= 2):
+        raise InputError(f"--points {points!r} is invalid: give an integer >= 2")
+
+
 def dominated(point: dict, front: list[dict], x: str, y: str) -> bool:
     """Some front point is no worse in both measures and better in one."""
     return any(p[x] <= point[x] + 1e-9 and p[y] <= point[y] + 1e-9
@@ -73,11 +82,7 @@ def pareto_front(params: Params, gait: Gait, opts: OCPOptions, x: str, y: str, p
     Raises:
         InputError: an unknown or repeated measure, or too few points.
     """
-    if x not in MEASURES or y not in MEASURES or x == y:
-        raise InputError(f"--x {x!r} --y {y!r} are invalid: give two different measures "
-                         f"of {', '.join(MEASURES)}")
-    if not (isinstance(points, int) and points >= 2):
-        raise InputError(f"--points {points!r} is invalid: give an integer >= 2")
+    check_front(x, y, points)
     out = Path(out)
     (out / "points").mkdir(parents=True, exist_ok=True)
     stream = sys.stderr if progress is True else (progress or None)

@@ -129,3 +129,16 @@ def test_a_time_effort_front_is_monotone_and_dominates_the_baseline(tmp_path):
     assert summary["references"]["baseline step"]["dominated"]
     assert (tmp_path / "pareto.png").stat().st_size > 10_000
     assert len((tmp_path / "pareto.csv").read_text().splitlines()) == 9
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["pareto", "--x", "time", "--y", "time"], "--x 'time' --y 'time' are invalid"),
+    (["pareto", "--points", "1"], "--points 1 is invalid"),
+    (["pareto", "--step-time", "1"], "--step-time '1' is invalid"),
+    (["optimise", "--objective", "peak", "--max-time", "-1"], "max-time = -1.0 is invalid"),
+])
+def test_bad_objective_arguments_exit_2_in_one_line(tmp_path, capsys, argv, words):
+    from climbot.cli import main
+    assert main([*argv, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0]
