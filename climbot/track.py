@@ -32,7 +32,6 @@ against the plant's parameters, which its summary.json carries.
 from __future__ import annotations
 
 import math
-import sys
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -634,7 +633,3 @@ def _segment(seg, engine, times, X, OUT, rq, opts, h, m, grip_p, grip_r, li) -> 
             "Mz_hat": ahat[:, 5] if adaptive else nan})
     return Segment(seg.step, seg.grasping, seg.moving, seg.passive, times[idx], q, qd, qdd, u,
                    extra=extra, info={"controller": opts.controller}, cycle=seg.cycle)
-
-
-def progress_stream(enabled: bool):
-    return sys.stderr if enabled else None
