@@ -466,8 +466,14 @@ class Transcription:
                 blocks.add(f"W{k}", 6, npp)
         blocks.add("L", nl, S)
         if measures:
+            # Every measure is laid out so that no constraint row or column is dense (a
+            # dense one makes CasADi's Jacobian coloring, and so the build and every
+            # evaluation, many times dearer): the peak's epigraph z has a copy per point,
+            # chained equal; effort and energy are running sums over the nodes, whose
+            # last entries the bounds and the objective take.
             blocks.add("T", 1, P)  # step durations, s (fixed by their bounds unless free)
-            blocks.add("Z", 1, 1)  # the peak's epigraph: |w| <= z at every point
+            blocks.add("Z", 1, P * npp)  # |w| <= z at every point of every phase
+            blocks.add("C", 2, P * N + 1)  # running effort and energy at the nodes
             for k in range(P):     # drawn power >= 0 and >= P per actuator and point, W
                 blocks.add(f"S{k}", 6, npp)
         self.blocks, self.nx = blocks, blocks.size
@@ -484,7 +490,6 @@ class Transcription:
         self._g, self._lbg, self._ubg, self._ng = [], [], [], 0
         self.joint_rows = []  # (first g row, coordinate indices, columns): bounded like q
         objective = 0
-        energy = 0
         energy_exact = 0  # ∫ Σ max(P, 0) (or ∫ Σ P with regeneration): for the reports
         self.power_rows = []  # per phase: first row of P - S <= 0 (6 x (2N+1) rows)
         self.vars = []
@@ -519,13 +524,17 @@ class Transcription:
                 power = power_function().map(npp)(u, rates, part["drives"])
                 drawn = blk[f"S{k}"] + part["drives"][12] * power  # regeneration: S = 0
                 self.power_rows.append(self._add(power - blk[f"S{k}"], -np.inf, 0.0))
-                energy += hstep / 6 * ca.dot(ca.DM(simpson), ca.sum1(drawn).T)
                 regen = part["drives"][12]
                 exact = regen * power + (1 - regen) * ca.fmax(power, 0)
                 energy_exact += hstep / 6 * ca.dot(ca.DM(simpson), ca.sum1(exact).T)
-                z = blk["Z"][0, 0]
-                self._add(wk_ - z, -np.inf, 0.0)
-                self._add(-wk_ - z, -np.inf, 0.0)
+                z = blk["Z"][:, k * npp:(k + 1) * npp]
+                self._add(wk_ - ca.repmat(z, 6, 1), -np.inf, 0.0)
+                self._add(-wk_ - ca.repmat(z, 6, 1), -np.inf, 0.0)
+                rates_ = ca.vertcat(run, ca.sum1(drawn))  # per point: Σ w², Σ drawn power
+                c = blk["C"][:, k * N:k * N + N + 1]
+                inc = hstep / 6 * (rates_[:, 0:npp - 1:2] + 4 * rates_[:, 1:npp:2]
+                                   + rates_[:, 2:npp:2])
+                self._add(c[:, 1:] - c[:, :N] - inc)
             if ph.end_angle:
                 q_end = qk[:, npp - 1]
                 pv.angle_row = self._add(q_end[2] + q_end[motor_index(ph.moving)],
@@ -554,10 +563,12 @@ class Transcription:
         if measures:
             total_time = ca.sum2(blk["T"])
             effort = objective
-            values_m = ca.vertcat(effort, energy, blk["Z"][0, 0], total_time)
-            # rows bounding effort, energy and time (set at solve time; peak: Z's bound)
-            self.measure_rows = {name: self._add(values_m[i], -np.inf, np.inf)
-                                 for i, name in enumerate(MEASURE_NAMES) if name != "peak"}
+            zs = blk["Z"]
+            self._add(zs[:, 1:] - zs[:, :-1])  # one peak: every copy equal
+            values_m = ca.vertcat(blk["C"][0, -1], blk["C"][1, -1], zs[0, 0], total_time)
+            # the time's row (bounded at solve time; effort, energy and peak are bounded
+            # through C's last column and Z)
+            self.measure_rows = {"time": self._add(total_time, -np.inf, np.inf)}
             objective = ca.dot(part["weights"], values_m)
             peak = ca.mmax(ca.fabs(ca.horzcat(*[blk[f"W{k}"] for k in range(P)])))
             self.measures_function = ca.Function(

@@ -4,7 +4,9 @@
 for `points` values of ε.  The ends are the two single-objective optima: min x alone
 gives the front's smallest x, and min y alone gives the x beyond which the bound no
 longer binds (the front's largest x; min y is solved from the default guess and from
-the min-x motion, and the better kept).  The ε are evenly spaced between them; the
+the min-x motion, and the better kept).  The ε are evenly spaced between them, the
+first 1 % of the span above min x (at min x itself the feasible set is nearly one
+motion, on the effort limits, and IPOPT may not converge there); the
 points are solved from the smallest ε up, each warm-started from the last.  The
 passive schedule is fixed at the y-optimum's: the search policy of `climbot optimise`
 runs once, for min y, and the front is traced with its best schedule (a schedule per
@@ -163,6 +165,9 @@ def pareto_front(params: Params, gait: Gait, opts: OCPOptions, x: str, y: str, p
                 + f"; {time.perf_counter() - t0:.0f} s")
         return rows
 
+    # at x = min x exactly the feasible set is (nearly) one motion, with the effort limits
+    # active; the front starts 1 % of the span inside it
+    lo = lo + 0.01 * (hi - lo)
     rows = trace(lo, hi, "")
     best = min((r for r in rows if r["valid"]), key=lambda r: r[y], default=None)
     inactive = [r for r in rows if r["valid"] and r[x] < r["eps"] - 1e-6 * abs(r["eps"])]

@@ -230,15 +230,21 @@ class GaitProblem:
             else:
                 lbx[sl] = ubx[sl] = st.duration
             start[sl] = min(max(st.duration, lbx[sl][0]), ubx[sl][0])
-        z = tr.blocks.col("Z", 0)
+        zs = slice(tr.blocks.offsets["Z"], tr.blocks.offsets["Z"] + tr.blocks.shapes["Z"][1])
         if objective.minimise == "peak" or objective.max_peak is not None:
-            lbx[z], ubx[z] = 0.0, objective.bound("peak")
+            lbx[zs], ubx[zs] = 0.0, objective.bound("peak")
             w = np.concatenate([start[sl] for pv in tr.vars for sl in pv.w_sl])
-            start[z] = min(float(np.abs(w).max()), ubx[z][0])
+            start[zs] = min(float(np.abs(w).max()), objective.bound("peak"))
         else:  # z at the effort limits' ratio: its rows repeat the effort bounds
             w_max = max(a / b for a, b in zip(params.limits.effort_limits(),
                                               params.limits.ratings()))
-            lbx[z] = ubx[z] = start[z] = w_max
+            lbx[zs] = ubx[zs] = start[zs] = w_max
+        c0 = tr.blocks.offsets["C"]
+        n_c = tr.blocks.shapes["C"][1]
+        lbx[c0:c0 + 2] = ubx[c0:c0 + 2] = 0.0  # the running sums start at zero
+        last = slice(c0 + 2 * (n_c - 1), c0 + 2 * n_c)
+        ubx[last] = [objective.bound("effort"), objective.bound("energy")]
+        start[c0:c0 + 2 * n_c] = 0.0
         for name, row in tr.measure_rows.items():
             lbg[row], ubg[row] = -np.inf, objective.bound(name)
         npp = 2 * tr.N + 1
