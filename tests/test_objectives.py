@@ -129,6 +129,13 @@ def test_a_time_effort_front_is_monotone_and_dominates_the_baseline(tmp_path):
     assert summary["references"]["baseline step"]["dominated"]
     assert (tmp_path / "pareto.png").stat().st_size > 10_000
     assert len((tmp_path / "pareto.csv").read_text().splitlines()) == 9
+    # a rerun loads every finished point instead of solving it again
+    records = sorted((tmp_path / "points").glob("*/point.json"))
+    before = {p: p.stat().st_mtime_ns for p in records}
+    again = pareto_front(PARAMS, gait, OPTS, "time", "effort", 8, tmp_path,
+                         schedule=("tau_e",), progress=False, references=base)
+    assert [p["effort"] for p in again["points"]] == [p["effort"] for p in summary["points"]]
+    assert {p: p.stat().st_mtime_ns for p in records} == before
 
 
 @pytest.mark.parametrize("argv, words", [
