@@ -164,7 +164,7 @@ class ClimbotPlant:
         self.params, self.opts = plant, opts
         self.theta = plant.robot.vector()
         sym = symbolic_model()
-        self._mass, self._grippers = sym.mass_matrix, sym.grippers
+        self._mass = sym.mass_matrix
         self._sym = sym
         self._buffers: dict = {}
 
@@ -204,9 +204,6 @@ class ClimbotPlant:
         X = np.vstack(xs)
         self.q, self.qd = X[-1, :NQ], X[-1, NQ:2 * NQ]
         return X, np.vstack(outs)
-
-    def grippers(self, q) -> np.ndarray:
-        return np.asarray(self._grippers(q, self.theta))
 
     def grasp(self, pair):
         """Close the new pair where the grippers are: plastic impact onto its grasps."""
@@ -248,16 +245,6 @@ class MujocoPlant:
         self._mj.mj_forward(self.model, d)
         self.pair = ""
         self.grasp(pair, project=False)
-
-    def grippers(self, q) -> np.ndarray:
-        d = self.data
-        saved = d.qpos.copy()
-        d.qpos[self.perm] = q
-        self._mj.mj_kinematics(self.model, d)
-        out = np.column_stack([d.site_xpos[self.sites[k]][:2] for k in LIMBS])
-        d.qpos[:] = saved
-        self._mj.mj_kinematics(self.model, d)
-        return out
 
     def grasp(self, pair, project=True):
         """Activate the grasps of `pair`, each anchored where its gripper is now; project
@@ -340,7 +327,9 @@ class MujocoPlant:
 
     def rigid_accelerations(self, pair, q, qd, u) -> np.ndarray:
         from .mujoco_model import MujocoReplica
-        rep = self._replicas.setdefault(pair, MujocoReplica(self.params.robot, pair))
+        if pair not in self._replicas:  # one MuJoCo model per pair, not per sample
+            self._replicas[pair] = MujocoReplica(self.params.robot, pair)
+        rep = self._replicas[pair]
         return rep.rigid_accelerations(q, qd, u, self.wrench if np.any(self.wrench) else None)
 
     def state(self):

@@ -105,7 +105,9 @@ def verify_file(path: Path, tol: float = 1e-6, plot: bool = True) -> VerifyRepor
     replicas: dict[str, MujocoReplica] = {}
     t_all, ours, theirs = [], [], []
     for seg in traj.segments:
-        rep = replicas.setdefault(seg.grasping, MujocoReplica(params.robot, seg.grasping))
+        if seg.grasping not in replicas:  # built once per pair, not once per segment
+            replicas[seg.grasping] = MujocoReplica(params.robot, seg.grasping)
+        rep = replicas[seg.grasping]
         load = None
         if "Fx" in seg.extra:
             load = np.column_stack([np.nan_to_num(seg.extra[c]) for c in ("Fx", "Fy", "Mz")])
