@@ -744,14 +744,30 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     interrupts.install()
     try:
-        return args.run(args)
+        code = args.run(args)
     except InputError as exc:  # only the project's own: anything else is a bug, with traceback
         print(f"climbot {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"\nclimbot {args.command}: interrupted; what had finished is on disk, and the "
-              f"same command resumes", file=sys.stderr)
-        return 130
+        return _interrupted(args.command)
+    except Exception as exc:
+        if not interrupts.requested():
+            raise
+        # CasADi swallows a KeyboardInterrupt raised inside its own calls and fails
+        # them instead: after a Ctrl-C, such a failure is the interrupt's doing
+        print(f"climbot {args.command}: stopped in the middle of a call "
+              f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})",
+              file=sys.stderr)
+        return _interrupted(args.command)
+    if interrupts.requested() and code != 0:  # a run that gave up because it was stopped
+        return _interrupted(args.command)
+    return code
+
+
+def _interrupted(command: str) -> int:
+    print(f"\nclimbot {command}: interrupted; what had finished is on disk, and the same "
+          f"command resumes", file=sys.stderr)
+    return 130
 
 
 if __name__ == "__main__":

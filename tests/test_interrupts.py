@@ -71,8 +71,9 @@ def test_ctrl_c_stops_at_once_and_caches_only_finished_solves(tmp_path, workers)
                   "--no-animation"], log)
     wait_for(log, "[1/32]", proc)
     os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
-    assert proc.wait(timeout=30) == 130
+    code = proc.wait(timeout=30)
     text = log.read_text()
+    assert code == 130, text
     assert "Traceback" not in text
     assert text.strip().splitlines()[-1].startswith("climbot optimise: interrupted;")
     finished = text.count("relaxation: ") + len(re.findall(r"\] \[\d+/32\] ", text))
