@@ -312,6 +312,65 @@ def cmd_pareto(args) -> int:
     return 0 if summary["valid_points"] == len(summary["points"]) else 1
 
 
+def cmd_design(args) -> int:
+    from ocp.design import DesignFailed, DesignSpace, run_design
+    from ocp.search import check_schedule
+    from ocp.sweep import parse_axis
+    from .gait import boundary_configurations
+    scenario = _scenario(args)
+    space = DesignSpace.parse(args.free, args.bounds, args.masses, args.stroke_rule == "on")
+    opts = _ocp_options(scenario, _objective(args))
+    _check_workers(args.workers)
+    if opts.objective is not None and opts.objective.free_time:
+        raise InputError("--objective time (or --max-time) frees the durations: the design "
+                         "keeps each step's duration; use effort, energy or peak")
+    cases = []
+    if args.trusses is None:
+        cases.append((f"W={scenario.params.truss.W:g}", scenario))
+    else:
+        key, sep, axis = args.trusses.partition("=")
+        if not sep or key.strip() not in ("W", "h", "H"):
+            raise InputError(f"--trusses {args.trusses!r} is invalid: write KEY=AXIS with KEY "
+                             f"one of W, h, H, e.g. W=0.36:0.44:5")
+        for value in parse_axis(f"trusses {key.strip()}", axis):
+            cases.append((f"{key.strip()}={value:g}",
+                          scenario.with_values({f"truss.{key.strip()}": value})))
+    built = []
+    for name, sc in cases:
+        gait = sc.climb()
+        boundary_configurations(sc.params, gait)  # an unreachable case fails here
+        space.check_inside(sc.params)
+        built.append((name, sc.params, gait))
+    gait = built[0][2]
+    schedule = None if args.schedule is None else check_schedule(
+        gait, (0, len(gait.steps) - 1), tuple(p.strip() for p in args.schedule.split(",")),
+        scenario.options.design_space)
+    from ocp.step import check_home_ends
+    for name, _, g in built:
+        try:
+            check_home_ends(g, 0, len(g.steps) - 1)
+        except ValueError as exc:
+            raise InputError(f"{name}: {exc}") from None
+    writable_folder(args.out)
+    print(f"climbot design: {', '.join(space.free)} free ("
+          + ", ".join(f"{n} in [{lo:g}, {hi:g}] m" for n, lo, hi in
+                      zip(space.free, space.lower, space.upper))
+          + f"), masses {space.masses}, stroke rule {args.stroke_rule}; {args.over} of "
+          f"{len(built)} case(s); N = {opts.N}, collisions "
+          f"{'on' if scenario.params.collision.enabled else 'off'}", file=sys.stderr)
+    try:
+        summary = run_design(built, space, opts, Path(args.out), args.over, schedule,
+                             args.workers, pictures=not args.no_pictures)
+    except DesignFailed as exc:
+        print(f"climbot design: {exc}", file=sys.stderr)
+        return 1
+    print(Path(args.out, "design.md").read_text())
+    print(f"wrote design.json, design.md{'' if args.no_pictures else ', design.png'}, "
+          f"start/ and design/ (trajectory.csv, summary.json, actuators.md per case) to "
+          f"{args.out}")
+    return 0 if summary["status"] == "ok" else 1
+
+
 def cmd_config(args) -> int:
     from .files import atomic_write_text
     from .scenario import Scenario, load, to_toml
@@ -394,7 +453,8 @@ def cmd_sweep(args) -> int:
                                  "add --track TRAJECTORY")
             continue
         scenario.with_values({key: values[0]}, reach=False)
-    opts = SweepOptions(OCPOptions(), args.schedules, args.point_time_limit, track)
+    opts = SweepOptions(OCPOptions(), args.schedules, args.point_time_limit, track,
+                        args.masses)
     resolve_backend(opts.ocp.backend)
     size = int(np.prod([len(v) for v in axes.values()]))
     if size > LARGE_SWEEP and not args.large:
@@ -680,6 +740,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results/pareto", help="output folder")
     p.set_defaults(run=cmd_pareto)
 
+    p = sub.add_parser("design", help="optimise robot dimensions together with the climb "
+                                      "(co-design), over one or several trusses")
+    _truss_args(p)
+    p.add_argument("--free", required=True, metavar="NAME,NAME",
+                   help="the free parameters: robot.b, robot.L1, robot.L2, limits.d_max")
+    p.add_argument("--bounds", default=None, metavar="NAME=LO:HI,...",
+                   help="their bounds, m (default b 0.1:0.4, L1 and L2 0.05:0.2, d_max "
+                        "0.05:0.2)")
+    p.add_argument("--masses", default="follow", choices=("follow", "fixed"),
+                   help="follow (default): masses and inertias follow the lengths by the "
+                        "density rule (climbot.density); fixed: they stay the scenario's")
+    p.add_argument("--stroke-rule", default="on", choices=("on", "off"),
+                   help="on (default): the stroke fits in the cylinder, d_max <= L1")
+    p.add_argument("--trusses", default=None, metavar="KEY=AXIS",
+                   help="design over several trusses, e.g. W=0.36:0.44:5 (default: the "
+                        "scenario's truss only)")
+    p.add_argument("--over", default="mean", choices=("mean", "worst"),
+                   help="minimise the mean (default) or the worst case's objective")
+    p.add_argument("--schedule", default=None, metavar="a,b,c,d,e",
+                   help="fix every case's passive schedule instead of searching it")
+    _objective_args(p)
+    p.add_argument("--N", type=int, default=None, help="collocation intervals per step (40)")
+    p.add_argument("--collisions", default=None, choices=("on", "off"),
+                   help="the collision model (default: the scenario's, on)")
+    p.add_argument("--workers", type=int, default=1, help="processes for the searches")
+    p.add_argument("--no-pictures", action="store_true", help="do not draw design.png")
+    p.add_argument("--out", default="results/design", help="output folder")
+    p.set_defaults(run=cmd_design)
+
     p = sub.add_parser("manipulate", help="feedback linearisation against adaptive force "
                                           "control under the paper's unknown load")
     _truss_args(p)
@@ -726,6 +815,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --track: the plant (default climbot)")
     p.add_argument("--interpreted", action="store_true",
                    help="with --track: do not compile the loop (no C compiler needed)")
+    p.add_argument("--masses", default="fixed", choices=("fixed", "follow"),
+                   help="follow: each point's masses and inertias follow its lengths by "
+                        "the density rule (climbot.density), as climbot design's do")
     p.add_argument("--continuation", action="store_true",
                    help="warm-start each point from its nearest solved neighbour (in waves "
                         "from the grid's centre); off by default, see scripts/bench_sweep.py")

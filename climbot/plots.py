@@ -405,3 +405,50 @@ def plot_pareto(summary: dict, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
+
+
+def plot_design(summary: dict, start_params: list, design_params: list, path: Path) -> Path:
+    """design.png: each case's J for the starting robot and the design (left), and both
+    robots at home on the first case's truss, the design's full stroke dashed (right)."""
+    from .closure import home_pose
+    from .dynamics import model_for
+    from .kinematics import jack_index
+    from .params import LIMBS
+    cases = summary["cases"]
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.8),
+                                  gridspec_kw={"width_ratios": [1.4, 1]})
+    idx = np.arange(len(cases))
+    ax.bar(idx - 0.2, [c["start_J"] for c in cases], 0.4, label="starting robot", color="0.6")
+    ax.bar(idx + 0.2, [c["design_J"] for c in cases], 0.4, label="design", color="tab:blue")
+    ax.set_xticks(idx, [c["case"] for c in cases], rotation=20 if len(cases) > 3 else 0)
+    ax.set_ylabel("effort J (optimised motion)")
+    ax.set_title(f"{summary['over']} J {summary['start_objective']:.4f} → "
+                 f"{summary['objective']:.4f}", fontsize=10)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend()
+    truss = start_params[0].truss
+    for x in (0.0, truss.W):
+        ax2.plot([x, x], [-0.05, 0.5], color="0.7", lw=4, zorder=0)
+    for params, colour, name in ((start_params[0], "0.5", "starting robot"),
+                                 (design_params[0], "tab:blue", "design")):
+        model = model_for(params)
+        q = home_pose(params)
+        verts = np.asarray(model.vertices(q)).T
+        grips = np.asarray(model.grippers(q))
+        ax2.plot(*np.vstack([verts, verts[:1]]).T, color=colour, lw=2, label=name)
+        for k in range(len(LIMBS)):
+            ax2.plot([verts[k][0], grips[0, k]], [verts[k][1], grips[1, k]], color=colour,
+                     lw=3, solid_capstyle="round")
+        reach = q.copy()
+        for limb in LIMBS:
+            reach[jack_index(limb)] = params.limits.d_max
+        far = np.asarray(model.grippers(reach))
+        ax2.plot([grips[0, 2], far[0, 2]], [grips[1, 2], far[1, 2]], "--", color=colour, lw=1)
+    ax2.set_aspect("equal")
+    ax2.set_title(", ".join(f"{k.split('.')[1]} {v:.4f} m" for k, v in
+                            summary["design"].items()), fontsize=9)
+    ax2.legend(fontsize=8, loc="lower center")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

@@ -417,6 +417,8 @@ class Transcription:
         vars: per phase, a PhaseVars (effort slices, margin and angle rows).
         values: Function(x, p) -> per phase q, v, a, w, r (each rows x (2N+1), the
             points in time order): every quantity at every point, recovered from x.
+        nlp_function: Function(x, p) -> (f, g), the NLP itself (an "sx" one can be
+            called on SX symbols: `ocp.design` composes several with shared parameters).
         lbx, ubx, lbg, ubg: the default bounds; callers copy and specialise them.
         build_time: seconds spent building the NLP and the solver.
     """
@@ -582,6 +584,7 @@ class Transcription:
         opts = {**DEFAULT_OPTIONS, "iteration_callback": self._stop, **(ipopt_options or {})}
         self.options = {k: v for k, v in opts.items() if k != "iteration_callback"}
         nlp = {"x": x, "p": p, "f": objective, "g": g}
+        self.nlp_function = ca.Function("nlp", [x, p], [objective, g], ["x", "p"], ["f", "g"])
         if backend == "compiled":
             self.library = _compiled_library(nlp)
             self.solver = ca.nlpsol("climbot_ocp", "ipopt", str(self.library), opts)

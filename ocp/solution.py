@@ -65,6 +65,9 @@ class OCPResult:
         passive: passive effort per phase ("" where all six are active).
         trajectory: the sampled solution (nodes and midpoints), also when invalid.
         x: the raw decision vector (for warm starts).
+        lam_g, lam_x, lam_p: IPOPT's multipliers of g, of x's bounds and of p, in
+            CasADi's sign (the optimal cost's sensitivity to an active bound or to p is
+            minus the multiplier).
         config: plain data describing the problem and options.
         solver: the solver's normalised statistics (ocp.solver.SolverStats).
         measures: effort, energy, peak and time at the collocation points, in a problem
@@ -87,6 +90,8 @@ class OCPResult:
     config: dict = field(default_factory=dict)
     solver: SolverStats | None = None
     measures: dict | None = None
+    lam_x: np.ndarray = field(repr=False, default=None)
+    lam_p: np.ndarray = field(repr=False, default=None)
 
     def stats(self) -> dict:
         """JSON-ready solver statistics."""
@@ -181,17 +186,20 @@ def det_signs(tr: Transcription, model: RobotModel, guess: Guess) -> dict:
 
 def solve(tr: Transcription, model: RobotModel, limits: Limits, p: np.ndarray, bounds,
           x0: np.ndarray, times: list, passive: tuple, steps: tuple, cycles: tuple,
-          config: dict) -> OCPResult:
+          config: dict, solver=None, multipliers: tuple | None = None) -> OCPResult:
     """Run IPOPT and wrap the outcome in an OCPResult (never raises on failure).
 
     `model` and `limits` are the robot p describes: the result's efforts and
-    residuals are recomputed with them."""
+    residuals are recomputed with them.  `solver` (default the transcription's) and
+    `multipliers` (lam_x0, lam_g0) serve a warm start (`ocp.design`)."""
     lbx, ubx, lbg, ubg = bounds
+    solver = solver or tr.solver
+    warm = {} if multipliers is None else {"lam_x0": multipliers[0], "lam_g0": multipliers[1]}
     t0 = time.perf_counter()
     with interrupts.solving():  # an interrupt stops IPOPT, then raises here: no result
-        sol = tr.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **warm)
     solve_time = time.perf_counter() - t0
-    stats = tr.solver.stats()
+    stats = solver.stats()
     normalised = ipopt_stats(stats, solve_time, tr.options, tr.backend)
     x = np.asarray(sol["x"]).ravel()
     g = np.asarray(sol["g"]).ravel()
@@ -209,7 +217,8 @@ def solve(tr: Transcription, model: RobotModel, limits: Limits, p: np.ndarray, b
     return OCPResult(bool(stats["success"]), stats["return_status"], valid,
                      float(sol["f"]), int(stats["iter_count"]), solve_time, tr.build_time,
                      viol, dyn_res, tuple(passive), traj, x,
-                     np.asarray(sol["lam_g"]).ravel(), config, normalised, measures)
+                     np.asarray(sol["lam_g"]).ravel(), config, normalised, measures,
+                     np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_p"]).ravel())
 
 
 def extract(tr: Transcription, model: RobotModel, limits: Limits, x: np.ndarray,

@@ -38,7 +38,7 @@ import numpy as np
 from climbot.baseline import joint_quintic_segment
 from climbot.dynamics import model_for
 from climbot.gait import Gait, boundary_configurations
-from climbot.kinematics import EFFORTS, JACK_OF, MOTOR_OF
+from climbot.kinematics import EFFORTS, JACK_OF, MOTOR_OF, jack_index, motor_index
 from climbot.params import LIMBS, CollisionModel, Params
 
 from .collocation import (BACKENDS, FORMS, CollisionStructure, PhaseDef,
@@ -155,25 +155,35 @@ class GaitProblem:
             moving one on the site it releases) instead of fixing it at the boundary
             pose; the last step must then have a target.  A planner's transition
             between stances whose chassis pose is free.
+        free_ends: do not fix the home poses at the ends to numbers: hold their
+            definition instead (grippers a and b on their sites by the pins, psi = 0, the
+            jacks at 0, limb c straight up; `HOME_COORDINATES`), so that they follow the
+            robot's dimensions.  The whole of a gait that starts at home and ends its
+            cycle at home raised.  Co-design's problem (`ocp.design`).
     """
 
     def __init__(self, gait: Gait, first: int, last: int, opts: OCPOptions,
-                 collision: CollisionModel, free_start: bool = False):
+                 collision: CollisionModel, free_start: bool = False,
+                 free_ends: bool = False):
         n = len(gait.steps)
         if not (0 <= first <= last < n):
             raise ValueError(f"steps {first + 1}..{last + 1} are invalid: the gait has "
                              f"steps 1..{n}")
         self.first, self.last, self.opts = first, last, opts
-        self.free_start = free_start
+        self.free_start, self.free_ends = free_start, free_ends
+        if free_ends:
+            check_home_ends(gait, first, last)
         self.structure = CollisionStructure.of(collision)
         phases, n_slots = phase_structure(gait, first, last, free_start)
-        self.signature = _signature(gait, first, last, free_start)
+        self.signature = _signature(gait, first, last, free_start, free_ends)
         n_state = len(phases) * 2 * opts.N + 1
-        fixed = [] if free_start else [0]
+        fixed = [] if free_start or free_ends else [0]
         if gait.steps[last].target is None:
             if free_start:
                 raise ValueError("a problem with a free start must end with a grasp")
-            fixed.append(n_state - 1)
+            if not free_ends:
+                fixed.append(n_state - 1)
+        self.home_points = (0, n_state - 1) if free_ends else ()
         measures = opts.objective is not None
         # gcc takes many minutes over the NLP with the measures (N = 10: over 5 min, where
         # the plain cycle's takes one at N = 40), so "auto" interprets it
@@ -185,7 +195,8 @@ class GaitProblem:
 
     # -------------------------------------------------------------- pieces
     def _steps(self, gait: Gait):
-        if _signature(gait, self.first, self.last, self.free_start) != self.signature:
+        if _signature(gait, self.first, self.last, self.free_start,
+                      self.free_ends) != self.signature:
             raise ValueError("this problem was built for another gait structure (grasping "
                              "pairs, targets, reference passive joints); build a new one")
         return gait.steps[self.first:self.last + 1]
@@ -276,10 +287,16 @@ class GaitProblem:
             out[k] = {MOTOR_OF[limb]: frac * abs(float(dets[i])) for i, limb in enumerate(ph.pair)}
         return out
 
+    def _motion(self, x: np.ndarray, params: Params, gait: Gait, objective) -> Guess:
+        """The configurations of a decision vector, as a Guess (q only)."""
+        tr = self.transcription
+        qs = [q for q, *_ in tr.unpack(np.asarray(x, float), self.p(params, gait, objective))]
+        return Guess(qs, [], [], [], [])
+
     # --------------------------------------------------------------- solve
     def solve(self, passive: tuple, params: Params, gait: Gait,
-              x0: np.ndarray | None = None, objective: Objective | None = None
-              ) -> OCPResult:
+              x0: np.ndarray | None = None, objective: Objective | None = None,
+              signs_from_start: bool = False) -> OCPResult:
         """Solve for one passive schedule (one name or "" per step) on one robot and gait.
 
         Args:
@@ -289,7 +306,21 @@ class GaitProblem:
             x0: a warm start (a previous result's x); default: the consistent baseline.
             objective: what to minimise, in a problem built with the measures (default:
                 the options' objective).
+            signs_from_start: take the sign each margin determinant keeps from x0's
+                motion instead of the baseline's (a motion of another robot continued:
+                the co-design's; the baseline of this one may pass a singularity on the
+                other side).
         """
+        prep = self.prepare(passive, params, gait, x0, objective, signs_from_start)
+        return solve(self.transcription, model_for(params), params.limits, prep.p,
+                     prep.bounds, prep.start, prep.times, tuple(passive), prep.steps,
+                     prep.cycles, prep.config)
+
+    def prepare(self, passive: tuple, params: Params, gait: Gait,
+                x0: np.ndarray | None = None, objective: Objective | None = None,
+                signs_from_start: bool = False) -> "Prepared":
+        """Everything `solve` hands IPOPT, checked, without solving (the arguments as
+        `solve`'s)."""
         steps = self._steps(gait)
         if len(passive) != len(steps):
             raise ValueError(f"passive = {passive!r}: give one entry per step "
@@ -307,12 +338,17 @@ class GaitProblem:
         end_angle = {0: approach_angle(params, gait)} if tr.phases[0].end_angle else {}
         bounds = bounds_for(tr, params.limits, tuple(passive), self._fixed_q(configs),
                             end_angle, self.margins(params, configs),
-                            det_signs(tr, model, guess))
+                            det_signs(tr, model, guess if not (signs_from_start and x0 is not None)
+                                      else self._motion(x0, params, gait, objective)))
         start = (pack_guess(tr, guess, model, params.limits, params.collision) if x0 is None
                  else np.array(x0, float))
         objective = objective or self.opts.objective
         if tr.measures:
             self._measure_bounds(bounds, start, objective or Objective(), steps, params)
+        for s in self.home_points:
+            sl = tr.node_q[s]
+            for i, value in HOME_COORDINATES.items():
+                bounds[0][sl.start + i] = bounds[1][sl.start + i] = value
         start = np.clip(start, bounds[0], bounds[1])
         times = collocation_times(self.opts.N, [st.duration for st in steps],
                                   gait.start_times()[self.first])
@@ -321,43 +357,79 @@ class GaitProblem:
                   "collisions": params.collision.enabled, "nlp_size": list(tr.nlp_size)}
         if objective is not None:
             config["objective"] = objective.__dict__
-        return solve(tr, model, params.limits, self.p(params, gait, objective), bounds, start,
-                     times,
-                     tuple(passive), tuple(st.index for st in steps),
-                     tuple(st.cycle for st in steps), config)
+        return Prepared(self.p(params, gait, objective), bounds, start, times,
+                        tuple(st.index for st in steps), tuple(st.cycle for st in steps),
+                        config)
 
 
-def _signature(gait: Gait, first: int, last: int, free_start: bool = False) -> tuple:
+@dataclass(frozen=True)
+class Prepared:
+    """One solve's data: p, (lbx, ubx, lbg, ubg), the start x, the sample times, and the
+    steps' indices, cycles and plain-data config."""
+
+    p: np.ndarray
+    bounds: tuple
+    start: np.ndarray
+    times: list
+    steps: tuple
+    cycles: tuple
+    config: dict
+
+
+HOME_COORDINATES = {2: 0.0, jack_index("a"): 0.0, jack_index("b"): 0.0, jack_index("c"): 0.0,
+                    motor_index("c"): math.pi / 2}
+"""Home's coordinates by index in q (MODEL.md): psi, the three jacks and phi_c; grippers a
+and b on their sites close it (`climbot.closure.home_pose`)."""
+
+
+def check_home_ends(gait: Gait, first: int, last: int) -> None:
+    """Raise ValueError unless steps first..last start at home (the gait's first step, a
+    and b grasping their home sites) and end their cycle at home raised (a and b
+    grasping)."""
+    st0, st1 = gait.steps[first], gait.steps[last]
+    home = {"a": (0, 0.0), "b": (1, 0.0)}
+    holds0 = {k: (s.pole, s.height) for k, s in st0.holds}
+    if first != 0 or holds0 != home:
+        raise ValueError(f"the design needs a gait whose first step starts at home (a at "
+                         f"pole 0, b at pole 1, height 0); step {st0.index} holds "
+                         f"{', '.join(f'{k} at {v[0]}:{v[1]:g}' for k, v in holds0.items())}")
+    if not (st1.ends_cycle and st1.target is None and set(st1.grasping) == {"a", "b"}):
+        raise ValueError(f"the design needs a gait whose last step ends its cycle at home "
+                         f"raised, with a and b grasping; step {st1.index} does not")
+
+
+def _signature(gait: Gait, first: int, last: int, free_start: bool = False,
+               free_ends: bool = False) -> tuple:
     head = ("free", gait.steps[first].release is not None) if free_start else (first == 0,)
+    if free_ends:
+        head += ("free_ends",)
     return tuple((st.grasping, st.target is not None, st.passive)
                  for st in gait.steps[first:last + 1]) + head
 
 
 def gait_problem(gait: Gait, first: int, last: int, opts: OCPOptions,
-                 collision: CollisionModel, free_start: bool = False) -> GaitProblem:
+                 collision: CollisionModel, free_start: bool = False,
+                 free_ends: bool = False) -> GaitProblem:
     """Cached GaitProblem, built once per gait structure, options and collision shape.
 
     Robot parameters, limits, truss, sites and durations are not part of the
     key: they enter the NLP through p and the bounds at solve time.
     """
-    return _gait_problem(_signature(gait, first, last, free_start), first, last, opts,
-                         CollisionStructure.of(collision), gait, collision)
-
-
-_PROBLEMS: dict = {}
-"""Built problems by structure key, oldest first (at most 8 kept)."""
-
-
-def _gait_problem(signature, first, last, opts, structure, gait, collision) -> GaitProblem:
+    signature = _signature(gait, first, last, free_start, free_ends)
     # an objective's numbers are data: one problem with the measures serves them all
     key = (signature, first, last,
-           replace(opts, objective=None if opts.objective is None else Objective()), structure)
+           replace(opts, objective=None if opts.objective is None else Objective()),
+           CollisionStructure.of(collision))
     if key not in _PROBLEMS:
         if len(_PROBLEMS) >= 8:
             _PROBLEMS.pop(next(iter(_PROBLEMS)))
         _PROBLEMS[key] = GaitProblem(gait, first, last, opts, collision,
-                                     free_start=signature[-2] == "free")
+                                     free_start=free_start, free_ends=free_ends)
     return _PROBLEMS[key]
+
+
+_PROBLEMS: dict = {}
+"""Built problems by structure key, oldest first (at most 8 kept)."""
 
 
 def baseline_guess(params: Params, gait: Gait, first: int, last: int, passive: tuple,

@@ -51,6 +51,7 @@ from climbot.closure import UnreachableError
 from climbot.errors import InputError
 from climbot.files import atomic_write_json, atomic_write_text, set_aside
 from climbot.gait import PAPER_PASSIVE, BoundaryError, boundary_configurations
+from climbot.density import follow_lengths
 from climbot.kinematics import EFFORTS
 from climbot.scenario import Scenario, ScenarioError, check, scenario_to_dict
 
@@ -129,17 +130,22 @@ class SweepOptions:
         point_time_limit: wall seconds per point; solves stop there (IPOPT's
             max_wall_time), and the point is recorded as "timeout".
         track: fly this trajectory at every point instead of optimising (None).
+        masses: "fixed", or "follow": each point's masses and inertias follow its lengths
+            from the base scenario's robot by `climbot.density` (as `climbot design`'s).
     """
 
     ocp: OCPOptions = OCPOptions()
     schedules: str = "search"
     point_time_limit: float = 1800.0
     track: "TrackSweep | None" = None
+    masses: str = "fixed"
 
     def __post_init__(self):
         if self.schedules not in SCHEDULES:
             raise ValueError(f"schedules = {self.schedules!r} is invalid: use one of "
                              f"{', '.join(SCHEDULES)}")
+        if self.masses not in ("fixed", "follow"):
+            raise ValueError(f"masses = {self.masses!r} is invalid: use fixed or follow")
         if not (self.point_time_limit > 0):
             raise ValueError(f"point_time_limit = {self.point_time_limit!r} s must be > 0")
 
@@ -386,6 +392,12 @@ def run_sweep(base: Scenario, axes: dict, opts: SweepOptions, out: Path, workers
                             f"a tracking sweep only: add --track TRAJECTORY")
     points = [base.with_values({k: v for k, v in values.items() if k not in TRACK_AXES},
                                reach=False) for values in grid]  # bad keys: at once
+    if opts.masses == "follow":
+        try:
+            points = [replace(pt, params=replace(pt.params, robot=follow_lengths(
+                base.params.robot, pt.params.robot))) for pt in points]
+        except ValueError as exc:
+            raise ScenarioError(f"--masses follow: {exc}") from None
     keys = [point_key(p, opts, {k: v for k, v in g.items() if k in TRACK_AXES})
             for p, g in zip(points, grid)]
     columns = RESULT_COLUMNS if opts.track is None else TRACK_COLUMNS

@@ -1,0 +1,191 @@
+"""Co-design (`climbot design`, ocp.design) and the density rule.
+
+The physics checks: the multipliers' gradient of the optimal J against finite
+differences of re-solved optima; the free-ends problem's home poses against
+climbot.closure's Newton solution; the design's trajectory against MuJoCo; a design
+that its fixed-design solve reproduces and that no neighbouring robot beats.  N is
+small and the collision model off to keep them fast; the optima there are not the
+physical ones, but they are the NLP's.
+"""
+
+import json
+import subprocess
+import sys
+from dataclasses import replace
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from climbot.density import follow_lengths, robot_values
+from climbot.dynamics import model_for
+from climbot.gait import PAPER_PASSIVE, paper_gait
+from climbot.params import ROBOT_FIELDS, Params, RobotParams
+from ocp.design import DesignProblem, DesignSpace, Case, run_design, sensitivities, warm_solver
+from ocp.solution import solve
+from ocp.step import OCPOptions, gait_problem
+
+CLIMBOT = [sys.executable, "-m", "climbot.cli"]
+FREE = Params(collision=replace(Params().collision, enabled=False))
+GAIT = paper_gait(FREE)
+OPTS = OCPOptions(N=8, backend="sx")
+SPACE = DesignSpace.parse("robot.L2,limits.d_max")
+
+
+def test_density_rule_scales_rods_and_plate_and_agrees_symbolically():
+    ref = RobotParams()
+    robot = follow_lengths(ref, replace(ref, L2=0.05, b=0.3))
+    assert robot.m_piston == pytest.approx(ref.m_piston / 2)
+    assert robot.I_piston == pytest.approx(ref.I_piston / 8)
+    assert robot.m_chassis == pytest.approx(ref.m_chassis * 1.5 ** 2)
+    assert robot.I_chassis == pytest.approx(ref.I_chassis * 1.5 ** 4)
+    assert (robot.m_cylinder, robot.I_cylinder) == (ref.m_cylinder, ref.I_cylinder)
+    L2, b = ca.SX.sym("L2"), ca.SX.sym("b")
+    expr = robot_values(ref, {"L2": L2, "b": b})
+    f = ca.Function("f", [L2, b], [ca.vertcat(*[expr[n] for n in ROBOT_FIELDS])])
+    assert np.allclose(np.asarray(f(0.05, 0.3)).ravel(), robot.vector(), rtol=1e-14)
+    with pytest.raises(ValueError, match="m_piston is set by the density rule"):
+        follow_lengths(ref, replace(ref, L2=0.05, m_piston=3.0))
+
+
+def test_free_ends_problem_is_the_fixed_one_and_its_home_is_closures():
+    """Home held by its definition instead of by numbers: the standard optimum is a
+    feasible point of the free-ends problem with the same cost, and the free-ends
+    optimum's home poses are home_pose's (so it is feasible for the standard one)."""
+    from climbot.closure import home_pose
+    std = gait_problem(GAIT, 0, 4, OPTS, FREE.collision)
+    free = gait_problem(GAIT, 0, 4, OPTS, FREE.collision, free_ends=True)
+    a = std.solve(PAPER_PASSIVE, FREE, GAIT)
+    assert a.valid
+    prep = free.prepare(PAPER_PASSIVE, FREE, GAIT, a.x, signs_from_start=True)
+    lbx, ubx, lbg, ubg = prep.bounds
+    f, g = (np.asarray(v).ravel() for v in free.transcription.nlp_function(a.x, prep.p))
+    assert f[0] == pytest.approx(a.cost, abs=1e-12)
+    assert max(np.max(lbg - g), np.max(g - ubg), np.max(lbx - a.x), np.max(a.x - ubx)) < 1e-9
+    assert len(g) > len(std.transcription.lbg)  # it does hold home by rows of its own
+    b = free.solve(PAPER_PASSIVE, FREE, GAIT, a.x)
+    assert b.valid
+    tr = free.transcription
+    assert np.allclose(b.x[tr.node_q[0]], home_pose(FREE), atol=1e-9)
+    assert np.allclose(b.x[tr.node_q[tr.n_state - 1]], home_pose(FREE, lift=GAIT.rise),
+                       atol=1e-9)
+
+
+def test_multiplier_gradient_matches_finite_differences_of_the_optimum():
+    """dJ*/dL2 (through the density rule) and dJ*/dd_max from one solve's multipliers,
+    against central differences of warm re-solves at L2 ± 1e-4 and d_max ± 1e-5 (the
+    singularity margins held, as within a design round)."""
+    prob = gait_problem(GAIT, 0, 4, OPTS, FREE.collision, free_ends=True)
+    res = prob.solve(PAPER_PASSIVE, FREE, GAIT)
+    assert res.valid
+    grads = sensitivities(res, prob, SPACE, FREE, FREE)
+    solver, _stop = warm_solver(prob.transcription)
+    base = prob.prepare(PAPER_PASSIVE, FREE, GAIT, res.x, signs_from_start=True)
+
+    def optimum(values):
+        here = SPACE.apply(FREE, values)
+        prep = prob.prepare(PAPER_PASSIVE, here, GAIT, res.x, signs_from_start=True)
+        bounds = (prep.bounds[0], prep.bounds[1], base.bounds[2], base.bounds[3])
+        r = solve(prob.transcription, model_for(here), here.limits, prep.p, bounds,
+                  np.clip(res.x, bounds[0], bounds[1]), prep.times, PAPER_PASSIVE,
+                  prep.steps, prep.cycles, prep.config, solver=solver,
+                  multipliers=(res.lam_x, res.lam_g))
+        assert r.valid, r.status
+        return r.cost
+
+    v0 = SPACE.values(FREE)
+    assert abs(grads["limits.d_max"]) > 0.5  # the stroke binds: the test has teeth
+    for j, step in ((0, 1e-4), (1, 1e-5)):
+        e = np.zeros(2)
+        e[j] = step
+        fd = (optimum(v0 + e) - optimum(v0 - e)) / (2 * step)
+        assert fd == pytest.approx(grads[SPACE.free[j]], rel=1e-4, abs=1e-6)
+
+
+def test_worst_case_design_over_two_trusses_bounds_every_case():
+    cases = []
+    for W in (0.38, 0.42):
+        params = replace(FREE, truss=replace(FREE.truss, W=W))
+        gait = paper_gait(params)
+        res = gait_problem(gait, 0, 4, OPTS, params.collision).solve(PAPER_PASSIVE, params,
+                                                                     gait)
+        cases.append((Case(f"W={W}", params, gait, PAPER_PASSIVE), res))
+    space = DesignSpace.parse("robot.L2", "robot.L2=0.07:0.13")
+    problem = DesignProblem([c for c, _ in cases], space, OPTS, over="worst")
+    result = problem.solve([r.x for _, r in cases], space.values(FREE))
+    assert result.valid, result.status
+    assert result.objective == pytest.approx(max(result.J), abs=1e-7)
+    assert result.objective < max(r.cost for _, r in cases)
+    assert all(p.robot.L2 == pytest.approx(result.design["robot.L2"]) for p in result.params)
+
+
+@pytest.mark.slow
+def test_design_run_is_reproduced_verified_resumed_and_unbeaten(tmp_path):
+    """The whole command's path at N = 8 with a fixed schedule: a design below the
+    starting robot's J, reproduced by its fixed-design solve to 1e-6, each gradient
+    zero or pointing out of a bound; its files pass MuJoCo's verify with the design's
+    twin; a rerun loads the solve; and no robot of a 3 x 2 grid around it, optimised
+    from its own motion, beats it."""
+    from climbot.verify import verify_file
+    summary = run_design([("W=0.4", FREE, GAIT)], SPACE, OPTS, tmp_path, schedule=PAPER_PASSIVE,
+                         progress=None, pictures=False)
+    assert summary["status"] == "ok"
+    case = summary["cases"][0]
+    assert case["reproduced"] and case["difference"] <= 1e-6
+    assert case["home_difference_m"] < 1e-9
+    assert case["design_J"] < case["start_J"]
+    assert all(case["gradient_ok"].values()) and case["gradient_ok"]
+    traj = tmp_path / "design" / "W=0.4" / "trajectory.csv"
+    written = json.loads(traj.with_name("summary.json").read_text())
+    assert written["params"]["robot"]["L2"] == pytest.approx(summary["design"]["robot.L2"])
+    report = verify_file(traj, plot=False)  # the dynamics: the collision model is off here
+    assert report.max_relative < report.tol and report.samples > 0, report
+    again = run_design([("W=0.4", FREE, GAIT)], SPACE, OPTS, tmp_path, schedule=PAPER_PASSIVE,
+                       progress=None, pictures=False)
+    assert again["design"] == pytest.approx(summary["design"], abs=1e-9)
+    assert again["cases"][0]["design_J"] == pytest.approx(case["design_J"], abs=1e-8)
+    # a sweep's points around it, each optimised as a sweep does, from its own baseline
+    design = np.array([summary["design"][n] for n in SPACE.free])
+    schedule = tuple(summary["cases"][0]["schedule"])
+    prob = gait_problem(GAIT, 0, 4, OPTS, FREE.collision)
+    solved = 0
+    for dL2 in (0.0, 0.01, 0.02):
+        for dd in (0.0, -0.01):
+            values = np.clip(design + [dL2, dd], SPACE.lower, SPACE.upper)
+            r = prob.solve(schedule, SPACE.apply(FREE, values), GAIT)
+            if r.valid:
+                solved += 1
+                assert r.cost >= case["design_J"] - 1e-6, (values, r.cost)
+    assert solved >= 4
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--free", "robot.mass"], "is not a design parameter"),
+    (["--free", "robot.L2", "--bounds", "robot.L2=0.2"], "write NAME=LOWER:UPPER"),
+    (["--free", "robot.L2", "--bounds", "robot.L2=0.2:0.1"], "0 < LOWER < UPPER"),
+    (["--free", "robot.L2", "--bounds", "robot.L1=0.05:0.1"], "is not a free parameter"),
+    (["--free", "robot.L2", "--bounds", "robot.L2=0.12:0.2"], "lies outside its bounds"),
+    (["--free", "limits.d_max", "--objective", "time"], "frees the durations"),
+    (["--free", "robot.L2", "--trusses", "Q=1:2:3"], "KEY one of W, h, H"),
+    (["--free", "robot.L2", "--W", "0.9"], "unreachable"),
+])
+def test_bad_design_input_is_one_line_exit_2(tmp_path, args, message):
+    out = subprocess.run([*CLIMBOT, "design", *args, "--out", str(tmp_path / "d")],
+                         capture_output=True, text=True)
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], out.stderr
+    assert not (tmp_path / "d").exists()
+
+
+def test_sweep_masses_follow_the_lengths(tmp_path):
+    from ocp.sweep import SweepOptions, run_sweep
+    from climbot.scenario import Scenario
+    opts = SweepOptions(OCPOptions(N=6), schedules="paper", masses="follow")
+    base = Scenario().with_values({"collision.enabled": False})
+    records = run_sweep(base, {"robot.L2": [0.08]}, opts, tmp_path, progress=None)
+    assert records[0]["status"] == "ok", records[0]
+    written = json.loads((tmp_path / "points" / records[0]["key"] / "summary.json")
+                         .read_text())
+    assert written["params"]["robot"]["m_piston"] == pytest.approx(2.0 * 0.08 / 0.1)
+    assert written["params"]["robot"]["I_piston"] == pytest.approx(0.0016 * 0.8 ** 3)
