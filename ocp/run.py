@@ -45,8 +45,8 @@ def is_paper_cycle(gait: Gait) -> bool:
 
 def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int | None = None,
              schedule: tuple | None = None, workers: int = 1, policy: str | None = None,
-             progress=True, pictures: tuple[str, ...] = PICTURES, extra: dict | None = None,
-             seed=None) -> dict:
+             progress=True, pictures: tuple[str, ...] = PICTURES, extra: dict | None = None
+             ) -> dict:
     """Optimise one step or the whole gait and write MODEL.md files and comparisons.
 
     Args:
@@ -59,8 +59,6 @@ def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int 
         pictures: which of PICTURES to draw (`pictures_for`); matplotlib is imported
             only when one is.
         extra: more entries for summary.json (a planner's search statistics).
-        seed: a decision vector to start from instead of the consistent baseline (the
-            relaxation's start, or the fixed schedule's: a co-design's motion).
 
     Returns the summary dict written to summary.json.
 
@@ -77,7 +75,7 @@ def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int 
         raise InputError(f"step = {step!r} is invalid: this gait has steps 1..{n}")
     span = (step - 1, step - 1) if step is not None else (0, n - 1)
     found = run_search(params, gait, opts, span, out / "candidates", workers, policy,
-                       fixed=schedule, progress=progress, seed=seed)
+                       fixed=schedule, progress=progress)
     best = found["best"]
     cands = found["candidates"]
     steps = [st.index for st in gait.steps[span[0]:span[1] + 1]]
