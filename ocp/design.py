@@ -16,16 +16,19 @@ order one.
 
 The driver `run_design` (`climbot design`) fixes each case's schedule to its best at the
 starting robot (the `climbot optimise` search), solves the design, then checks it:
-  * every case is solved again alone with the design fixed (`GaitProblem`, the
-    boundary poses of `climbot.gait`), warm from the design's motion; its J must equal
-    the design's to 1e-6;
+  * every case is solved again alone with the design fixed, warm from the design's
+    motion and multipliers (IPOPT's warm start: a plain restart re-centres and may
+    leave the optimum for a neighbour); its J must equal the design's to 1e-6, and its
+    home poses must be `climbot.closure.home_pose`'s;
   * the gradient of each case's optimal J with respect to each free parameter at the
-    design, from that solve's multipliers: minus lam_p for a length (through the
-    density rule) and minus the jacks' upper-bound multipliers for d_max.  At an
-    optimum each is near zero, or its parameter sits at a bound and the gradient
-    points out of the box;
-  * the schedules are searched again at the design; a better schedule starts one more
-    design solve from it.
+    design, from that solve's multipliers: minus lam_p on theta (through the density
+    rule) for a length, minus the jacks' upper-bound multipliers for d_max (a test
+    checks both against central differences).  At an optimum each is near zero, or
+    its parameter sits at a bound (or at the stroke rule) and the gradient points out;
+  * the schedules are searched again at the design, and IPOPT is restarted from the
+    design's motion: either finding a better motion of the design's robot starts one
+    more design solve from it (at most MAX_ROUNDS in all).  The motion problem has many
+    local optima; this is how the design escapes the one it started in.
 """
 
 from __future__ import annotations

@@ -21,7 +21,7 @@ from climbot.density import follow_lengths, robot_values
 from climbot.dynamics import model_for
 from climbot.gait import PAPER_PASSIVE, paper_gait
 from climbot.params import ROBOT_FIELDS, Params, RobotParams
-from ocp.design import DesignProblem, DesignSpace, Case, run_design, sensitivities, warm_solver
+from ocp.design import Case, DesignProblem, DesignSpace, sensitivities, warm_solver
 from ocp.solution import solve
 from ocp.step import OCPOptions, gait_problem
 
@@ -121,15 +121,21 @@ def test_worst_case_design_over_two_trusses_bounds_every_case():
 
 @pytest.mark.slow
 def test_design_run_is_reproduced_verified_resumed_and_unbeaten(tmp_path):
-    """The whole command's path at N = 8 with a fixed schedule: a design below the
+    """The command's whole path at N = 8 with a fixed schedule: a design below the
     starting robot's J, reproduced by its fixed-design solve to 1e-6, each gradient
     zero or pointing out of a bound; its files pass MuJoCo's verify with the design's
     twin; a rerun loads the solve; and no robot of a 3 x 2 grid around it, optimised
     from its own motion, beats it."""
     from climbot.verify import verify_file
-    summary = run_design([("W=0.4", FREE, GAIT)], SPACE, OPTS, tmp_path, schedule=PAPER_PASSIVE,
-                         progress=None, pictures=False)
+    command = [*CLIMBOT, "design", "--free", "robot.L2,limits.d_max", "--N", "8",
+               "--collisions", "off", "--schedule", ",".join(PAPER_PASSIVE), "--out",
+               str(tmp_path)]
+    run = subprocess.run(command, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    assert "| robot.L2 |" in run.stdout
+    summary = json.loads((tmp_path / "design.json").read_text())
     assert summary["status"] == "ok"
+    assert (tmp_path / "design.png").stat().st_size > 0
     case = summary["cases"][0]
     assert case["reproduced"] and case["difference"] <= 1e-6
     assert case["home_difference_m"] < 1e-9
@@ -140,8 +146,9 @@ def test_design_run_is_reproduced_verified_resumed_and_unbeaten(tmp_path):
     assert written["params"]["robot"]["L2"] == pytest.approx(summary["design"]["robot.L2"])
     report = verify_file(traj, plot=False)  # the dynamics: the collision model is off here
     assert report.max_relative < report.tol and report.samples > 0, report
-    again = run_design([("W=0.4", FREE, GAIT)], SPACE, OPTS, tmp_path, schedule=PAPER_PASSIVE,
-                       progress=None, pictures=False)
+    rerun = subprocess.run(command, capture_output=True, text=True)
+    assert rerun.returncode == 0 and "design solve loaded" in rerun.stderr, rerun.stderr
+    again = json.loads((tmp_path / "design.json").read_text())
     assert again["design"] == pytest.approx(summary["design"], abs=1e-9)
     assert again["cases"][0]["design_J"] == pytest.approx(case["design_J"], abs=1e-8)
     # a sweep's points around it, each optimised as a sweep does, from its own baseline
