@@ -223,6 +223,9 @@ class DesignResult:
             (a stroke row's multiplier moved onto its jack's bound).
         bound_multipliers: free parameter -> IPOPT's multiplier of its bounds, per m
             (nonzero only at a bound).
+        weights: per case, its share of the objective's gradient: 1/n for the mean,
+            the epigraph rows' multipliers for the worst (nonzero for the cases that are
+            the worst).
         solver: the normalised statistics.
     """
 
@@ -247,11 +250,13 @@ class DesignResult:
     lam_x: np.ndarray = field(repr=False, default=None)
     lam_g: np.ndarray = field(repr=False, default=None)
     raw_stats: dict = field(repr=False, default_factory=dict)
+    weights: list = field(default_factory=list)
 
     def stats(self) -> dict:
         """JSON-ready record of the solve."""
         return {"status": self.status, "success": self.success, "valid": self.valid,
                 "objective": self.objective, "design": self.design, "J": self.J,
+                "weights": self.weights,
                 "bound_multipliers": self.bound_multipliers,
                 "constraint_violation": self.constraint_violation,
                 "dynamics_residual": self.dynamics_residual,
@@ -427,13 +432,18 @@ class DesignProblem:
             lams.append((lx, lg))
             worst_dyn = max(worst_dyn, dyn)
         valid = bool(stats["success"]) and viol < VALID_VIOLATION and worst_dyn < VALID_DYNAMICS
+        if self.over == "mean":
+            weights = [1.0 / self.n_cases] * self.n_cases
+        else:
+            lam = np.maximum(lam_g[-self.n_cases:], 0.0)
+            weights = (lam / lam.sum() if lam.sum() > 0 else lam).tolist()
         return DesignResult(
             str(stats["return_status"]), bool(stats["success"]), valid, objective,
             dict(zip(space.free, design.tolist())), params, J, trajs, xs, lams,
             dict(zip(space.free, lam_y.tolist())), viol, worst_dyn,
             int(stats["iter_count"]), solve_time, self.build_time,
             ipopt_stats(stats, solve_time, self.options, "sx"), X, lam_x, lam_g,
-            {k: (bool(v) if k == "success" else v) for k, v in stats.items()})
+            {k: (bool(v) if k == "success" else v) for k, v in stats.items()}, weights)
 
     def solve_fixed(self, i: int, result: DesignResult) -> OCPResult:
         """Case i alone with the design fixed at `result`'s: its free-ends problem, warm
@@ -584,12 +594,14 @@ def run_design(cases: list[tuple[str, Params, Gait]], space: DesignSpace, opts: 
             + f"; {over} J = {result.objective:.6f} ({result.iterations} iterations, "
               f"{result.solve_time:.1f} s)")
         checks = _check(problem, result, out, workers, say, schedule)
-        rec["checks"] = [{k: v for k, v in ch.items() if k != "other_x"} for ch in checks]
+        rec["checks"] = [{k: v for k, v in ch.items() if not k.endswith("_x")}
+                         for ch in checks]
         atomic_write_json(out / "design.json", {"status": "running", "rounds": rounds})
         better = [i for i, ch in enumerate(checks)
-                  if ch["other_J"] < ch["resolve_J"] - REPRODUCE_TOL]
-        reproduced = all(ch["reproduced"] for ch in checks)
-        if (reproduced and not better) or round_no == MAX_ROUNDS:
+                  if ch["other_J"] < ch["resolve_J"] - REPRODUCE_TOL]  # any: each helps
+        verdict = assess(result, checks, space, over)
+        rec["assessment"] = verdict
+        if verdict["status"] in ("ok", "crossing", "gradient") or round_no == MAX_ROUNDS:
             break
         design0 = np.array([result.design[n] for n in space.free])
         if better:
@@ -603,10 +615,12 @@ def run_design(cases: list[tuple[str, Params, Gait]], space: DesignSpace, opts: 
                        if i in better else c for i, c in enumerate(current)]
         else:  # the singularity margins follow the robot: solve again with the design's
             say("the fixed-design solve differs (the singularity margins are the design's "
-                "now): one more design solve from this one")
-            starts = result.x
+                "now): one more design solve from its motions")
+            starts = [ch["resolve_x"] if ch["resolve_x"] is not None else x
+                      for ch, x in zip(checks, result.x)]
     for ch in checks:
         ch.pop("other_x", None)
+        ch.pop("resolve_x", None)
     summary = _summary(result, rounds, current, start_J, checks, space, opts, over,
                        time.perf_counter() - t_start)
     atomic_write_json(out / "design.json", summary)
@@ -685,10 +699,6 @@ def _check(problem: DesignProblem, result: DesignResult, out: Path, workers: int
             others.append((restart.cost, c.schedule, restart.x, "restart"))
         other = min(others, key=lambda o: o[0]) if others else (math.inf, None, None, "")
         at_bound = space.at_bound(here)
-        near_zero = {n: abs(g) * _get(here, n) <= GRADIENT_TOL * abs(res.cost)
-                     for n, g in grads.items()}
-        ok = {n: bool(near_zero[n] or (at_bound[n] == "lower" and grads[n] >= 0)
-                      or (at_bound[n] == "upper" and grads[n] <= 0)) for n in grads}
         diff = abs(res.cost - result.J[i])
         checks.append({
             "case": c.name, "resolve_status": res.status, "resolve_valid": res.valid,
@@ -698,12 +708,13 @@ def _check(problem: DesignProblem, result: DesignResult, out: Path, workers: int
             "home_difference_m": home,
             "clearance": clear.as_dict(), "crossing": bool(here.collision.enabled
                                                            and clear.crossing()),
-            "gradient": grads, "at_bound": at_bound, "gradient_ok": ok,
+            "gradient": grads, "at_bound": at_bound,
             "research_schedule": list(best["schedule"]) if best else None,
             "research_J": best["J"] if best else math.inf,
             "restart_J": restart.cost if restart.valid else math.inf,
             "other_J": other[0], "other_schedule": list(other[1] or ()),
-            "other_from": other[3], "other_x": other[2]})
+            "other_from": other[3], "other_x": other[2],
+            "resolve_x": res.x if res.valid else None})
         say(f"{c.name}: fixed-design J = {res.cost:.8f} (design {result.J[i]:.8f}, "
             f"|diff| {diff:.1e}, {res.iterations} it; home poses within {home:.1e} m); "
             "dJ/dθ " + ", ".join(
@@ -740,24 +751,63 @@ def _write_case(folder: Path, res, params: Params, case: Case, clear) -> None:
                  folder / "efforts.png", f"Efforts of the design's motion, {case.name}")
 
 
-def _summary(result: DesignResult, rounds, start_cases, start_J, checks, space, opts, over,
+def assess(result: DesignResult, checks: list[dict], space: DesignSpace, over: str) -> dict:
+    """The design's verdict from its cases' checks.
+
+    The objective's re-solved value is the mean, or the worst, of the fixed-design
+    solves' J (in a worst-case design only the worst cases are at their own optima).
+    Its gradient is the cases' weighted by `result.weights`.  The status is "ok", or the
+    first check that fails: "not_reproduced" (the re-solved objective differs from the
+    design's by more than REPRODUCE_TOL), "crossing" (limbs overlap between samples),
+    "gradient" (a gradient neither near zero nor pointing out of a bound, or the stroke
+    rule), "better_motion" (the design's robot has a better motion than the design's,
+    and the rounds ran out).
+    """
+    pick = (lambda v: float(np.mean(v))) if over == "mean" else (lambda v: float(np.max(v)))
+    resolved = pick([ch["resolve_J"] for ch in checks])
+    other = pick([min(ch["resolve_J"], ch["other_J"]) for ch in checks])
+    valid = all(ch["resolve_valid"] for ch in checks)
+    grads = {n: float(sum(w * ch["gradient"].get(n, math.nan)
+                          for w, ch in zip(result.weights, checks))) for n in space.free}
+    here = result.params[0]
+    at_bound = space.at_bound(here)
+    ok = {n: bool(abs(g) * _get(here, n) <= GRADIENT_TOL * abs(resolved)
+                  or (at_bound[n] == "lower" and g >= 0) or (at_bound[n] == "upper" and g <= 0))
+          for n, g in grads.items()}
+    diff = abs(resolved - result.objective)
+    out = {"objective_resolved": resolved, "difference": diff,
+           "reproduced": bool(valid and diff <= REPRODUCE_TOL), "gradient": grads,
+           "at_bound": at_bound, "gradient_ok": ok,
+           "crossing": any(ch["crossing"] for ch in checks),
+           "better_objective": other, "weights": result.weights}
+    out["status"] = ("not_reproduced" if not out["reproduced"] else
+                     "crossing" if out["crossing"] else
+                     "gradient" if not all(ok.values()) else
+                     "better_motion" if other < resolved - REPRODUCE_TOL else "ok")
+    return out
+
+
+def _summary(result: DesignResult, rounds, cases_used, start_J, checks, space, opts, over,
              wall) -> dict:
+    verdict = rounds[-1]["assessment"]
     cases = []
-    for c, J0, ch in zip(start_cases, start_J, checks):
-        cases.append({"case": c.name, "truss": asdict(c.params.truss),
-                      "schedule": list(c.schedule), "start_J": J0, "design_J": ch["resolve_J"],
-                      "ratio": ch["resolve_J"] / J0, **ch})
-    return {"command": "design", "status": design_status(checks), "over": over,
+    for c, J0, ch in zip(cases_used, start_J, checks):
+        cases.append({**ch, "truss": asdict(c.params.truss), "schedule": list(c.schedule),
+                      "start_J": J0, "ratio": ch["resolve_J"] / J0})
+    return {"command": "design", "status": verdict["status"], "over": over,
             "free": list(space.free), "bounds": [list(b) for b in zip(space.lower,
                                                                         space.upper)],
-            "masses": space.masses, "design": result.design,
-            "start_design": dict(zip(space.free, space.values(start_cases[0].params)
+            "masses": space.masses, "stroke_rule": space.stroke_rule,
+            "design": result.design,
+            "start_design": dict(zip(space.free, space.values(cases_used[0].params)
                                      .tolist())),
-            "start_robot": asdict(start_cases[0].params.robot),
+            "start_robot": asdict(cases_used[0].params.robot),
             "design_robot": asdict(result.params[0].robot),
             "design_limits": asdict(result.params[0].limits),
             "objective": result.objective, "start_objective": (
                 float(np.mean(start_J)) if over == "mean" else float(np.max(start_J))),
+            **{k: verdict[k] for k in ("objective_resolved", "difference", "reproduced",
+                                       "gradient", "at_bound", "gradient_ok", "weights")},
             "cases": cases, "rounds": rounds,
             "options": {"N": opts.N, "design_space": opts.design_space,
                         "singularity_margin": opts.singularity_margin,
@@ -766,47 +816,38 @@ def _summary(result: DesignResult, rounds, start_cases, start_J, checks, space, 
             "wall_time_s": wall}
 
 
-def design_status(checks: list[dict]) -> str:
-    """"ok", or the first check that fails: "not_reproduced" (the fixed-design solve's J
-    differs), "crossing" (limbs overlap between samples), "gradient" (a gradient neither
-    near zero nor pointing out of a bound), "better_motion" (the design's robot moves
-    better than the design says: rounds ran out)."""
-    for name, failed in (("not_reproduced", lambda c: not c["reproduced"]),
-                         ("crossing", lambda c: c["crossing"]),
-                         ("gradient", lambda c: not all(c["gradient_ok"].values())),
-                         ("better_motion", lambda c: c["other_J"] < c["resolve_J"]
-                          - REPRODUCE_TOL)):
-        if any(failed(c) for c in checks):
-            return name
-    return "ok"
-
-
 def design_markdown(summary: dict) -> str:
     """design.md: the design against the starting robot, per case, with the checks."""
-    lines = [f"# Co-design ({summary['over']} over {len(summary['cases'])} case(s), masses "
-             f"{summary['masses']})", "",
-             "| parameter | start | design | bounds | dJ/dθ per case (1/m) |",
-             "|---|---|---|---|---|"]
+    lines = [f"# Co-design ({summary['over']} J over {len(summary['cases'])} case(s), "
+             f"masses {summary['masses']}, stroke rule "
+             f"{'on' if summary['stroke_rule'] else 'off'})", "",
+             f"| parameter | start | design | bounds | d({summary['over']} J)/dθ (1/m) | "
+             f"per case |", "|---|---|---|---|---|---|"]
     for name, (lo, hi) in zip(summary["free"], summary["bounds"]):
-        grads = ", ".join(f"{c['gradient'].get(name, math.nan):+.2e}"
-                          + (f" ({c['at_bound'][name]} bound)" if c["at_bound"][name] else "")
-                          for c in summary["cases"])
+        side = summary["at_bound"][name]
         lines.append(f"| {name} | {summary['start_design'][name]:.5f} | "
-                     f"{summary['design'][name]:.5f} | [{lo:g}, {hi:g}] | {grads} |")
-    lines += ["", "| case | schedule | J, starting robot | J, design | ratio | fixed-design "
-              "re-solve | |diff| | search at the design |", "|---|---|---|---|---|---|---|---|"]
+                     f"{summary['design'][name]:.5f} | [{lo:g}, {hi:g}] | "
+                     f"{summary['gradient'][name]:+.3e}{f' (at {side} bound)' if side else ''}"
+                     f"{'' if summary['gradient_ok'][name] else ' NOT AT AN OPTIMUM'} | "
+                     + ", ".join(f"{c['gradient'].get(name, math.nan):+.2e}"
+                                 for c in summary["cases"]) + " |")
+    lines += ["", "| case | schedule | J, starting robot | J in the design | J re-solved, "
+              "design fixed | ratio | search at the design | IPOPT restarted |",
+              "|---|---|---|---|---|---|---|---|"]
     for c in summary["cases"]:
         lines.append(
             f"| {c['case']} | {'-'.join(s or 'all' for s in c['schedule'])} "
-            f"| {c['start_J']:.6f} | {c['design_J']:.6f} | {c['ratio']:.4f} | "
-            f"{c['resolve_status']} | {c['difference']:.1e} | "
+            f"| {c['start_J']:.6f} | {c['design_J']:.6f} | {c['resolve_J']:.6f} "
+            f"({c['resolve_status']}, {c['resolve_iterations']} it) | {c['ratio']:.4f} | "
             f"{'-'.join(s or 'all' for s in (c['research_schedule'] or []))} "
-            f"{c['research_J']:.6f} |")
+            f"{c['research_J']:.6f} | {c['restart_J']:.6f} |")
     r = summary["rounds"][-1]
     lines += ["", f"{summary['over']} J: {summary['start_objective']:.6f} (starting robot) → "
-              f"{summary['objective']:.6f} (design); design solve {r['status']}, "
+              f"{summary['objective']:.6f} (design), {summary['objective_resolved']:.6f} "
+              f"re-solved (difference {summary['difference']:.1e}). Last design solve "
+              f"(round {r['round']} of {len(summary['rounds'])}): {r['status']}, "
               f"{r['iterations']} iterations, {r['solve_time_s']:.1f} s (build "
-              f"{r['build_time_s']:.1f} s); status {summary['status']}.", ""]
+              f"{r['build_time_s']:.1f} s). Status: {summary['status']}.", ""]
     return "\n".join(lines)
 
 

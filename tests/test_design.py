@@ -137,10 +137,10 @@ def test_design_run_is_reproduced_verified_resumed_and_unbeaten(tmp_path):
     assert summary["status"] == "ok"
     assert (tmp_path / "design.png").stat().st_size > 0
     case = summary["cases"][0]
-    assert case["reproduced"] and case["difference"] <= 1e-6
-    assert case["home_difference_m"] < 1e-9
+    assert summary["reproduced"] and summary["difference"] <= 1e-6
+    assert case["reproduced"] and case["home_difference_m"] < 1e-9
     assert case["design_J"] < case["start_J"]
-    assert all(case["gradient_ok"].values()) and case["gradient_ok"]
+    assert summary["gradient_ok"] == {"robot.L2": True, "limits.d_max": True}
     traj = tmp_path / "design" / "W=0.4" / "trajectory.csv"
     written = json.loads(traj.with_name("summary.json").read_text())
     assert written["params"]["robot"]["L2"] == pytest.approx(summary["design"]["robot.L2"])
