@@ -76,6 +76,9 @@ MAX_ROUNDS = 5
 than the design's own (from the schedule search at the design, or from IPOPT restarted
 at the design's motion), or while the fixed-design solve differs (its singularity
 margins are the design's robot's, the solve's were the previous robot's)."""
+BETTER_TOL = 1e-4
+"""A motion of the design's robot counts as better when it lowers the objective by more
+than this fraction (a min-max objective's restarts differ by less, in flat optima)."""
 GRADIENT_TOL = 1e-3
 """A gradient is "near zero" when |dJ/dθ|·θ is below this fraction of J."""
 
@@ -597,8 +600,8 @@ def run_design(cases: list[tuple[str, Params, Gait]], space: DesignSpace, opts: 
         rec["checks"] = [{k: v for k, v in ch.items() if not k.endswith("_x")}
                          for ch in checks]
         atomic_write_json(out / "design.json", {"status": "running", "rounds": rounds})
-        better = [i for i, ch in enumerate(checks)
-                  if ch["other_J"] < ch["resolve_J"] - REPRODUCE_TOL]  # any: each helps
+        better = [i for i, ch in enumerate(checks)  # any case: each helps
+                  if ch["other_J"] < ch["resolve_J"] * (1 - BETTER_TOL)]
         verdict = assess(result, checks, space, over)
         rec["assessment"] = verdict
         if verdict["status"] in ("ok", "crossing", "gradient") or round_no == MAX_ROUNDS:
@@ -760,8 +763,8 @@ def assess(result: DesignResult, checks: list[dict], space: DesignSpace, over: s
     first check that fails: "not_reproduced" (the re-solved objective differs from the
     design's by more than REPRODUCE_TOL), "crossing" (limbs overlap between samples),
     "gradient" (a gradient neither near zero nor pointing out of a bound, or the stroke
-    rule), "better_motion" (the design's robot has a better motion than the design's,
-    and the rounds ran out).
+    rule), "better_motion" (the design's robot has a motion better than the design's by
+    more than BETTER_TOL, and the rounds ran out).
     """
     pick = (lambda v: float(np.mean(v))) if over == "mean" else (lambda v: float(np.max(v)))
     resolved = pick([ch["resolve_J"] for ch in checks])
@@ -783,7 +786,7 @@ def assess(result: DesignResult, checks: list[dict], space: DesignSpace, over: s
     out["status"] = ("not_reproduced" if not out["reproduced"] else
                      "crossing" if out["crossing"] else
                      "gradient" if not all(ok.values()) else
-                     "better_motion" if other < resolved - REPRODUCE_TOL else "ok")
+                     "better_motion" if other < resolved * (1 - BETTER_TOL) else "ok")
     return out
 
 
@@ -818,10 +821,12 @@ def _summary(result: DesignResult, rounds, cases_used, start_J, checks, space, o
 
 def design_markdown(summary: dict) -> str:
     """design.md: the design against the starting robot, per case, with the checks."""
+    what = summary["options"]["objective"]
+    what = "J" if what == "effort" else f"{what['minimise']} objective"
     lines = [f"# Co-design ({summary['over']} J over {len(summary['cases'])} case(s), "
              f"masses {summary['masses']}, stroke rule "
              f"{'on' if summary['stroke_rule'] else 'off'})", "",
-             f"| parameter | start | design | bounds | d({summary['over']} J)/dθ (1/m) | "
+             f"| parameter | start | design | bounds | d({summary['over']} {what})/dθ (1/m) | "
              f"per case |", "|---|---|---|---|---|---|"]
     for name, (lo, hi) in zip(summary["free"], summary["bounds"]):
         side = summary["at_bound"][name]
@@ -831,7 +836,7 @@ def design_markdown(summary: dict) -> str:
                      f"{'' if summary['gradient_ok'][name] else ' NOT AT AN OPTIMUM'} | "
                      + ", ".join(f"{c['gradient'].get(name, math.nan):+.2e}"
                                  for c in summary["cases"]) + " |")
-    lines += ["", "| case | schedule | J, starting robot | J in the design | J re-solved, "
+    lines += ["", f"| case | schedule | {what}, starting robot | in the design | re-solved, "
               "design fixed | ratio | search at the design | IPOPT restarted |",
               "|---|---|---|---|---|---|---|---|"]
     for c in summary["cases"]:
@@ -842,7 +847,7 @@ def design_markdown(summary: dict) -> str:
             f"{'-'.join(s or 'all' for s in (c['research_schedule'] or []))} "
             f"{c['research_J']:.6f} | {c['restart_J']:.6f} |")
     r = summary["rounds"][-1]
-    lines += ["", f"{summary['over']} J: {summary['start_objective']:.6f} (starting robot) → "
+    lines += ["", f"{summary['over']} {what}: {summary['start_objective']:.6f} (starting robot) → "
               f"{summary['objective']:.6f} (design), {summary['objective_resolved']:.6f} "
               f"re-solved (difference {summary['difference']:.1e}). Last design solve "
               f"(round {r['round']} of {len(summary['rounds'])}): {r['status']}, "
