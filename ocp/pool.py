@@ -30,8 +30,15 @@ def run_parallel(fn, tasks: list, workers: int):
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
     except BaseException:
+        manager = getattr(pool, "_executor_manager_thread", None)
         for proc in list(getattr(pool, "_processes", {}).values()):
             proc.terminate()  # a worker mid-solve would otherwise finish its queue first
         pool.shutdown(wait=False, cancel_futures=True)
+        if manager is not None:
+            # Python 3.11's exit hook wakes every manager thread still registered, through
+            # a pipe the thread closed when it ended: an "Exception ignored" traceback on
+            # the way out.  Let it end, and drop it, before the exception travels on.
+            manager.join(timeout=5.0)
+            del manager
         raise
     pool.shutdown()
