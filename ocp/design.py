@@ -685,7 +685,8 @@ def _check(problem: DesignProblem, result: DesignResult, out: Path, workers: int
         grads = sensitivities(res, prob, space, c.params, here) if res.valid else {}
         home = _home_difference(prob, res.x, here, c.gait)
         clear = clearances(model_for(here), res.trajectory, here.collision)
-        if res.valid:
+        crossing = bool(here.collision.enabled and clear.crossing())
+        if res.valid and not crossing:  # limbs through each other are never written
             _write_case(out / "design" / c.name, res, here, c, clear)
         found = run_search(here, c.gait, opts, span, out / "design" / c.name / "research",
                            workers, fixed=fixed, progress=None)
@@ -709,8 +710,7 @@ def _check(problem: DesignProblem, result: DesignResult, out: Path, workers: int
             "design_J": result.J[i], "difference": diff,
             "reproduced": bool(res.valid and diff <= REPRODUCE_TOL),
             "home_difference_m": home,
-            "clearance": clear.as_dict(), "crossing": bool(here.collision.enabled
-                                                           and clear.crossing()),
+            "clearance": clear.as_dict(), "crossing": crossing,
             "gradient": grads, "at_bound": at_bound,
             "research_schedule": list(best["schedule"]) if best else None,
             "research_J": best["J"] if best else math.inf,
