@@ -72,7 +72,6 @@ import os
 import platform
 import shutil
 import subprocess
-import tempfile
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -88,7 +87,7 @@ from climbot.model.measures import MEASURES, power_function
 from climbot.model.params import LIMBS, ROBOT_FIELDS
 from climbot.runtime.errors import InputError
 from climbot.runtime.interrupts import StopCallback
-from climbot.runtime.store import content_key
+from climbot.runtime.store import content_key, sweep_stale, temp_folder
 from ocp.solver import ipopt_solver
 
 DYNAMICS_SCALE = np.array([100, 100, 10, 100, 100, 100, 10, 10, 10], float)
@@ -803,7 +802,8 @@ def _compiled_library(nlp: dict) -> Path:
 
 def _compile_nlp(nlp: dict, compiler: str, folder: Path, library: Path) -> None:
     solver, _ = ipopt_solver("climbot_nlp", nlp, defaults=False)
-    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+    sweep_stale(folder)
+    with temp_folder(folder, library.stem) as tmp:
         here = os.getcwd()
         os.chdir(tmp)
         try:

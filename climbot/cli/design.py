@@ -5,9 +5,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from climbot.cli.common import (check_workers, collisions_arg, command, info, n_arg, objective_args,
-                                objective_of, ocp_options, out_arg, scenario_of, schedule_of,
-                                truss_args, workers_arg)
+from climbot.cli.common import (check_workers, collisions_arg, command, info, large_arg, n_arg,
+                                objective_args, objective_of, ocp_options, out_arg, scenario_of,
+                                schedule_of, truss_args, workers_arg)
 from climbot.io.files import writable_folder
 from climbot.runtime.errors import InputError
 from ocp.design import MASSES, OVER
@@ -30,6 +30,7 @@ def add_parser(sub) -> None:
     p.add_argument("--trusses", default=None, metavar="KEY=AXIS",
                    help="design over several trusses, e.g. W=0.36:0.44:5 (default: the "
                         "scenario's truss only)")
+    large_arg(p, "design cases")
     p.add_argument("--over", default="mean", choices=OVER,
                    help="minimise the mean (default) or the worst case's objective")
     p.add_argument("--schedule", default=None, metavar="a,b,c,d,e",
@@ -53,7 +54,7 @@ def run(args) -> int:
     if opts.objective is not None and opts.objective.free_time:
         raise InputError("--objective time (or --max-time) frees the durations: the design "
                          "keeps each step's duration; use effort, energy or peak")
-    built = design_cases(scenario, space, args.trusses)
+    built = design_cases(scenario, space, args.trusses, args.large)
     gait = built[0][2]
     schedule = None if args.schedule is None else schedule_of(
         gait, (0, len(gait.steps) - 1), args.schedule, scenario.options.design_space)
@@ -70,8 +71,15 @@ def run(args) -> int:
     except DesignFailed as exc:
         print(f"climbot design: {exc}", file=sys.stderr)
         return 1
+    from ocp.design.report import written_cases
     print(Path(args.out, "design.md").read_text())
+    cases = written_cases(result.summary)
+    motions = (f"design/ ({', '.join(cases)}: trajectory.csv, summary.json, actuators.md)"
+               if cases else "no design motion (see design.md)")
     print(f"wrote design.json, design.md{'' if args.no_pictures else ', design.png'}, "
-          f"start/ and design/ (trajectory.csv, summary.json, actuators.md per case) to "
-          f"{args.out}")
-    return 0 if result.status == "ok" else 1
+          f"start/ and {motions} to {args.out}")
+    if result.status != "ok":
+        print(f"climbot design: the design failed its check {result.status!r}: it is not a "
+              f"result (design.md says which files hold what)", file=sys.stderr)
+        return 1
+    return 0

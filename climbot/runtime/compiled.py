@@ -20,13 +20,12 @@ import os
 import platform
 import shutil
 import subprocess
-import tempfile
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from climbot.runtime.store import content_key
+from climbot.runtime.store import content_key, sweep_stale, temp_folder
 
 DEFAULT_FLAGS = ("-O3", "-march=native", "-fPIC", "-shared")
 
@@ -57,7 +56,8 @@ def compile_function(f: ca.Function, *, flags: tuple[str, ...] = DEFAULT_FLAGS,
     directory.mkdir(parents=True, exist_ok=True)
     library = directory / f"{f.name()}_{_key(f, flags, compiler)}.so"
     if not library.exists():
-        with tempfile.TemporaryDirectory(dir=directory) as tmp:
+        sweep_stale(directory)
+        with temp_folder(directory, f.name()) as tmp:
             source = f"{f.name()}.c"
             generator = ca.CodeGenerator(source, {"with_header": False})
             generator.add(f)

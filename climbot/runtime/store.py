@@ -17,14 +17,20 @@ has any.  The rules are the same for all of them:
   solves it again.
 * **Corrupt records** (a cut JSON, a broken `.npz`, a record that fails its own
   check) are renamed to `*.corrupt`, reported once through `warn`, and solved again.
-* **Stale temporaries** that a kill left are removed when a store opens its folder.
+* **Stale temporaries.**  Every temporary file or build folder is named
+  `.<name>.<pid>.<random>.tmp`, with the process that writes it.  `sweep_stale` removes
+  those whose process is gone (a kill left them) when a store opens its folder and when a
+  compiled cache is used, and never a live writer's.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
+import re
+import shutil
 import tempfile
 import zipfile
 from functools import lru_cache
@@ -89,7 +95,7 @@ def atomic_write_bytes(path: Path, write) -> None:
     place; on any failure the temporary is removed and `path` is left as it was."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=_temp_prefix(path.name), suffix=".tmp")
     umask = os.umask(0)
     os.umask(umask)
     os.chmod(tmp, 0o666 & ~umask)  # as an ordinary open() would create it
@@ -135,12 +141,55 @@ def set_aside(path: Path) -> Path:
     return target
 
 
-def sweep_stale(folder: Path) -> None:
-    """Remove the temporary files that a killed write left in folder."""
+def _temp_prefix(name: str) -> str:
+    return f".{name}.{os.getpid()}."
+
+
+_OWNER = re.compile(r"\.(\d+)\.[^.]+\.tmp$")
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+@contextlib.contextmanager
+def temp_folder(parent: Path, name: str = "build"):
+    """A temporary folder in `parent` for building a file that is then renamed into place
+    (a compiled library), named as `sweep_stale` expects and removed on exit."""
+    parent = Path(parent)
+    parent.mkdir(parents=True, exist_ok=True)
+    folder = tempfile.mkdtemp(dir=parent, prefix=_temp_prefix(name), suffix=".tmp")
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def sweep_stale(folder: Path) -> list[Path]:
+    """Remove the temporary files and build folders that a killed writer left in
+    `folder`: those whose writing process no longer runs (or that name none).  Returns
+    what was removed."""
     folder = Path(folder)
+    removed = []
     if folder.is_dir():
         for stale in folder.glob(".*.tmp"):
-            stale.unlink(missing_ok=True)
+            owner = _OWNER.search(stale.name)
+            if owner is not None and _alive(int(owner.group(1))):
+                continue
+            if stale.is_dir() and not stale.is_symlink():
+                shutil.rmtree(stale, ignore_errors=True)
+            else:
+                stale.unlink(missing_ok=True)
+            removed.append(stale)
+    return removed
 
 
 class RecordStore:

@@ -41,6 +41,34 @@ def design_markdown(summary: dict) -> str:
               f"(round {r['round']} of {len(summary['rounds'])}): {r['status']}, "
               f"{r['iterations']} iterations, {r['solve_time_s']:.1f} s (build "
               f"{r['build_time_s']:.1f} s). Status: {summary['status']}.", ""]
-    return "\n".join(lines)
+    return "\n".join(lines + files_markdown(summary))
+
+
+def written_cases(summary: dict) -> list[str]:
+    """The cases whose design's motion is in design/<case>/ (valid and not crossing)."""
+    return [c["case"] for c in summary["cases"] if c.get("written")]
+
+
+def files_markdown(summary: dict) -> list[str]:
+    """What the run folder's files are: which hold a result, and which do not."""
+    lines = ["## Files", "",
+             "- `start/<case>/`: the starting robot's optimum per case (a result of "
+             "`climbot optimise`)."]
+    for c in summary["cases"]:
+        if c.get("written"):
+            lines.append(f"- `design/{c['case']}/`: the design's motion on this truss "
+                         f"(trajectory.csv, summary.json, actuators.md, efforts.png), "
+                         f"re-solved with the design fixed.")
+        else:
+            why = ("its limbs pass through each other" if c.get("crossing") else
+                   f"the fixed-design solve ended {c['resolve_status']}")
+            lines.append(f"- `design/{c['case']}/` holds no motion: {why}, so none was "
+                         f"written (the table's numbers for it are not a result).")
+    if summary["status"] != "ok":
+        lines += ["", f"**The design is not a result**: it failed its check "
+                      f"`{summary['status']}`. The design values and the gain above are "
+                      f"where the solver stopped; only the files listed as a motion are "
+                      f"motions a robot can make, of that unchecked design."]
+    return lines + [""]
 
 

@@ -253,7 +253,9 @@ def _check(problem: DesignProblem, result: DesignResult, out: Path, workers: int
         home = _home_difference(prob, res.x, here, c.gait)
         clear = clearances(model_for(here), res.trajectory, here.collision)
         crossing = bool(here.collision.enabled and clear.crossing())
-        if res.valid and not crossing:  # limbs through each other are never written
+        _clear_case(out / "design" / c.name)
+        written = bool(res.valid and not crossing)  # limbs through each other never are
+        if written:
             _write_case(out / "design" / c.name, res, here, c, clear)
         found = run_search(here, c.gait, opts, span, out / "design" / c.name / "research",
                            workers, fixed=fixed, progress=None)
@@ -277,7 +279,7 @@ def _check(problem: DesignProblem, result: DesignResult, out: Path, workers: int
             "design_J": result.J[i], "difference": diff,
             "reproduced": bool(res.valid and diff <= REPRODUCE_TOL),
             "home_difference_m": home,
-            "clearance": clear.as_dict(), "crossing": crossing,
+            "clearance": clear.as_dict(), "crossing": crossing, "written": written,
             "gradient": grads, "at_bound": at_bound,
             "research_schedule": list(best["schedule"]) if best else None,
             "research_J": best["J"] if best else math.inf,
@@ -304,6 +306,16 @@ def _home_difference(prob, x: np.ndarray, params: Params, gait: Gait) -> float:
     lifts = (0.0, last.cycle * gait.rise)
     return float(max(np.max(np.abs(x[tr.node_q[s]] - home_pose(params, lift=lift)))
                      for s, lift in zip(prob.home_points, lifts)))
+
+
+CASE_FILES = ("trajectory.csv", "summary.json", "actuators.md", "efforts.png")
+"""What `_write_case` writes into design/<case>/: one round's motion, cleared before the
+next round checks its case, so the folder never holds a motion its report does not."""
+
+
+def _clear_case(folder: Path) -> None:
+    for name in CASE_FILES:
+        (Path(folder) / name).unlink(missing_ok=True)
 
 
 def _write_case(folder: Path, res, params: Params, case: Case, clear) -> None:
