@@ -14,12 +14,12 @@ studies themselves stay in `ocp` and `climbot.sim`.
 
 from __future__ import annotations
 
-from dataclasses import fields
 from pathlib import Path
 
 from climbot.gait.boundary import boundary_configurations
 from climbot.gait.schedules import check_schedule
-from climbot.model.params import Truss
+from climbot.model.params import TRUSS_GEOMETRY
+from climbot.runtime.caps import check_count
 from climbot.runtime.errors import InputError
 from climbot.scenario import Scenario, load
 
@@ -78,21 +78,25 @@ def optimise(scenario: Scenario, out, *, step: int | None = None, schedule=None,
                          pictures=tuple(pictures))
 
 
-def plan_options(scenario: Scenario, to_height: float, unusable: str = "", **rules):
-    """The `ocp.plan.PlanOptions` of a climb to `to_height` m: the scenario's [plan]
-    unusable sites and rules, with `unusable` ("POLE:HEIGHT,...") and the `rules` given
-    (max_rise, c_window, max_offset; None keeps the scenario's) on top."""
+def plan_options(scenario: Scenario, to_height: float, unusable: str = "",
+                 large: bool = False, **rules):
+    """The `ocp.plan.PlanOptions` of a climb to `to_height` m, checked against the
+    scenario's truss (`ocp.plan.check_goal`): the scenario's [plan] unusable sites and
+    rules, with `unusable` ("POLE:HEIGHT,...") and the `rules` given (max_rise, c_window,
+    max_offset; None keeps the scenario's) on top."""
     from climbot.gait.stance import parse_sites
-    from ocp.plan import PlanOptions
+    from ocp.plan import PlanOptions, check_goal
     h = scenario.params.truss.h
     settings = scenario.plan.with_flags(**rules)
-    return PlanOptions(to_height, settings.sites(h) | parse_sites(unusable or "", h),
-                       settings.rules(), scenario.step_duration)
+    popts = PlanOptions(to_height, settings.sites(h) | parse_sites(unusable or "", h),
+                        settings.rules(), scenario.step_duration, large)
+    check_goal(popts, scenario.params.truss)
+    return popts
 
 
 def plan_climb(scenario: Scenario, to_height: float, out, *, unusable: str = "",
                cache=None, workers: int = 1, policy: str | None = None, progress=True,
-               pictures: tuple = ()):
+               pictures: tuple = (), large: bool = False):
     """A climb to `to_height` m planned (which gripper moves where) and optimised.
 
     Args:
@@ -107,14 +111,14 @@ def plan_climb(scenario: Scenario, to_height: float, out, *, unusable: str = "",
     """
     from ocp.plan import plan_climb as plan
     return plan(scenario.params, ocp_options(scenario), plan_options(scenario, to_height,
-                                                                     unusable),
+                                                                     unusable, large),
                 Path(out), None if cache is None else Path(cache), workers, policy,
                 progress, tuple(pictures))
 
 
 def pareto(scenario: Scenario, x: str, y: str, points: int, out, *, schedule=None,
            workers: int = 1, references: dict | None = None, step_time=(0.1, 4.0),
-           progress=True):
+           progress=True, large: bool = False):
     """The front of min y subject to x <= eps, at `points` eps (measures: effort, energy,
     peak, time).  Returns an `ocp.pareto.ParetoResult`.
 
@@ -122,19 +126,19 @@ def pareto(scenario: Scenario, x: str, y: str, points: int, out, *, schedule=Non
     a default, one per flag of the command.
     """
     from ocp.pareto import check_front, pareto_front
-    check_front(x, y, points)
+    check_front(x, y, points, large)
     opts = ocp_options(scenario)
     gait = scenario.climb()
     fixed = None if schedule is None else check_schedule(
         gait, (0, len(gait.steps) - 1), tuple(schedule), opts.design_space)
     boundary_configurations(scenario.params, gait)
     return pareto_front(scenario.params, gait, opts, x, y, points, Path(out), fixed, workers,
-                        progress, references, tuple(step_time))
+                        progress, references, tuple(step_time), large)
 
 
 def sweep(scenario: Scenario, axes: dict, out, *, schedules: str = "search",
           point_time_limit: float = 1800.0, workers: int = 1, scheduler=None,
-          progress=True, pictures: bool = True):
+          progress=True, pictures: bool = True, large: bool = False):
     """The optimisation at every point of a grid over scenario values (`axes`: a key such
     as "robot.m_piston" -> its values).  Returns an `ocp.sweep.SweepResult`.
 
@@ -145,20 +149,23 @@ def sweep(scenario: Scenario, axes: dict, out, *, schedules: str = "search",
     from ocp.sweep import SweepOptions, run_sweep
     opts = SweepOptions(OCPOptions(), schedules, point_time_limit)
     return run_sweep(scenario, dict(axes), opts, Path(out), workers, scheduler,
-                     progress=progress, pictures=pictures)
+                     progress=progress, pictures=pictures, large=large)
 
 
-def design_cases(scenario: Scenario, space, trusses: str | None = None) -> list:
+def design_cases(scenario: Scenario, space, trusses: str | None = None,
+                 large: bool = False) -> list:
     """(name, params, gait) of each case a design is optimised over, checked (boundary
     poses, the space's bounds, home at both ends): the scenario's truss, or each truss of
-    `trusses`, "KEY=AXIS" over W, h or H (e.g. "W=0.36:0.44:5").
+    `trusses`, "KEY=AXIS" over W, h or H (e.g. "W=0.36:0.44:5"); more than the design
+    cases' cap of `climbot.runtime.caps` only with `large`.
 
     Raises:
-        InputError: a bad `trusses`, an unreachable case, or a robot outside the space.
+        InputError: a bad `trusses`, too many cases, an unreachable case, or a robot
+            outside the space.
     """
     from ocp.problem import check_home_ends
     from ocp.sweep import parse_axis
-    keys = [f.name for f in fields(Truss)]
+    keys = TRUSS_GEOMETRY
     if trusses is None:
         cases = [(f"W={scenario.params.truss.W:g}", scenario)]
     else:
@@ -167,8 +174,10 @@ def design_cases(scenario: Scenario, space, trusses: str | None = None) -> list:
         if not sep or key not in keys:
             raise InputError(f"trusses = {trusses!r} is invalid: write KEY=AXIS with KEY "
                              f"one of {', '.join(keys)}, e.g. W=0.36:0.44:5", "trusses")
+        values = parse_axis(f"trusses {key}", axis)
+        check_count("design cases", len(values), "trusses", trusses, large)
         cases = [(f"{key}={value:g}", scenario.with_values({f"truss.{key}": value}))
-                 for value in parse_axis(f"trusses {key}", axis)]
+                 for value in values]
     built = []
     for name, sc in cases:
         gait = sc.climb()
@@ -185,7 +194,7 @@ def design_cases(scenario: Scenario, space, trusses: str | None = None) -> list:
 def design(scenario: Scenario, free, out, *, bounds: str | None = None,
            masses: str = "follow", stroke_rule: bool = True, over: str = "mean",
            trusses: str | None = None, schedule=None, objective=None, workers: int = 1,
-           progress=True, pictures: bool = True):
+           progress=True, pictures: bool = True, large: bool = False):
     """Co-design of the `free` robot parameters (e.g. ["robot.L2", "limits.d_max"]) with
     the climb on the scenario's truss, or over `trusses` (see `design_cases`).  Returns
     an `ocp.design.CoDesignResult`.
@@ -196,7 +205,7 @@ def design(scenario: Scenario, free, out, *, bounds: str | None = None,
     from ocp.design import DesignSpace, run_design
     space = DesignSpace.parse(",".join(free), bounds, masses, stroke_rule)
     opts = ocp_options(scenario, objective)
-    cases = design_cases(scenario, space, trusses)
+    cases = design_cases(scenario, space, trusses, large)
     gait = cases[0][2]
     fixed = None if schedule is None else check_schedule(
         gait, (0, len(gait.steps) - 1), tuple(schedule), opts.design_space)
@@ -207,24 +216,25 @@ def design(scenario: Scenario, free, out, *, bounds: str | None = None,
 def baseline_measures(params, optimum=None) -> dict:
     """The four measures of the paper's two baselines (literal and consistent) and, given
     a trajectory file `optimum`, of that motion: what a Pareto front is compared with."""
-    from climbot.io.files import read_trajectory
     from climbot.model.measures import run_measures
     from climbot.sim.baseline import BaselineOptions, plan_baseline
-    from climbot.sim.verify import summary_beside
+    from climbot.sim.verify import flight_input
+    given = flight_input(Path(optimum)) if optimum else None  # a bad file fails first
     refs = {}
     for variant in ("literal", "consistent"):
         traj = plan_baseline(params, BaselineOptions(variant=variant))
         refs[f"paper baseline ({variant})"] = run_measures(traj, params)
-    if optimum:
-        opt_params, _ = summary_beside(Path(optimum))
-        refs["optimised cycle (fixed time)"] = run_measures(read_trajectory(Path(optimum)),
-                                                            opt_params)
+    if given is not None:
+        refs["optimised cycle (fixed time)"] = run_measures(given.trajectory, given.model)
     return refs
 
 
-def track(trajectory, out, *, plant: Scenario | None = None, progress=True, **options):
-    """Fly a trajectory file (its summary.json beside it gives the model) in closed loop on
-    `plant` (default: the model itself) and write the tracked run to `out`.
+def track(trajectory, out, *, robot: Scenario | None = None, plant: Scenario | None = None,
+          progress=True, **options):
+    """Fly a trajectory file in closed loop on `plant` (default: the model itself) and
+    write the tracked run to `out`.  The model is `robot`, the robot the file was planned
+    for (default: the summary.json beside the file); the file is checked first
+    (`climbot.sim.verify.flight_input`).
 
     Args:
         options: `climbot.sim.track.TrackOptions` fields: controller ("ctm", "fbl",
@@ -232,16 +242,16 @@ def track(trajectory, out, *, plant: Scenario | None = None, progress=True, **op
 
     Returns a `climbot.sim.track.TrackResult`.
     """
-    from climbot.io.files import read_trajectory, writable_folder
+    from climbot.io.files import writable_folder
     from climbot.sim.track import TrackOptions, with_payload
     from climbot.sim.track import track as fly
-    from climbot.sim.verify import summary_beside
+    from climbot.sim.verify import flight_input
     opts = TrackOptions(**options)
     path = Path(trajectory)
-    traj = read_trajectory(path)
-    model, _ = summary_beside(path)
+    given = flight_input(path, None if robot is None else robot.params)
+    model = given.model
     body = with_payload(plant.params if plant is not None else model, opts.payload)
     folder = writable_folder(out, "out")
-    result = fly(traj, model, body, opts, source=str(path), progress=progress)
+    result = fly(given.trajectory, model, body, opts, source=str(path), progress=progress)
     result.write(folder)
     return result

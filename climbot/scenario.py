@@ -306,7 +306,7 @@ def shipped_scenarios() -> dict:
     return {f.name[:-5]: f for f in folder.iterdir() if f.name.endswith(".toml")}
 
 
-def _scenario_text(path) -> tuple[str, str]:
+def _scenario_text(path, option: str) -> tuple[str, str]:
     """(text, source) of a scenario: a file, or the name of a shipped one."""
     given = Path(path)
     shipped = shipped_scenarios()
@@ -317,23 +317,24 @@ def _scenario_text(path) -> tuple[str, str]:
     try:
         return given.read_text(encoding="utf-8"), str(given)
     except UnicodeDecodeError:
-        raise ScenarioError(f"config = {given}: not a text file (not UTF-8); give a TOML "
-                            f"scenario file (see `climbot config`)", "config") from None
+        raise ScenarioError(f"{option} = {given}: not a text file (not UTF-8); give a TOML "
+                            f"scenario file (see `climbot config`)", option) from None
     except OSError as exc:
         names = ", ".join(sorted(shipped)) or "none"
-        raise ScenarioError(f"config = {given}: cannot read it ({exc.strerror}); give a TOML "
+        raise ScenarioError(f"{option} = {given}: cannot read it ({exc.strerror}); give a TOML "
                             f"scenario file (see `climbot config`) or the name of a shipped "
-                            f"one: {names}", "config") from None
+                            f"one: {names}", option) from None
 
 
-def load(path) -> Scenario:
+def load(path, option: str = "config") -> Scenario:
     """Read and check a scenario: a TOML file, or the name of a shipped example
-    (`paper`, `bracket`, ...; see `shipped_scenarios`).
+    (`paper`, `bracket`, ...; see `shipped_scenarios`).  `option` names the argument that
+    gave it, for the messages.
 
     Raises:
         ScenarioError: unreadable file, bad TOML, or an invalid value (one line).
     """
-    text, source = _scenario_text(path)
+    text, source = _scenario_text(path, option)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

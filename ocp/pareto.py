@@ -37,6 +37,7 @@ from climbot.model.collision import clearances
 from climbot.model.dynamics import model_for
 from climbot.model.measures import MEASURES, UNITS, run_measures
 from climbot.model.params import Params, params_to_dict
+from climbot.runtime.caps import check_count
 from climbot.runtime.errors import InputError, SolveFailed
 from climbot.runtime.progress import Progress
 from climbot.runtime.store import RecordStore, atomic_write_json, atomic_write_text, record_key
@@ -51,13 +52,15 @@ def _key(params, gait, opts, x, y, eps, schedule) -> str:
                       schedule=list(schedule))
 
 
-def check_front(x: str, y: str, points: int) -> None:
-    """Raises InputError unless x and y are two different measures and points >= 2."""
+def check_front(x: str, y: str, points: int, large: bool = False) -> None:
+    """Raises InputError unless x and y are two different measures and points >= 2 (and
+    within the cap of `climbot.runtime.caps`, unless `large`)."""
     if x not in MEASURES or y not in MEASURES or x == y:
         raise InputError(f"x = {x!r} y = {y!r} are invalid: give two different measures "
                          f"of {', '.join(MEASURES)}", ("x", "y"))
     if not (isinstance(points, int) and points >= 2):
         raise InputError(f"points = {points!r} is invalid: give an integer >= 2", "points")
+    check_count("pareto points", points, "points", points, large)
 
 
 def dominated(point: dict, front: list[dict], x: str, y: str) -> bool:
@@ -224,8 +227,8 @@ class _Front:
 
 def pareto_front(params: Params, gait: Gait, opts: OCPOptions, x: str, y: str, points: int,
                  out: Path, schedule: tuple | None = None, workers: int = 1, progress=True,
-                 references: dict | None = None, step_time: tuple = (0.1, 4.0)
-                 ) -> ParetoResult:
+                 references: dict | None = None, step_time: tuple = (0.1, 4.0),
+                 large: bool = False) -> ParetoResult:
     """Trace the front (module doc) and write its files to out.
 
     Args:
@@ -234,15 +237,16 @@ def pareto_front(params: Params, gait: Gait, opts: OCPOptions, x: str, y: str, p
         schedule: the passive schedule; None searches it for min y.
         references: name -> measures dict of motions to mark (e.g. the baselines).
         step_time: the shortest and longest step duration, s, when the time is free.
+        large: allow more points than `climbot.runtime.caps.CAPS` does.
 
     Raises:
-        InputError: an unknown or repeated measure, or too few points.
+        InputError: an unknown or repeated measure, too few points or too many.
         NoFront: an end did not converge, or the measures do not conflict.
 
     Long because: the study's entry point: the problem, then one keyword per setting
     of its command; `climbot.api` offers it from a scenario.
     """
-    check_front(x, y, points)
+    check_front(x, y, points, large)
     out = Path(out)
     (out / "points").mkdir(parents=True, exist_ok=True)
     say = Progress(progress, elapsed=False)

@@ -48,6 +48,7 @@ from climbot.gait.steps import Gait, Site, Step, build_gait
 from climbot.model.closure import UnreachableError
 from climbot.model.collision import inside_polygon
 from climbot.model.params import Params, params_to_dict
+from climbot.runtime.caps import check_count
 from climbot.runtime.errors import InputError, SolveFailed
 from climbot.runtime.pool import run_parallel
 from climbot.runtime.progress import Progress
@@ -73,12 +74,14 @@ class PlanOptions:
         unusable: Sites that no gripper may hold.
         rules: the transitions considered (climbot.gait.stance.PlanRules).
         duration: seconds per step.
+        large: allow a climb of more rungs than `climbot.runtime.caps.CAPS` does.
     """
 
     to_height: float
     unusable: frozenset = frozenset()
     rules: PlanRules = PlanRules()
     duration: float = 1.0
+    large: bool = False
 
     def __post_init__(self):
         h = self.to_height
@@ -92,6 +95,8 @@ class PlanOptions:
         if not (isinstance(self.duration, (int, float)) and math.isfinite(self.duration)
                 and self.duration > 0):
             raise InputError(f"duration = {self.duration!r} s is invalid: it must be > 0")
+        if not isinstance(self.large, bool):
+            raise InputError(f"large = {self.large!r} is invalid: give True or False")
 
 
 @dataclass
@@ -132,14 +137,39 @@ class GraphPlan:
                                  "edge_J": c} for t, c in zip(self.transitions, self.costs)]}
 
 
+def check_goal(popts: PlanOptions, truss) -> None:
+    """The height of a plan on `truss` (climbot.model.params.Truss), checked before any
+    work: a whole number of rungs, no higher than the truss's top, and no more rungs than
+    the cap of `climbot.runtime.caps` unless `popts.large`.
+
+    Raises:
+        InputError: naming the height and the valid ones nearest to it.
+    """
+    h, y = truss.h, popts.to_height
+    rungs = y / h
+    if abs(rungs - round(rungs)) > 1e-9 * max(1.0, rungs):
+        below, above = math.floor(rungs) * h, math.ceil(rungs) * h
+        valid = (f"{below:g} or {above:g}" if below > 0 else f"{above:g}")
+        raise InputError(f"to_height = {y:g} m is not a whole number of rungs (h = {h:g} m, "
+                         f"the grasp sites are at 0, {h:g}, {2 * h:g}, ... m): give "
+                         f"{valid}", "to_height")
+    if y > truss.top * (1 + 1e-12):
+        raise InputError(f"to_height = {y:g} m is above the truss's top at {truss.top:g} m "
+                         f"(truss.top in the scenario): give at most {truss.top:g}, or a "
+                         f"scenario with a taller truss", "to_height")
+    check_count("plan rungs", int(round(rungs)), "to_height", f"{y:g} m", popts.large)
+
+
 # ------------------------------------------------------------------ the graph
 def usable_sites(params: Params, popts: PlanOptions):
-    """Whether a site may be held: not listed unusable, and not inside an obstacle of
-    the collision model (a gripper cannot close on a member that a bracket covers)."""
+    """Whether a site may be held: on the truss (not above its top), not listed unusable,
+    and not inside an obstacle of the collision model (a gripper cannot close on a member
+    that a bracket covers)."""
     polygons = [np.asarray(ob.vertices) for ob in params.collision.obstacles]
+    top = params.truss.top * (1 + 1e-12)
 
     def usable(site) -> bool:
-        if site in popts.unusable:
+        if site in popts.unusable or site.height > top:
             return False
         point = np.array(site.position(params.truss))
         return not any(inside_polygon(point, poly) for poly in polygons)
@@ -439,6 +469,8 @@ def plan_climb(params: Params, opts: OCPOptions, popts: PlanOptions, out: Path,
     plan.md, and the chosen `pictures`.
 
     Raises:
+        InputError: the height is not a whole number of rungs, is above the truss's
+            top, or asks for more rungs than the cap (`check_goal`).
         UnreachableHeight: the height cannot be reached (before any OCP is solved).
         NoPlan: the transitions' OCPs fail on every path.
         ocp.optimisation.NoValidSolution: the sequence OCP gives no valid schedule.
@@ -447,6 +479,7 @@ def plan_climb(params: Params, opts: OCPOptions, popts: PlanOptions, out: Path,
     of its command; `climbot.api` offers it from a scenario.
     """
     from ocp.optimisation import optimise
+    check_goal(popts, params.truss)
     out = Path(out)
     say = Progress(progress)
     graph_plan = search_graph(params, opts, popts, TransitionCache(cache_folder, say),

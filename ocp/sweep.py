@@ -47,8 +47,10 @@ import numpy as np
 from climbot.gait.boundary import BoundaryError, boundary_configurations
 from climbot.gait.schedules import PAPER_PASSIVE, schedule_label
 from climbot.model.closure import UnreachableError
-from climbot.model.density import follow_lengths
+from climbot.model.density import LENGTHS, follow_lengths
 from climbot.model.kinematics import EFFORTS
+from climbot.model.params import TRUSS_GEOMETRY
+from climbot.runtime.caps import check_count
 from climbot.runtime.errors import InputError
 from climbot.runtime.pool import run_parallel
 from climbot.runtime.progress import Progress
@@ -100,6 +102,13 @@ def parse_axis(name: str, text: str, allow_zero: bool = False) -> list[float]:
             n = int(num)
             if n < 1:
                 raise ValueError
+        else:
+            n = 0
+    except ValueError:
+        raise ScenarioError(form) from None
+    check_count("axis values", n, None, f"--{name} {text!r}", large=True)  # before any array
+    try:
+        if ":" in text:
             values = list(np.linspace(float(start), float(stop), n)) if n > 1 \
                 else [float(start)]
         else:
@@ -161,11 +170,9 @@ class TrackSweep:
 
     @classmethod
     def of(cls, path, options) -> "TrackSweep":
-        from climbot.io.files import read_trajectory
-        from climbot.sim.verify import summary_beside
+        from climbot.sim.verify import flight_input
         path = Path(path)
-        read_trajectory(path)  # a malformed file fails here, before any point
-        model, _ = summary_beside(path)
+        model = flight_input(path).model  # a malformed or foreign file fails here
         blob = path.read_bytes()
         if path.with_name("summary.json").is_file():
             blob += path.with_name("summary.json").read_bytes()
@@ -376,10 +383,19 @@ class SweepResult:
             plot_sweep(self.records, list(self.axes), out, schedule_label(PAPER_PASSIVE))
 
 
+def check_grid(axes: dict, large: bool = False) -> int:
+    """The number of points of the grid of `axes` ({key: values}), refused over the cap of
+    `climbot.runtime.caps` unless `large`."""
+    size = int(np.prod([len(v) for v in axes.values()], dtype=object))
+    check_count("sweep points", size, None, "the grid (" + " x ".join(
+        f"{k} {len(v)}" for k, v in axes.items()) + ")", large)
+    return size
+
+
 def run_sweep(base: Scenario, axes: dict, opts: SweepOptions, out: Path, workers: int = 1,
               scheduler: str | None = None, overwrite: bool = False,
-              progress=True, continuation: bool = False, pictures: bool = False
-              ) -> SweepResult:
+              progress=True, continuation: bool = False, pictures: bool = False,
+              large: bool = False) -> SweepResult:
     """Solve every point of the grid not yet recorded, and write sweep.csv (and, with
     `pictures`, maps.png).
 
@@ -398,15 +414,16 @@ def run_sweep(base: Scenario, axes: dict, opts: SweepOptions, out: Path, workers
     Raises:
         ScenarioError: an axis names an unknown key or a value is invalid there
             (checked for every point before any solve).
+        InputError: a grid over the cap (`check_grid`) without `large`, or, when
+            tracking, a point whose robot geometry or truss is not the file's.
 
     Long because: the study's entry point: the problem, then one keyword per setting
     of its command; `climbot.api` offers it from a scenario.
     """
     out = Path(out)
+    grid, points = grid_points(base, axes, opts, large)
     say = Progress(progress, elapsed=False)
     names = list(axes)
-    grid = [dict(zip(names, vals)) for vals in itertools.product(*axes.values())]
-    points = _points(base, grid, names, opts)
     keys = [point_key(p, opts, {k: v for k, v in g.items() if k in TRACK_AXES})
             for p, g in zip(points, grid)]
     columns = RESULT_COLUMNS if opts.track is None else TRACK_COLUMNS
@@ -446,6 +463,17 @@ def run_sweep(base: Scenario, axes: dict, opts: SweepOptions, out: Path, workers
     return result
 
 
+def grid_points(base: Scenario, axes: dict, opts: SweepOptions, large: bool = False
+                ) -> tuple[list[dict], list[Scenario]]:
+    """The grid of `axes` (its size checked by `check_grid`), as each point's values, and
+    each point's scenario, checked (keys, types, ranges, a tracked file's geometry): what
+    `run_sweep` solves, refused before any solve."""
+    check_grid(axes, large)
+    names = list(axes)
+    grid = [dict(zip(names, vals)) for vals in itertools.product(*axes.values())]
+    return grid, _points(base, grid, names, opts)
+
+
 def _points(base: Scenario, grid: list, names: list, opts: SweepOptions) -> list:
     """The scenario of every grid point, checked (keys, types, ranges) before any solve."""
     if opts.track is None and any(n in TRACK_AXES for n in names):
@@ -453,6 +481,9 @@ def _points(base: Scenario, grid: list, names: list, opts: SweepOptions) -> list
                             f"a tracking sweep only: add --track TRAJECTORY")
     points = [base.with_values({k: v for k, v in values.items() if k not in TRACK_AXES},
                                reach=False) for values in grid]  # bad keys: at once
+    if opts.track is not None:
+        for point in points:
+            _check_geometry(base.params, point.params, opts.track)
     if opts.masses == "follow":
         try:
             points = [replace(pt, params=replace(pt.params, robot=follow_lengths(
@@ -460,6 +491,31 @@ def _points(base: Scenario, grid: list, names: list, opts: SweepOptions) -> list
         except ValueError as exc:
             raise ScenarioError(f"--masses follow: {exc}") from None
     return points
+
+
+FLOWN_GEOMETRY = tuple(f"robot.{n}" for n in LENGTHS) + tuple(f"truss.{n}" for n in
+                                                              TRUSS_GEOMETRY)
+"""The values that fix where a trajectory file's grippers are: a tracking sweep's plant
+keeps the file's own, or the file's grasps would not be on the truss."""
+
+
+def _value(params, key: str) -> float:
+    section, name = key.split(".")
+    return getattr(getattr(params, section), name)
+
+
+def _check_geometry(base, params, track: "TrackSweep") -> None:
+    for key in FLOWN_GEOMETRY:
+        have, want = _value(params, key), _value(track.model, key)
+        if abs(have - want) > 1e-12:
+            start = _value(base, key)
+            how = (f"the axis {key}" if abs(start - want) <= 1e-12 else
+                   f"the scenario (its {key} = {start:g})")
+            raise InputError(f"{how} changes the geometry of the flown robot: "
+                             f"{track.trajectory} was planned with {key} = {want:g}, and a "
+                             f"tracking sweep varies the plant's masses, limits, payload and "
+                             f"drives only; sweep the geometry without track, or plan a "
+                             f"trajectory for each")
 
 
 def _point_line(record: dict, names: list, opts: SweepOptions) -> str:

@@ -31,7 +31,7 @@ def test_baseline_writes_every_promised_file(baseline_dir):
     summary = json.loads((baseline_dir / "summary.json").read_text())
     assert [s["passive"] for s in summary["steps"]] == ["tau_e", "tau_f", "tau_f", "tau_e",
                                                          "tau_e"]
-    assert summary["params"]["truss"] == {"W": 0.4, "h": 0.1, "H": 0.4}
+    assert summary["params"]["truss"] == {"W": 0.4, "h": 0.1, "H": 0.4, "top": 2.0}
     with open(baseline_dir / "trajectory.csv") as fh:
         header = next(csv.reader(fh))
     assert header == BASE_COLUMNS
@@ -225,7 +225,7 @@ def test_verify_checks_every_file_and_names_each_fault(baseline_dir, tmp_path, c
     assert (f"FAIL {cut}: 149 samples" in out
             and "of its summary.json have no samples (the file ends at t = " in out)
     assert f"FAIL {tmp_path / 'badsummary' / 'trajectory.csv'}: " in out
-    assert f"{tmp_path / 'badsummary' / 'summary.json'}: cannot be read" in out
+    assert f"{tmp_path / 'badsummary' / 'summary.json'}: not valid JSON" in out
     assert "verify: 1 of 3 files passed" in out
 
 

@@ -112,8 +112,8 @@ def test_an_unknown_axis_key_is_refused_before_any_solve(tmp_path, capsys):
     (["--W", ""], r"--W '' is invalid"),
     (["--W", "0.4,,0.5"], r"--W '0.4,,0.5' has an empty item"),
     (["--W", "0.4,0.4"], r"--W '0.4,0.4' gives 0.4 twice: give each value once"),
-    (["--W", "0.3:0.5:1000000"], r"the grid has 1000000 points \(over 1000\); check the axes, "
-                                 r"or pass --large"),
+    (["--W", "0.3:0.5:1000000"], r"the grid \(truss.W 1000000\) asks for 1,000,000 sweep "
+                                 r"points, over the 1,000 that run without --large"),
     (["--workers", "0"], r"--workers 0 is invalid: use an integer >= 1"),
     (["--scheduler", "tcp://127.0.0.1:1"], r"--scheduler tcp://127.0.0.1:1: no Dask scheduler "
                                            r"answered within 10 s"),

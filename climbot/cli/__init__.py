@@ -23,24 +23,34 @@ ALIASES = {"engine": "plant_engine", "minimise": "objective"}
 """Library option names whose flag has another name (the others' flags are --NAME)."""
 
 
-def flag_of(option: str, subparser: argparse.ArgumentParser) -> str | None:
-    """The flag of the command that sets the library's `option`, or None."""
+def _action_of(option: str, subparser: argparse.ArgumentParser):
     dest = ALIASES.get(option, option)
     for action in subparser._actions:
         if action.dest == dest and action.option_strings:
-            return max(action.option_strings, key=len)
+            return action
     return None
+
+
+def flag_of(option: str, subparser: argparse.ArgumentParser) -> str | None:
+    """The flag of the command that sets the library's `option`, or None."""
+    action = _action_of(option, subparser)
+    return None if action is None else max(action.option_strings, key=len)
 
 
 def shown(exc: InputError, subparser: argparse.ArgumentParser) -> str:
     """An InputError's message as the command line says it: `option = value` becomes
-    `--flag value` for each option the error names that the command has a flag for."""
+    `--flag value` for each option the error names that the command has a flag for (and
+    `option = True` of a switch becomes `--flag`)."""
     text = str(exc)
     options = exc.option if isinstance(exc.option, tuple) else (exc.option,)
     for option in filter(None, options):
-        flag = flag_of(option, subparser)
-        if flag is not None:
-            text = text.replace(f"{option} = ", f"{flag} ", 1)
+        action = _action_of(option, subparser)
+        if action is None:
+            continue
+        flag = max(action.option_strings, key=len)
+        if action.nargs == 0:
+            text = text.replace(f"{option} = True", flag)
+        text = text.replace(f"{option} = ", f"{flag} ", 1)
     return text
 
 

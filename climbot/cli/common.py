@@ -4,7 +4,6 @@ objective, and the printing of the results common to several commands."""
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import logging
 
 import numpy as np
@@ -15,7 +14,7 @@ from climbot.model.closure import home_pose
 from climbot.model.dynamics import model_for
 from climbot.model.kinematics import COORDINATES, EFFORTS
 from climbot.model.measures import MEASURES, UNITS
-from climbot.model.params import LIMBS, Params, Truss
+from climbot.model.params import LIMBS, TRUSS_GEOMETRY, Params, Truss
 from climbot.runtime.errors import InputError
 from climbot.sim.track import ENGINES
 from ocp.search import POLICIES
@@ -23,8 +22,8 @@ from ocp.search import POLICIES
 log = logging.getLogger("climbot.cli")
 """The command line's own status lines (a child of `climbot`, which `main` configures)."""
 
-TRUSS_KEYS = tuple(f.name for f in dataclasses.fields(Truss))
-"""The truss's values, W, h and H, as flags and as `truss.` keys."""
+TRUSS_KEYS = TRUSS_GEOMETRY
+"""The truss's values W, h and H, as flags and as `truss.` keys."""
 
 COLLISIONS_HELP = "keep the limbs apart (default on, from the scenario)"
 
@@ -76,6 +75,13 @@ def truss_args(parser: argparse.ArgumentParser) -> None:
                         help=f"rung spacing, m (default {t.h})")
     parser.add_argument("--H", type=float, default=None,
                         help=f"grasp height of gripper c in step 1, m (default {t.H})")
+
+
+def large_arg(parser: argparse.ArgumentParser, what: str) -> None:
+    """--large: run more of `what` (a key of `climbot.runtime.caps.CAPS`) than its cap."""
+    from climbot.runtime.caps import CAPS
+    parser.add_argument("--large", action="store_true",
+                        help=f"run more than {CAPS[what]:,} {what} (a cap against typos)")
 
 
 def out_arg(parser: argparse.ArgumentParser, default: str) -> None:

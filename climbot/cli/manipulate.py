@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from climbot.cli.common import command, info, interpreted_arg, out_arg, params_of, truss_args
+from climbot.cli.common import (command, info, interpreted_arg, large_arg, out_arg, params_of,
+                                truss_args)
 from climbot.io.files import writable_folder
 
 
@@ -15,6 +16,7 @@ def add_parser(sub) -> None:
     out_arg(p, "results/manipulation")
     p.add_argument("--T", type=float, default=3.0, help="horizon, s (default 3)")
     p.add_argument("--dt", type=float, default=1e-3, help="RK4 step and control period, s")
+    large_arg(p, "manipulation control steps")
     p.add_argument("--mismatch", type=float, default=0.0,
                    help="plant masses off the model by this fraction (e.g. 0.1)")
     interpreted_arg(p, "do not compile the horizon (no C compiler needed)")
@@ -26,7 +28,8 @@ def run(args) -> int:
     from climbot.sim.manipulation import ManipulationSetup
     from climbot.sim.manipulation_study import run_study
     params = params_of(args)
-    scenario = ManipulationSetup(T=args.T, dt=args.dt, mismatch=args.mismatch, gains=Gains())
+    scenario = ManipulationSetup(T=args.T, dt=args.dt, mismatch=args.mismatch, gains=Gains(),
+                                 large=args.large)
     writable_folder(args.out)
     info(f"climbot manipulate: FBL and adaptive control for {args.T} s, plant masses "
          f"{100 * args.mismatch:+.0f} % off the model ...")

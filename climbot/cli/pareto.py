@@ -6,8 +6,8 @@ import sys
 from pathlib import Path
 
 from climbot.cli.common import (check_boundaries, check_workers, collisions_arg, command, info,
-                                n_arg, objective_of, ocp_options, out_arg, scenario_of, schedule_of,
-                                step_time_arg, truss_args, workers_arg)
+                                large_arg, n_arg, objective_of, ocp_options, out_arg, scenario_of,
+                                schedule_of, step_time_arg, truss_args, workers_arg)
 from climbot.io.files import writable_folder
 from climbot.model.measures import MEASURES
 from climbot.runtime.errors import SolveFailed
@@ -22,6 +22,7 @@ def add_parser(sub) -> None:
     p.add_argument("--y", default="effort", choices=MEASURES,
                    help="the minimised measure (default effort)")
     p.add_argument("--points", type=int, default=8, help="points on the front (default 8)")
+    large_arg(p, "pareto points")
     p.add_argument("--schedule", default=None, metavar="a,b,c,d,e",
                    help="fix the passive joints (default: searched once, for min y)")
     step_time_arg(p, "bounds of each step's duration, s (default 0.1,4)")
@@ -37,7 +38,7 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     from climbot.api import baseline_measures
     from ocp.pareto import check_front, pareto_front
-    check_front(args.x, args.y, args.points)
+    check_front(args.x, args.y, args.points, args.large)
     scenario = scenario_of(args)
     params, o = scenario.params, scenario.options
     opts = ocp_options(scenario)
@@ -54,7 +55,7 @@ def run(args) -> int:
     try:
         front = pareto_front(params, gait, opts, args.x, args.y, args.points,
                              Path(args.out), schedule, args.workers, references=refs,
-                             step_time=step_time)
+                             step_time=step_time, large=args.large)
     except SolveFailed as exc:
         print(f"climbot pareto: {exc}", file=sys.stderr)
         return 1

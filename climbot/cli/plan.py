@@ -5,8 +5,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from climbot.cli.common import (check_workers, collisions_arg, command, n_arg, ocp_options, out_arg,
-                                policy_arg, print_steps, scenario_of, truss_args, workers_arg)
+from climbot.cli.common import (check_workers, collisions_arg, command, large_arg, n_arg,
+                                ocp_options, out_arg, policy_arg, print_steps, scenario_of,
+                                truss_args, workers_arg)
 from climbot.io.files import writable_folder
 
 
@@ -15,7 +16,9 @@ def add_parser(sub) -> None:
                              "unusable sites, at least effort")
     truss_args(p)
     p.add_argument("--to-height", type=float, required=True, metavar="Y",
-                   help="reach a stance whose held sites are all at Y m or above")
+                   help="reach a stance whose held sites are all at Y m or above (a whole "
+                        "number of rungs, at most the truss's top)")
+    large_arg(p, "plan rungs")
     p.add_argument("--unusable", default=None, metavar="SITE,...",
                    help="sites no gripper may hold, POLE:HEIGHT (e.g. 1:0.1,0:0.3), besides "
                         "the scenario's [plan] unusable")
@@ -48,8 +51,9 @@ def run(args) -> int:
     scenario = scenario_of(args)
     params = scenario.params
     opts = ocp_options(scenario)
-    popts = plan_options(scenario, args.to_height, args.unusable, max_rise=args.max_rise,
-                         c_window=args.c_window, max_offset=args.max_offset)
+    popts = plan_options(scenario, args.to_height, args.unusable, args.large,
+                         max_rise=args.max_rise, c_window=args.c_window,
+                         max_offset=args.max_offset)
     check_workers(args.workers)
     writable_folder(args.out)
     cache = None if args.cache == "none" else writable_folder(

@@ -4,17 +4,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from climbot.cli.common import (TRUSS_KEYS, check_workers, collisions_arg, command, config_arg,
                                 controller_arg, design_space_arg, first, info, interpreted_arg,
-                                n_arg, out_arg, plant_engine_arg, scenario_of, workers_arg)
+                                large_arg, n_arg, out_arg, plant_engine_arg, scenario_of,
+                                workers_arg)
 from climbot.io.files import writable_folder
 from climbot.runtime.errors import InputError
 from ocp.design import MASSES
 
-LARGE_SWEEP = 1000
-"""Grids with more points than this need --large (a typo in an axis can ask for millions)."""
+TRACK_ONLY = {"controller": "adaptive", "plant_engine": "climbot", "interpreted": False}
+"""The flags of a tracking sweep (--track) only, with their defaults."""
+OPTIMISE_ONLY = {"schedules": "search", "point_time_limit": 1800.0, "continuation": False,
+                 "masses": "fixed", "N": None, "design_space": None}
+"""The flags of an optimisation sweep (no --track) only, with their defaults."""
 
 
 def add_parser(sub) -> None:
@@ -31,8 +33,7 @@ def add_parser(sub) -> None:
     p.add_argument("--scheduler", default=None,
                    help="address of a Dask distributed scheduler (tcp://host:port)")
     p.add_argument("--overwrite", action="store_true", help="redo points already recorded")
-    p.add_argument("--large", action="store_true",
-                   help=f"run a grid of more than {LARGE_SWEEP} points")
+    large_arg(p, "sweep points")
     n_arg(p)
     design_space_arg(p, "paper or extended")
     collisions_arg(p)
@@ -53,7 +54,22 @@ def add_parser(sub) -> None:
     p.add_argument("--continuation", action="store_true",
                    help="warm-start each point from its nearest solved neighbour (in waves "
                         "from the grid's centre); off by default, see scripts/bench_sweep.py")
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, **{k: None for k in (*TRACK_ONLY, *OPTIMISE_ONLY)})
+
+
+def _kind_flags(args, parser_flags) -> None:
+    """Refuse a flag of the other kind of sweep; then fill in the defaults."""
+    tracking = bool(args.track)
+    wrong = OPTIMISE_ONLY if tracking else TRACK_ONLY
+    given = [k for k in wrong if getattr(args, k) not in (None, False)]
+    if given:
+        flags = ", ".join(parser_flags(k) for k in given)
+        raise InputError(f"{flags} {'is' if len(given) == 1 else 'are'} for "
+                         + ("an optimisation sweep, not a tracking one (--track)" if tracking
+                            else "a tracking sweep only: add --track TRAJECTORY, or drop it"))
+    for name, default in {**TRACK_ONLY, **OPTIMISE_ONLY}.items():
+        if getattr(args, name) is None:
+            setattr(args, name, default)
 
 
 def _tracking(args, scenario):
@@ -109,23 +125,22 @@ def _announce(args, scenario, axes: dict, size: int, track) -> None:
 
 def run(args) -> int:
     from ocp.problem import OCPOptions
-    from ocp.sweep import SweepOptions, connect, run_sweep
+    from ocp.sweep import SweepOptions, connect, grid_points, run_sweep
     from ocp.transcription import resolve_backend
     check_workers(args.workers)
+    _kind_flags(args, lambda name: "--" + name.replace("_", "-"))
     track, scenario = _tracking(args, scenario_of(args))
     axes = _axes(args, scenario, track)
     opts = SweepOptions(OCPOptions(), args.schedules, args.point_time_limit, track,
                         args.masses)
     resolve_backend(opts.ocp.backend)
-    size = int(np.prod([len(v) for v in axes.values()]))
-    if size > LARGE_SWEEP and not args.large:
-        raise InputError(f"the grid has {size} points (over {LARGE_SWEEP}); check the axes, "
-                         f"or pass --large to run it")
+    size = len(grid_points(scenario, axes, opts, args.large)[0])
     client = connect(args.scheduler) if args.scheduler else None
     writable_folder(args.out)
     _announce(args, scenario, axes, size, track)
     result = run_sweep(scenario, axes, opts, Path(args.out), args.workers,
-                       client, args.overwrite, continuation=args.continuation, pictures=True)
+                       client, args.overwrite, continuation=args.continuation, pictures=True,
+                       large=args.large)
     return _report(result, args.out)
 
 

@@ -18,6 +18,9 @@ def add_parser(sub) -> None:
                                       "gives the model's parameters)")
     controller_arg(p, "computed torque with PD, feedback linearisation, or the adaptive "
                       "controller estimating the load (default)")
+    p.add_argument("--robot", default=None, metavar="SCENARIO",
+                   help="scenario of the robot the file was planned for (the controller's "
+                        "model); default: the summary.json beside the file")
     p.add_argument("--plant", default=None, metavar="SCENARIO",
                    help="scenario TOML of the robot flown (masses, inertias, limits); "
                         "default: the model itself")
@@ -51,17 +54,17 @@ def _wrench(text: str | None) -> tuple:
 
 
 def run(args) -> int:
-    from climbot.io.files import read_trajectory
     from climbot.scenario import load
     from climbot.sim.track import TrackOptions, track, with_payload
-    from climbot.sim.verify import summary_beside
+    from climbot.sim.verify import flight_input
     opts = TrackOptions(controller=args.controller, engine=args.plant_engine, dt=args.dt,
                         payload=args.payload, wrench=_wrench(args.wrench),
                         continue_on_miss=args.continue_on_miss,
                         compiled=not args.interpreted)
-    traj = read_trajectory(Path(args.trajectory))
-    model, _ = summary_beside(Path(args.trajectory))
-    plant = load(args.plant).params if args.plant else model
+    robot = load(args.robot, "robot").params if args.robot else None
+    given = flight_input(Path(args.trajectory), robot)
+    traj, model = given.trajectory, given.model
+    plant = load(args.plant, "plant").params if args.plant else model
     plant = with_payload(plant, opts.payload)
     out = writable_folder(args.out)
     info(f"climbot track: {args.controller} on the {args.plant_engine} plant, payload "

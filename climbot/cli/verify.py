@@ -41,6 +41,8 @@ def run(args) -> int:
         try:
             rep = verify_file(path, tol=args.tol)
         except InputError as exc:
+            if not Path(args.target).is_dir():  # the one file the user named: bad input
+                raise
             print(f"FAIL {path}: {exc}")
             failed += 1
             continue

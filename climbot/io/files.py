@@ -24,7 +24,7 @@ import numpy as np
 from climbot.model.kinematics import COORDINATES, EFFORTS
 from climbot.model.trajectory import Segment, Trajectory
 from climbot.runtime.errors import InputError
-from climbot.runtime.store import atomic_write_text
+from climbot.runtime.store import atomic_write_text, sweep_stale
 
 STATE_COLUMNS = (list(COORDINATES) + [f"{c}_dot" for c in COORDINATES]
                  + [f"{c}_ddot" for c in COORDINATES])
@@ -42,8 +42,44 @@ class TrajectoryFileError(InputError):
     """A trajectory file is malformed; the message names the file, row and column."""
 
 
+def read_text_file(path, expected: str) -> str:
+    """The text of a user's file, decoded as UTF-8.
+
+    Raises:
+        InputError: the file is missing, a folder, unreadable or not UTF-8 text; the
+            message names the path and `expected` (what the file should be).
+    """
+    path = Path(path)
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not a text file (byte {exc.start} is not UTF-8); give "
+                         f"{expected}") from None
+    except IsADirectoryError:
+        raise InputError(f"{path} is a folder; give {expected}") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot be read ({exc.strerror or exc}); give "
+                         f"{expected}") from None
+
+
+def read_json_file(path, expected: str) -> dict:
+    """A user's JSON file that holds one object (see read_text_file for the errors)."""
+    import json
+    try:
+        data = json.loads(read_text_file(path, expected))
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno}); give "
+                         f"{expected}") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: holds a JSON {type(data).__name__}, not an object; give "
+                         f"{expected}")
+    return data
+
+
 def writable_folder(path, flag: str = "--out") -> Path:
-    """The folder `path`, created if missing, after proving that a file can be written there.
+    """The folder `path`, created if missing, after proving that a file can be written
+    there; the temporaries that a killed run left in it are removed
+    (`climbot.runtime.store.sweep_stale`).
 
     Raises:
         InputError: naming the flag, the path and why (a file is in the way, or it cannot
@@ -60,6 +96,7 @@ def writable_folder(path, flag: str = "--out") -> Path:
     except OSError as exc:
         raise InputError(f"{flag} {path} cannot be written ({exc.strerror or exc}); give a "
                          f"folder you can write to") from None
+    sweep_stale(path)
     return path
 
 
@@ -110,16 +147,26 @@ def read_trajectory(path: Path) -> Trajectory:
             unknown grasping pair; the message names the file, row and column.
     """
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise TrajectoryFileError(f"{path}: no such trajectory file")
-    with open(path, newline="") as fh:
-        reader = csv.DictReader(fh)
+    text = read_text_file(path, "a trajectory CSV (docs/model.md)")
+    try:
+        reader = csv.DictReader(io.StringIO(text, newline=""))
         header = reader.fieldnames or []
         missing = [c for c in BASE_COLUMNS if c not in header and c not in OPTIONAL_COLUMNS]
         if missing:
-            raise TrajectoryFileError(f"{path}: missing columns {', '.join(missing)}")
+            raise TrajectoryFileError(f"{path}: missing columns {', '.join(missing)} (not a "
+                                      f"trajectory CSV of docs/model.md?)")
         has_load = all(c in header for c in LOAD_COLUMNS)
         rows = list(reader)
+    except csv.Error as exc:
+        raise TrajectoryFileError(f"{path}: not a CSV file ({exc})") from None
+    for n, row in enumerate(rows, start=2):
+        values = [v for k, v in row.items() if k is not None and v is not None]
+        values += row.get(None, [])
+        if len(values) != len(header):
+            raise TrajectoryFileError(f"{path}, row {n}: {len(values)} values for "
+                                      f"{len(header)} columns (a cut or altered file?)")
     if not rows:
         raise TrajectoryFileError(f"{path}: no samples")
     numeric = ["t", *STATE_COLUMNS, *EFFORTS]

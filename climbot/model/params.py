@@ -155,16 +155,22 @@ class Truss:
         W: pole spacing, m (poles at x = 0 and x = W).
         h: rung spacing, m; one gait cycle raises the robot by h.
         H: height on the right pole where gripper c grasps in step 1, m.
+        top: height of the truss's highest grasp sites, m: a plan holds no site above
+            it, and climbs no higher.
     """
 
     W: float = 0.4
     h: float = 0.1
     H: float = 0.4
+    top: float = 2.0
 
     def __post_init__(self) -> None:
-        _check_positive(self, "W")
-        _check_positive(self, "h")
-        _check_positive(self, "H")
+        for name in ("W", "h", "H", "top"):
+            _check_positive(self, name)
+
+
+TRUSS_GEOMETRY = ("W", "h", "H")
+"""The truss values that a climb's motion depends on (the top only bounds a plan)."""
 
 
 @dataclass(frozen=True)

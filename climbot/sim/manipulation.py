@@ -37,6 +37,7 @@ from climbot.model.kinematics import EFFORTS, NQ
 from climbot.model.params import Params
 from climbot.model.redundancy import resolver
 from climbot.model.trajectory import Segment, Trajectory
+from climbot.runtime.caps import check_count
 from climbot.runtime.errors import InputError
 
 """fbl: Eq. 15; adaptive: Eq. 18-27; ctm: computed torque without the load;
@@ -63,6 +64,7 @@ class ManipulationSetup:
         mismatch: plant masses and inertias are the model's × (1 + mismatch).
         gains: controller gains.
         sample_every: RK4 steps between written samples.
+        large: allow more control steps than `climbot.runtime.caps.CAPS` does.
     """
 
     T: float = 3.0
@@ -73,6 +75,7 @@ class ManipulationSetup:
     mismatch: float = 0.0
     gains: Gains = field(default_factory=Gains)
     sample_every: int = 10
+    large: bool = False
 
     def __post_init__(self):
         if not (math.isfinite(self.T) and self.T > 0):
@@ -82,6 +85,8 @@ class ManipulationSetup:
         steps = self.T / self.dt
         if abs(steps - round(steps)) > 1e-6:
             raise InputError(f"T = {self.T} s is not a whole number of steps dt = {self.dt} s")
+        check_count("manipulation control steps", int(round(steps)), "T", f"{self.T:g} s at "
+                    f"dt = {self.dt:g} s", self.large)
         if self.load not in LOADS:
             raise InputError(f"load = {self.load!r} is invalid: use one of {', '.join(LOADS)}")
         if not (math.isfinite(self.mismatch) and -0.9 < self.mismatch < 10):

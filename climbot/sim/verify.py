@@ -12,13 +12,12 @@ overlap (nor a capsule and an obstacle) at the samples or between them
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from climbot.io.files import read_trajectory
+from climbot.io.files import read_json_file, read_trajectory
 from climbot.io.plots import plot_verification
 from climbot.model.collision import clearances
 from climbot.model.dynamics import model_for
@@ -61,14 +60,88 @@ def summary_beside(path: Path) -> tuple[Params, dict | None]:
         InputError: the summary cannot be read or its parameters are invalid (naming it).
     """
     summary = Path(path).with_name("summary.json")
-    if not summary.is_file():
+    if not summary.exists():
         return Params(), None
+    data = read_json_file(summary, "the summary.json that climbot wrote beside the trajectory")
     try:
-        data = json.loads(summary.read_text())
         params = params_from_dict(data["params"]) if "params" in data else Params()
-    except (OSError, ValueError, TypeError, AttributeError) as exc:
+    except (ValueError, TypeError, AttributeError) as exc:
         raise InputError(f"{summary}: cannot be read as a climbot summary ({exc})") from None
     return params, data
+
+
+GRASP_TOL = 1e-6
+"""m: how far a held gripper may move within a step of a file to be flown.  An optimised
+or baseline motion holds its grasps to 1e-13 m; the same motion under a robot with a link
+10 % longer moves them by millimetres."""
+
+
+@dataclass(frozen=True)
+class FlightInput:
+    """A trajectory file checked for flying (`flight_input`).
+
+    Attributes:
+        path: the trajectory file.
+        trajectory: its samples.
+        model: the robot it was planned for: its summary's, or the one given.
+        summary: the summary.json beside it (None if there is none).
+    """
+
+    path: Path
+    trajectory: object
+    model: Params
+    summary: dict | None
+
+
+def flight_input(path, robot: Params | None = None, tol: float = GRASP_TOL) -> FlightInput:
+    """A trajectory file, its summary and its robot, checked before anything flies it.
+
+    Args:
+        robot: the robot the file was planned for; None takes the summary.json's.
+        tol: m, the largest motion of a held gripper within a step (GRASP_TOL).
+
+    Raises:
+        InputError: the file or its summary cannot be read; there is no summary and no
+            robot; the samples do not cover the summary's steps and times; or a held
+            gripper moves within a step under the robot (another robot's motion).
+    """
+    path = Path(path)
+    traj = read_trajectory(path)
+    model, summary = summary_beside(path)
+    if robot is not None:
+        model = robot
+    elif summary is None:
+        raise InputError(f"{path}: there is no summary.json beside it to say which robot it "
+                         f"was planned for; give robot = SCENARIO, or fly a file that "
+                         f"climbot wrote with its summary", "robot")
+    gap = coverage_gap(traj, summary)
+    if gap is not None:
+        raise InputError(f"{path}: {gap}; fly a whole file")
+    slip = grasp_slip(traj, model)
+    if slip[0] > tol:
+        worst, step, limb = slip
+        source = "the given robot" if robot is not None else "its summary.json's robot"
+        raise InputError(f"{path}: under {source}, held gripper {limb} moves {worst:.3g} m "
+                         f"in step {step} (tolerance {tol:g} m); the file is another robot's "
+                         f"motion or was altered")
+    return FlightInput(path, traj, model, summary)
+
+
+def grasp_slip(traj, params: Params) -> tuple[float, int, str]:
+    """(m, step, limb): the largest distance a held gripper moves from where it is at its
+    step's first sample, under `params`, and where."""
+    grippers = model_for(params).grippers
+    worst = (0.0, 0, "")
+    for seg in traj.segments:
+        if len(seg.t) < 2:
+            continue
+        at = np.asarray(grippers.map(len(seg.t))(seg.q.T)).reshape(2, 3, -1, order="F")
+        for limb in seg.grasping:
+            path_ = at[:, "abc".index(limb), :]
+            moved = float(np.linalg.norm(path_ - path_[:, :1], axis=0).max())
+            if moved > worst[0]:
+                worst = (moved, seg.step, limb)
+    return worst
 
 
 def coverage_gap(traj, summary: dict | None) -> str | None:
