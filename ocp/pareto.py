@@ -129,6 +129,12 @@ class ParetoResult:
         plot_pareto(summary, out / "pareto.png")
 
 
+def _check_point(record: dict, arrays) -> None:
+    """A valid point's record holds the decision vector that the next point starts from."""
+    if record.get("valid") and (arrays is None or "x" not in arrays):
+        raise ValueError("a valid point without its decision vector x")
+
+
 class _Front:
     """The solves of one front: one built problem, re-solved with each objective."""
 
@@ -194,16 +200,18 @@ class _Front:
     def trace(self, lo: float, hi: float, tag: str, points: int, x0, out: Path,
               t0: float) -> list[dict]:
         """Each eps of linspace(lo, hi, points) from the smallest up, warm-started from
-        the last; a finished point is loaded from out/points/<tag><k>/."""
+        the last; a finished point is loaded from out/points/<tag><k>/ with its decision
+        vector, so the next point starts where it would have in an uninterrupted run."""
         from climbot.io.reports import run_summary, write_run
         x, y, rows = self.x, self.y, []
         for k, eps in enumerate(float(v) for v in np.linspace(lo, hi, points)):
             folder = out / "points" / f"{tag}{k:02d}"
             key = _key(self.params, self.gait, self.opts, x, y, eps, self.schedule)
             store = RecordStore(folder, "pareto point", self.say)
-            hit = store.load(key, name="point")
+            hit = store.load(key, _check_point, name="point")
             if hit is not None and hit[0].get("valid"):
                 rows.append(hit[0])
+                x0 = hit[1]["x"]
                 self.say(f"[{k + 1}/{points}] {x} <= {eps:.6g}: loaded")
                 continue
             res, meas = self.solve(Objective(y, **{**self.loose, f"max_{x}": eps}), x0)
@@ -217,7 +225,7 @@ class _Front:
                     res.trajectory, self.params, "pareto",
                     {"pareto": {"x": x, "y": y, "eps": eps},
                      "schedule": list(self.schedule)}))
-            store.save(key, rec, name="point")
+            store.save(key, rec, {"x": res.x} if res.valid else None, name="point")
             rows.append(rec)
             self.say(f"[{k + 1}/{points}] {x} <= {eps:.6g}: {res.status}"
                      + (f", {y} {meas[y]:.6g}, {x} {meas[x]:.6g}" if meas else "")

@@ -39,6 +39,7 @@ import io
 import itertools
 import os
 import time
+import uuid
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -54,8 +55,8 @@ from climbot.runtime.caps import check_count
 from climbot.runtime.errors import InputError
 from climbot.runtime.pool import run_parallel
 from climbot.runtime.progress import Progress
-from climbot.runtime.store import (RecordStore, atomic_save_npy, atomic_write_text, content_key,
-                                   record_key)
+from climbot.runtime.store import (UNREADABLE, RecordStore, atomic_save_npy, atomic_write_text,
+                                   content_key, record_key, set_aside)
 from climbot.scenario import Scenario, ScenarioError, check, scenario_to_dict
 from ocp.problem import OCPOptions, gait_problem
 from ocp.search import run_search
@@ -280,10 +281,17 @@ def _save_warm(folder: Path, x) -> None:
 
 
 def _load_warm(task: dict):
+    """The neighbour's decision vector, or None (none, or cut by a kill: set aside)."""
     if not task.get("warm_from"):
         return None
     path = Path(task["out"]) / "points" / task["warm_from"] / "warm.npy"
-    return np.load(path) if path.is_file() else None
+    if not path.is_file():
+        return None
+    try:
+        return np.load(path)
+    except UNREADABLE:
+        set_aside(path)
+        return None
 
 
 def waves(shape: tuple[int, ...]) -> tuple[list[list[int]], dict[int, int | None]]:
@@ -457,7 +465,7 @@ def run_sweep(base: Scenario, axes: dict, opts: SweepOptions, out: Path, workers
                                                         if k in records], names, columns))
         say.bar(done, len(todo), f"{_point_line(record, names, opts)}", t_start)
 
-    _solve_waves(todo_waves, arrived, base, opts, workers, scheduler, client)
+    _solve_waves(todo_waves, arrived, base, opts, workers, scheduler, client, say)
     result = SweepResult([records[k] for k in keys], dict(axes), opts.track is not None)
     result.write(out, pictures)
     return result
@@ -531,20 +539,63 @@ def _point_line(record: dict, names: list, opts: SweepOptions) -> str:
     return f"{where}: {record['status']}{detail}"
 
 
+DASK_TOPIC = "climbot-sweep-start"
+"""The Dask event each point logs when a worker starts it: a point started twice was
+retried, because the worker that had it was lost."""
+
+
+def _on_dask_worker(task: dict, run: str) -> dict:
+    """solve_point on a Dask worker, which first logs that it started the point for the
+    sweep `run` (a scheduler may serve many sweeps, and the same one again)."""
+    from distributed import get_worker
+    worker = get_worker()
+    worker.log_event(DASK_TOPIC, {"run": run, "key": task["key"], "worker": worker.address})
+    return solve_point(task)
+
+
+def _dask_record(fut, task: dict) -> dict:
+    """The point's record, or a `worker_lost` one (not final: a rerun solves it) when Dask
+    gave up on it after losing every worker it tried."""
+    from distributed import KilledWorker
+    try:
+        return fut.result()
+    except KilledWorker as exc:
+        return {**task["values"], "key": task["key"], "status": "worker_lost",
+                "reason": f"Dask lost every worker that started this point ({exc})"}
+
+
+def _retried(client, run: str, starts: dict, say) -> None:
+    """Say which points of the sweep `run` a new worker started again since the last
+    call."""
+    for _, msg in client.get_events(DASK_TOPIC):
+        if msg.get("run") != run:
+            continue
+        seen = starts.setdefault(msg["key"], [])
+        if msg["worker"] not in seen:
+            seen.append(msg["worker"])
+            if len(seen) > 1:
+                say(f"sweep: point {msg['key']} started again on {msg['worker']}: its "
+                    f"worker {seen[-2]} was lost (Dask retries it; one record is kept)")
+
+
 def _solve_waves(todo_waves: list, arrived, base: Scenario, opts: SweepOptions,
-                 workers: int, scheduler, client) -> None:
+                 workers: int, scheduler, client, say) -> None:
     """Solve the tasks wave by wave, on Dask, serially or on the pool; `arrived(record,
     done)` takes each record as it comes."""
     done = 0
     todo = [t for w in todo_waves for t in w]
     if scheduler:
         from distributed import as_completed as dask_completed
+        starts: dict = {}
+        run = uuid.uuid4().hex
         with client:
             for wave in todo_waves:
-                futures = [client.submit(solve_point, t, pure=False) for t in wave]
-                for fut in dask_completed(futures):
+                futures = {client.submit(_on_dask_worker, t, run, pure=False): t
+                           for t in wave}
+                for fut in dask_completed(list(futures)):
                     done += 1
-                    arrived(fut.result(), done)
+                    _retried(client, run, starts, say)
+                    arrived(_dask_record(fut, futures[fut]), done)
         return
     if workers <= 1 or len(todo) <= 1:
         for task in todo:

@@ -12,8 +12,8 @@ For the chosen study (a small-N command line from STUDIES) it runs:
 3. the command once more to the end.
 
 Then the run's result files must equal the reference's: byte for byte for the CSV
-files, and with every wall time removed (keys ending in `time_s`, `wall_time_s`,
-`solve_time`) for the JSON ones; and no temporary file (`.*.tmp`) may be left in the
+files, and for the JSON ones with every wall time removed (keys containing `time_s`,
+`solve_time`, ...) and the counts of what was loaded rather than solved; and no temporary file (`.*.tmp`) may be left in the
 run folder or its cache.  Prints one line per kill and a verdict; exits 1 when a file
 differs or a temporary is left.
 """
@@ -49,13 +49,16 @@ STUDIES = {
 files its rerun must reproduce."""
 
 TIMES = ("time_s", "solve_time", "build_time", "wall_time")
+ACCOUNTING = ("cache_hits", "transitions_solved", "loaded", "solves")
+"""Keys that count what this run solved and what it loaded: a resumed run loads more."""
 
 
 def without_times(data):
-    """JSON data without its wall times (any key containing one of TIMES)."""
+    """JSON data without its wall times (any key containing one of TIMES) and without
+    the counts of ACCOUNTING."""
     if isinstance(data, dict):
         return {k: without_times(v) for k, v in data.items()
-                if not any(t in k for t in TIMES)}
+                if not any(t in k for t in TIMES) and k not in ACCOUNTING}
     if isinstance(data, list):
         return [without_times(v) for v in data]
     return data

@@ -147,11 +147,21 @@ def test_design_run_is_reproduced_verified_resumed_and_unbeaten(tmp_path):
     assert written["params"]["robot"]["L2"] == pytest.approx(summary["design"]["robot.L2"])
     report = verify_file(traj, plot=False)  # the dynamics: the collision model is off here
     assert report.max_relative < report.tol and report.samples > 0, report
+    assert case["written"] and "`design/W=0.4/`: the design's motion" in run.stdout
     rerun = subprocess.run(command, capture_output=True, text=True)
     assert rerun.returncode == 0 and "design solve loaded" in rerun.stderr, rerun.stderr
     again = json.loads((tmp_path / "design.json").read_text())
     assert again["design"] == pytest.approx(summary["design"], abs=1e-9)
     assert again["cases"][0]["design_J"] == pytest.approx(case["design_J"], abs=1e-8)
+    # a design solve's arrays cut by a kill: set aside, solved again, the same design
+    cut = sorted((tmp_path / "solves").glob("*.npz"))[-1]
+    cut.write_bytes(cut.read_bytes()[:200])
+    third = subprocess.run(command, capture_output=True, text=True)
+    assert third.returncode == 0, third.stderr
+    assert f"design solve record {cut.with_suffix('.json')} could not be read" in third.stderr
+    assert cut.with_name(cut.name + ".corrupt").is_file()
+    again = json.loads((tmp_path / "design.json").read_text())
+    assert again["design"] == pytest.approx(summary["design"], abs=1e-9)
     # a sweep's points around it, each optimised as a sweep does, from its own baseline
     design = np.array([summary["design"][n] for n in SPACE.free])
     schedule = tuple(summary["cases"][0]["schedule"])

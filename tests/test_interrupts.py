@@ -123,3 +123,19 @@ def test_killed_ten_times_and_resumed_it_ends_as_an_uninterrupted_run(tmp_path):
     assert records(out / "candidates") == records(ref / "candidates")
     left = sorted(p.name for p in (out / "candidates").iterdir())
     assert left == sorted(p.name for p in (ref / "candidates").iterdir())
+
+
+@pytest.mark.slow
+def test_a_pareto_front_killed_at_random_moments_resumes_to_the_undisturbed_files(tmp_path):
+    """scripts/kill_resume.py on `pareto` (small N, three SIGKILLs): the points it had
+    finished are loaded with their decision vectors, so the next point starts where it
+    would have, and the front's files equal an undisturbed run's; no temporary is left.
+    (plan, design and optimise: `python scripts/kill_resume.py STUDY --kills 10`.)"""
+    import importlib.util
+    path = Path(__file__).resolve().parents[1] / "scripts" / "kill_resume.py"
+    spec = importlib.util.spec_from_file_location("kill_resume", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    verdict = module.kill_and_resume("pareto", 3, 20261217, tmp_path, say=lambda _: None)
+    assert verdict["landed"] >= 1, verdict  # at least one kill fell mid-run
+    assert verdict["ok"], verdict

@@ -5,6 +5,8 @@ built once per module, or closed forms."""
 
 from __future__ import annotations
 
+import io
+
 import numpy as np
 import pytest
 
@@ -136,6 +138,18 @@ def test_a_time_effort_front_is_monotone_and_dominates_the_baseline(tmp_path):
                          schedule=("tau_e",), progress=False, references=base).summary
     assert [p["effort"] for p in again["points"]] == [p["effort"] for p in summary["points"]]
     assert {p: p.stat().st_mtime_ns for p in records} == before
+    # a point cut by a kill is set aside and solved again, from the point before it,
+    # to the same motion; its neighbours stay loaded
+    cut = records[3]
+    cut.write_text(cut.read_text()[:40])
+    said = io.StringIO()
+    third = pareto_front(PARAMS, gait, OPTS, "time", "effort", 8, tmp_path,
+                         schedule=("tau_e",), progress=said, references=base).summary
+    assert cut.with_name("point.json.corrupt").is_file()
+    assert f"pareto point record {cut} could not be read" in said.getvalue(), said.getvalue()
+    assert [p["effort"] for p in third["points"]] == [p["effort"] for p in summary["points"]]
+    assert {p: p.stat().st_mtime_ns for p in records if p != cut} == {
+        p: t for p, t in before.items() if p != cut}
 
 
 @pytest.mark.parametrize("argv, words", [

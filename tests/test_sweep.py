@@ -86,11 +86,56 @@ def test_dask_local_cluster_gives_the_local_results(swept, tmp_path):
                                   host="127.0.0.1", dashboard_address="127.0.0.1:0") as cluster:
         remote = run_sweep(BASE, AXES, FAST, tmp_path,
                            scheduler=cluster.scheduler_address, progress=False).records
+    assert len(remote) == len(local) == 2
     for a, b in zip(local, remote):
         for field in ("status", "schedule", "J", "work", "peak_F_a", "peak_tau_f", "key"):
             assert a[field] == b[field], field
     saved = json.loads((tmp_path / "records" / f"{remote[0]['key']}.json").read_text())
     assert saved["J"] == local[0]["J"]
+
+
+def test_a_dask_worker_killed_mid_point_is_retried_and_said(swept, tmp_path):
+    """SIGKILL to the worker that started the reachable point: Dask gives the point to
+    another worker, the sweep ends with the undisturbed records (one per point) and its
+    progress says which point was started again."""
+    import io
+    import os
+    import signal
+    import threading
+    import time
+    distributed = pytest.importorskip("distributed")
+    from ocp.sweep import DASK_TOPIC
+    _, local = swept
+    stream = io.StringIO()
+    killed = []
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address="127.0.0.1:0") as cluster:
+        def kill_the_first_starter():
+            with distributed.Client(cluster.scheduler_address) as watcher:
+                pids = watcher.run(os.getpid)
+                t0 = time.monotonic()
+                while time.monotonic() - t0 < 120:
+                    for _, msg in watcher.get_events(DASK_TOPIC):
+                        if msg["key"] == local[0]["key"]:
+                            os.kill(pids[msg["worker"]], signal.SIGKILL)
+                            killed.append(msg["worker"])
+                            return
+                    time.sleep(0.02)
+        thread = threading.Thread(target=kill_the_first_starter)
+        thread.start()
+        remote = run_sweep(BASE, AXES, FAST, tmp_path, scheduler=cluster.scheduler_address,
+                           progress=stream).records
+        thread.join()
+    assert killed, "the kill never landed"
+    said = stream.getvalue()
+    assert f"point {local[0]['key']} started again on " in said, said
+    assert f"its worker {killed[0]} was lost" in said
+    assert len(remote) == len(local) == 2
+    for a, b in zip(local, remote):
+        for field in ("status", "schedule", "J", "work", "peak_F_a", "key"):
+            assert a[field] == b[field], field
+    assert sorted(p.name for p in (tmp_path / "records").glob("*.json")) == sorted(
+        f"{r['key']}.json" for r in local)
 
 
 def test_a_robot_parameter_axis_runs_on_the_same_machinery(tmp_path):

@@ -39,8 +39,9 @@ from pathlib import Path
 import numpy as np
 
 NOT_FINAL = ("Maximum_WallTime_Exceeded", "User_Requested_Stop", "NonIpopt_Exception_Thrown",
-             "Maximum_CpuTime_Exceeded", "timeout")
-"""Outcomes caused by a time limit or an interrupt: recorded, never taken as final."""
+             "Maximum_CpuTime_Exceeded", "timeout", "worker_lost")
+"""Outcomes caused by a time limit, an interrupt or a lost worker: recorded, never taken
+as final."""
 
 PACKAGES = ("climbot", "ocp")
 """The packages whose source determines a result: all of it is hashed into every key."""
