@@ -248,7 +248,7 @@ def track(trajectory, out, *, robot: Scenario | None = None, plant: Scenario | N
     from climbot.sim.verify import flight_input
     opts = TrackOptions(**options)
     path = Path(trajectory)
-    given = flight_input(path, None if robot is None else robot.params)
+    given = flight_input(path, None if robot is None else robot.params, out=out)
     model = given.model
     body = with_payload(plant.params if plant is not None else model, opts.payload)
     folder = writable_folder(out, "out")

@@ -35,7 +35,9 @@ import numpy as np
 from climbot.gait.steps import Gait, Site, StepSpec, build_gait, paper_gait, paper_specs
 from climbot.model.collision import inside_polygon
 from climbot.model.params import SECTIONS, Params
+from climbot.runtime.caps import MAX_CYCLES, MAX_N
 from climbot.runtime.errors import InputError
+from climbot.runtime.reading import read_text_file
 
 STEP_FIELDS = {"grasping": str, "target": str, "duration": float, "passive": str,
                "candidates": list, "description": str}
@@ -195,11 +197,12 @@ def from_dict(data: dict, source: str = "", reach: bool = True) -> Scenario:
     parts = {name: _section(data, name, cls, where) for name, cls in SECTIONS.items()}
     params = Params(**parts)
     options = _section(data, "options", ScenarioOptions, where)
-    if options.N < 2:
-        raise ScenarioError(f"{where}options.N = {options.N} is invalid: use an integer >= 2")
-    if options.cycles < 1:
+    if not 2 <= options.N <= MAX_N:
+        raise ScenarioError(f"{where}options.N = {options.N} is invalid: use an integer from "
+                            f"2 to {MAX_N}")
+    if not 1 <= options.cycles <= MAX_CYCLES:
         raise ScenarioError(f"{where}options.cycles = {options.cycles} is invalid: use an "
-                            f"integer >= 1")
+                            f"integer from 1 to {MAX_CYCLES}")
     if options.design_space not in ("paper", "extended"):
         raise ScenarioError(f"{where}options.design_space = {options.design_space!r} is "
                             f"invalid: use paper or extended")
@@ -314,16 +317,12 @@ def _scenario_text(path, option: str) -> tuple[str, str]:
             str(given) in shipped:
         resource = shipped[str(given)]
         return resource.read_text(encoding="utf-8"), f"{given} (shipped with climbot)"
+    names = ", ".join(sorted(shipped)) or "none"
     try:
-        return given.read_text(encoding="utf-8"), str(given)
-    except UnicodeDecodeError:
-        raise ScenarioError(f"{option} = {given}: not a text file (not UTF-8); give a TOML "
-                            f"scenario file (see `climbot config`)", option) from None
-    except OSError as exc:
-        names = ", ".join(sorted(shipped)) or "none"
-        raise ScenarioError(f"{option} = {given}: cannot read it ({exc.strerror}); give a TOML "
-                            f"scenario file (see `climbot config`) or the name of a shipped "
-                            f"one: {names}", option) from None
+        return read_text_file(given, f"a TOML scenario file (see `climbot config`) or the "
+                                     f"name of a shipped one: {names}", option), str(given)
+    except InputError as exc:
+        raise ScenarioError(str(exc), option) from None
 
 
 def load(path, option: str = "config") -> Scenario:
@@ -334,6 +333,9 @@ def load(path, option: str = "config") -> Scenario:
     Raises:
         ScenarioError: unreadable file, bad TOML, or an invalid value (one line).
     """
+    if not str(path).strip():
+        raise ScenarioError(f"{option} = '' is empty: give a TOML scenario file (see "
+                            f"`climbot config`) or the name of a shipped one", option)
     text, source = _scenario_text(path, option)
     try:
         data = tomllib.loads(text)
@@ -411,6 +413,11 @@ def override(scenario: Scenario, **values) -> Scenario:
     Keys: W, h, H (truss), N, design_space, cycles (options), collisions (bool).
     """
     data = {}
+    for key, top in (("N", MAX_N), ("cycles", MAX_CYCLES)):
+        value = values.get(key)
+        if value is not None and not 1 + (key == "N") <= value <= top:
+            raise ScenarioError(f"{key} = {value} is invalid: use an integer from "
+                                f"{1 + (key == 'N')} to {top}", key)
     for key in ("W", "h", "H"):
         if values.get(key) is not None:
             data[f"truss.{key}"] = values[key]

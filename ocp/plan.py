@@ -149,8 +149,8 @@ def check_goal(popts: PlanOptions, truss) -> None:
     rungs = y / h
     if abs(rungs - round(rungs)) > 1e-9 * max(1.0, rungs):
         below, above = math.floor(rungs) * h, math.ceil(rungs) * h
-        valid = (f"{below:g} or {above:g}" if below > 0 else f"{above:g}")
-        raise InputError(f"to_height = {y:g} m is not a whole number of rungs (h = {h:g} m, "
+        valid = (f"{below:.10g} or {above:.10g}" if below > 0 else f"{above:.10g}")
+        raise InputError(f"to_height = {y:.10g} m is not a whole number of rungs (h = {h:g} m, "
                          f"the grasp sites are at 0, {h:g}, {2 * h:g}, ... m): give "
                          f"{valid}", "to_height")
     if y > truss.top * (1 + 1e-12):

@@ -41,6 +41,7 @@ from climbot.gait.steps import Gait
 from climbot.model.dynamics import model_for
 from climbot.model.kinematics import EFFORTS, MOTOR_OF, jack_index, motor_index
 from climbot.model.params import LIMBS, CollisionModel, Params
+from climbot.runtime.caps import MAX_N
 from climbot.runtime.errors import InputError
 from climbot.scenario import ScenarioOptions
 from climbot.sim.baseline import joint_quintic_segment
@@ -88,8 +89,10 @@ class OCPOptions:
                        singularity_margin=options.singularity_margin, **changes)
 
     def __post_init__(self):
-        if not (isinstance(self.N, int) and not isinstance(self.N, bool) and self.N >= 2):
-            raise InputError(f"N = {self.N!r} is invalid: use an integer >= 2")
+        if not (isinstance(self.N, int) and not isinstance(self.N, bool)
+                and 2 <= self.N <= MAX_N):
+            raise InputError(f"N = {self.N!r} is invalid: use an integer from 2 to {MAX_N}",
+                             "N")
         if self.design_space not in DESIGN_SPACES:
             raise InputError(f"design_space = {self.design_space!r} is invalid: use one of "
                              f"{', '.join(DESIGN_SPACES)}")

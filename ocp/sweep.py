@@ -37,6 +37,7 @@ import collections
 import csv
 import io
 import itertools
+import math
 import os
 import time
 import uuid
@@ -152,11 +153,14 @@ class SweepOptions:
     def __post_init__(self):
         if self.schedules not in SCHEDULES:
             raise InputError(f"schedules = {self.schedules!r} is invalid: use one of "
-                             f"{', '.join(SCHEDULES)}")
+                             f"{', '.join(SCHEDULES)}", "schedules")
         if self.masses not in ("fixed", "follow"):
-            raise InputError(f"masses = {self.masses!r} is invalid: use fixed or follow")
-        if not (self.point_time_limit > 0):
-            raise InputError(f"point_time_limit = {self.point_time_limit!r} s must be > 0")
+            raise InputError(f"masses = {self.masses!r} is invalid: use fixed or follow",
+                             "masses")
+        if not (isinstance(self.point_time_limit, (int, float))
+                and math.isfinite(self.point_time_limit) and self.point_time_limit > 0):
+            raise InputError(f"point_time_limit = {self.point_time_limit!r} s is invalid: "
+                             f"give wall seconds > 0, e.g. 1800", "point_time_limit")
 
 
 @dataclass(frozen=True)
@@ -171,9 +175,12 @@ class TrackSweep:
 
     @classmethod
     def of(cls, path, options) -> "TrackSweep":
+        from climbot.sim.track import check_periods
         from climbot.sim.verify import flight_input
         path = Path(path)
-        model = flight_input(path).model  # a malformed or foreign file fails here
+        given = flight_input(path)  # a malformed or foreign file fails here
+        check_periods(given.trajectory, options)
+        model = given.model
         blob = path.read_bytes()
         if path.with_name("summary.json").is_file():
             blob += path.with_name("summary.json").read_bytes()

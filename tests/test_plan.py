@@ -117,7 +117,7 @@ def test_plan_command_reports_unreachable_height_in_one_line(tmp_path):
     (["--to-height", "nan"], "height nan"),
     (["--to-height", "0.3", "--unusable", "1:0.15"], "1:0.15"),
     (["--to-height", "0.3", "--unusable", "0:0"], "0:0"),
-    (["--to-height", "0.3", "--max-rise", "0"], "max_rise"),
+    (["--to-height", "0.3", "--max-rise", "0"], "--max-rise 0 is invalid"),
 ])
 def test_plan_command_rejects_bad_input(tmp_path, argv, words):
     run = subprocess.run([sys.executable, "-m", "climbot.cli", "plan", *argv, "--out",

@@ -273,3 +273,94 @@ def test_the_truss_top_is_a_validated_scenario_value(tmp_path):
     path.write_text("[truss]\ntop = 3.5\n")
     assert load(path).params.truss.top == 3.5
     assert np.isclose(load("paper").params.truss.top, 2.0)
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["optimise", "--config", ""], ("--config '' is empty",)),
+    (["plan", "--to-height", "0.1", "--to-height", "0.3"],
+     ("--to-height given twice (0.1 and 0.3)",)),
+    (["sweep", "--W", "0.38,0.4", "--W", "0.42"], ("--W given twice",)),
+    (["pareto", "--points", "many"], ("invalid int value: 'many'", "climbot pareto --help")),
+    (["track", "x.csv", "--dt", "-1e-3"], ("--dt", "--flag=VALUE")),
+    (["plan", "--to-height", "0.1000001"], ("--to-height 0.1000001 m", "give 0.1 or 0.2")),
+    (["plan", "--to-height", "0.1", "--unusable", "1:0.1,,0:0.3"], ("an empty item",)),
+    (["plan", "--to-height", "0.1", "--max-rise", "1000000"],
+     ("--max-rise 1000000 is invalid", "from 1 to 20")),
+    (["plan", "--to-height", "0.1", "--N", "1000000"], ("--N 1000000 is invalid",
+                                                       "from 2 to 1000")),
+    (["optimise", "--cycles", "1000"], ("--cycles 1000 is invalid",)),
+    (["optimise", "--N", "0"], ("--N 0 is invalid",)),
+    (["baseline", "--samples", "1000000000"], ("--samples 1000000000 is invalid",)),
+    (["manipulate", "--T", "0"], ("--T 0.0 s is invalid",)),
+    (["sweep", "--point-time-limit", "0"], ("--point-time-limit 0.0 s is invalid",)),
+    (["plan", "--to-height", "0.1", "--H", "2.5"], ("top = 2.0 is invalid", "below H")),
+])
+def test_argument_mistakes_of_every_kind_are_one_line(capsys, tmp_path, argv, words):
+    """Repeated flags, argparse's own errors, counts that build huge NLPs, empty items:
+    each one line on stderr with exit 2, naming the flag."""
+    code = None
+    try:
+        code = main([*argv, "--out", str(tmp_path / "o")])
+    except SystemExit as exc:  # argparse's errors exit from inside parse_args
+        code = exc.code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    for w in words:
+        assert w in err[0], (w, err[0])
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_file_too_big_to_be_climbots_is_refused_unread(tmp_path, capsys, monkeypatch):
+    import climbot.runtime.reading as reading
+    monkeypatch.setattr(reading, "MAX_TEXT_BYTES", 100)
+    big = tmp_path / "big.toml"
+    big.write_text("# " + "x" * 200 + "\n")
+    _refused(capsys, ["optimise", "--config", str(big), "--out", str(tmp_path / "o")],
+             "--config", "big.toml: over", "MB")
+
+
+def test_a_summary_without_params_is_not_a_climbot_summary(flown, capsys, tmp_path):
+    path = _copy(flown / "base", tmp_path / "f", edit=lambda d: d.pop("params"))
+    _refused(capsys, ["track", str(path), "--out", str(tmp_path / "o")], "has no params")
+
+
+def test_track_refuses_a_motion_on_another_truss(flown, capsys, tmp_path):
+    """The file's robot with a summary whose poles are 0.42 m apart: the grasps hold, but
+    not on that truss's poles."""
+    def wider(data):
+        data["params"]["truss"]["W"] = 0.42
+    path = _copy(flown / "base", tmp_path / "f", edit=wider)
+    _refused(capsys, ["track", str(path), "--out", str(tmp_path / "o")], "off the poles",
+             "W = 0.42 m")
+
+
+def test_track_never_writes_over_the_file_it_flies(flown, capsys, tmp_path):
+    path = _copy(flown / "base", tmp_path / "f")
+    before = path.read_bytes()
+    _refused(capsys, ["track", str(path), "--out", str(path.parent)], "--out",
+             "would overwrite trajectory.csv")
+    assert path.read_bytes() == before
+
+
+def test_a_control_period_that_would_not_fit_is_refused(flown, capsys, tmp_path):
+    path = flown / "base" / "trajectory.csv"
+    _refused(capsys, ["track", str(path), "--dt", "1e-9", "--out", str(tmp_path / "o")],
+             "--dt 1e-09 s over the file's 5 s", "fit in memory")
+    _refused(capsys, ["track", str(path), "--dt=1e-7", "--out", str(tmp_path / "o")],
+             "50,000,000 track control steps", "--large")
+
+
+def test_a_first_step_that_diverges_leaves_only_a_summary(flown, capsys, tmp_path):
+    """A payload of 1e9 kg: the loop diverges at once; the run says so, exit 1, and its
+    folder holds a summary.json saying nothing was flown (no traceback, no stale file)."""
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "trajectory.csv").write_text("an earlier run's")
+    code = main(["track", str(flown / "base" / "trajectory.csv"), "--payload", "1e9",
+                 "--out", str(out), "-q"])
+    text = capsys.readouterr()
+    assert code == 1 and "Traceback" not in text.err
+    assert "nothing was flown" in text.out
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "diverged" and summary["flown"] is False
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json"]

@@ -54,7 +54,7 @@ PAPER_STEPS = [{"grasping": "ab", "target": "1:0.4"}, {"grasping": "bc", "target
     ({"limits": {"d_min": 0.1, "d_max": 0.1}}, r"Limits.d_min = 0.1 must be below "
                                                r"Limits.d_max = 0.1"),
     ({"truss": {"W": 1.0}}, r"truss.W = 1.0: home pose: .* W = 1.0000 m is unreachable"),
-    ({"options": {"N": 1}}, r"options.N = 1 is invalid: use an integer >= 2"),
+    ({"options": {"N": 1}}, r"options.N = 1 is invalid: use an integer from 2 to 1000"),
     ({"gait": {"steps": [{"grasping": "bc", "target": "0:0.1"}]}},
      r"step 1: the gait must start from the home stance"),
     ({"gait": {"steps": [{"grasping": "ab"}, {"grasping": "bc", "target": "0:0.1"}]}},

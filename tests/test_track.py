@@ -195,7 +195,8 @@ def test_bad_track_input_exits_2_in_one_line(cycle, tmp_path, capsys, argv, word
     afile.write_text("")
     argv = [str(long) if a == "LONG" else str(afile) if a == "FILE" else a for a in argv]
     with pytest.raises(SystemExit) if "choice" in words else _no_raise():
-        code = main(["track", str(cycle), "--interpreted", "--out", str(tmp_path / "o"), *argv])
+        out = [] if "--out" in argv else ["--out", str(tmp_path / "o")]
+        code = main(["track", str(cycle), "--interpreted", *out, *argv])
         assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert words in err[-1]

@@ -54,18 +54,45 @@ def shown(exc: InputError, subparser: argparse.ArgumentParser) -> str:
     return text
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with climbot's one-line errors (usage is in --help), exit 2."""
+
+    def error(self, message):
+        if "expected one argument" in message:
+            message += " (a value that starts with '-' is written --flag=VALUE)"
+        self.exit(2, f"{self.prog}: error: {message}; see `{self.prog} --help`\n")
+
+
+class _Once(argparse._StoreAction):
+    """A flag that takes one value and may be given once: a second value is refused,
+    not silently taken over the first."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        given = namespace.__dict__.setdefault("_given", {})
+        if self.dest in given:
+            parser.error(f"{option_string} given twice ({given[self.dest]} and {values}); "
+                         f"give it once")
+        given[self.dest] = values
+        super().__call__(parser, namespace, values, option_string)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="climbot", description="Design, optimal control and simulation of a truss climber.")
     sub = parser.add_subparsers(dest="command", required=True)
     for command in COMMANDS:
         command.add_parser(sub)
+    for subparser in sub.choices.values():
+        for action in subparser._actions:
+            if type(action) is argparse._StoreAction and action.option_strings:
+                action.__class__ = _Once
     return parser
 
 
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.__dict__.pop("_given", None)
     configure_logging(args.verbosity)
     interrupts.install()
     try:

@@ -151,7 +151,8 @@ def objective_args(parser: argparse.ArgumentParser) -> None:
 def scenario_of(args):
     """The scenario of a command: its --config file (or the defaults), flags on top."""
     from climbot.scenario import Scenario, load, override
-    scenario = load(args.config) if getattr(args, "config", None) else Scenario()
+    config = getattr(args, "config", None)
+    scenario = load(config) if config is not None else Scenario()
     collisions = getattr(args, "collisions", None)
     return override(scenario, **{k: getattr(args, k, None) for k in TRUSS_KEYS},
                     N=getattr(args, "N", None),

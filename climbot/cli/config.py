@@ -25,7 +25,7 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     from climbot.runtime.store import atomic_write_text
     from climbot.scenario import Scenario, load, to_toml
-    scenario = load(args.config) if args.config else Scenario()
+    scenario = load(args.config) if args.config is not None else Scenario()
     if args.out:
         writable_file(args.out, "--out")
     text = to_toml(scenario, explicit_gait=False)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from climbot.cli.common import (command, controller_arg, info, interpreted_arg, out_arg,
-                                plant_engine_arg)
+from climbot.cli.common import (command, controller_arg, info, interpreted_arg, large_arg,
+                                out_arg, plant_engine_arg)
 from climbot.io.files import writable_folder
 from climbot.runtime.errors import InputError
 
@@ -32,6 +32,7 @@ def add_parser(sub) -> None:
                         "grasps switched by eq_active")
     p.add_argument("--dt", type=float, default=1e-3,
                    help="control period, s (default 1e-3: a 1 kHz loop)")
+    large_arg(p, "track control steps")
     p.add_argument("--continue-on-miss", action="store_true",
                    help="after a missed grasp target, close the gripper where it is and fly "
                         "on (the run still counts as failed)")
@@ -55,15 +56,16 @@ def _wrench(text: str | None) -> tuple:
 
 def run(args) -> int:
     from climbot.scenario import load
-    from climbot.sim.track import TrackOptions, track, with_payload
+    from climbot.sim.track import TrackOptions, check_periods, track, with_payload
     from climbot.sim.verify import flight_input
     opts = TrackOptions(controller=args.controller, engine=args.plant_engine, dt=args.dt,
                         payload=args.payload, wrench=_wrench(args.wrench),
                         continue_on_miss=args.continue_on_miss,
-                        compiled=not args.interpreted)
+                        compiled=not args.interpreted, large=args.large)
     robot = load(args.robot, "robot").params if args.robot else None
-    given = flight_input(Path(args.trajectory), robot)
+    given = flight_input(Path(args.trajectory), robot, out=args.out)
     traj, model = given.trajectory, given.model
+    check_periods(traj, opts)
     plant = load(args.plant, "plant").params if args.plant else model
     plant = with_payload(plant, opts.payload)
     out = writable_folder(args.out)
@@ -72,7 +74,9 @@ def run(args) -> int:
     result = track(traj, model, plant, opts, source=str(args.trajectory), progress=True)
     summary = result.write(out)
     _report(summary, result, opts.capture)
-    print(f"wrote trajectory.csv, summary.json, tracking.png to {out}")
+    print(f"wrote trajectory.csv, summary.json, tracking.png to {out}" if summary.get(
+        "flown", True) else f"wrote summary.json to {out} (the first step diverged: nothing "
+                            f"was flown)")
     return 0 if summary["climbed"] else 1
 
 

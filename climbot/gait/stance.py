@@ -36,6 +36,7 @@ from climbot.model.collision import LIMB_PAIRS, limb_axes, segment_distance
 from climbot.model.dynamics import model_for
 from climbot.model.kinematics import joint_bounds, motor_index
 from climbot.model.params import LIMBS, Params
+from climbot.runtime.caps import MAX_RUNGS_PER_RULE
 from climbot.runtime.errors import InputError
 
 POLES = {"a": (0,), "b": (1,), "c": (0, 1)}
@@ -139,9 +140,10 @@ class PlanRules:
     def __post_init__(self):
         for name, low in (("max_rise", 1), ("c_window", 1), ("max_offset", 0)):
             value = getattr(self, name)
-            if not (isinstance(value, int) and not isinstance(value, bool) and value >= low):
-                raise InputError(f"plan rule {name} = {value!r} is invalid: use an integer "
-                                 f">= {low} (rungs)")
+            if not (isinstance(value, int) and not isinstance(value, bool)
+                    and low <= value <= MAX_RUNGS_PER_RULE):
+                raise InputError(f"{name} = {value!r} is invalid: use an integer from {low} "
+                                 f"to {MAX_RUNGS_PER_RULE} (rungs)", name)
 
 
 def rung_of(site: Site, h: float) -> int:
@@ -156,9 +158,11 @@ def parse_sites(text: str, h: float) -> frozenset:
         InputError: naming the bad entry and the form expected.
     """
     out = set()
-    for part in (p.strip() for p in text.split(",")):
+    parts = [p.strip() for p in text.split(",")] if text.strip() else []
+    for part in parts:
         if not part:
-            continue
+            raise GaitError(f"sites {text!r} have an empty item: give POLE:HEIGHT sites "
+                            f"separated by single commas, e.g. 1:0.1,0:0.3")
         site = Site.parse(part, h)
         k = site.height / h
         if site.height < 0 or abs(k - round(k)) > 1e-9:

@@ -24,6 +24,7 @@ import numpy as np
 from climbot.model.kinematics import COORDINATES, EFFORTS
 from climbot.model.trajectory import Segment, Trajectory
 from climbot.runtime.errors import InputError
+from climbot.runtime.reading import read_text_file
 from climbot.runtime.store import atomic_write_text, sweep_stale
 
 STATE_COLUMNS = (list(COORDINATES) + [f"{c}_dot" for c in COORDINATES]
@@ -40,40 +41,6 @@ REFERENCE_COLUMNS = [f"{c}_ref" for c in COORDINATES]
 
 class TrajectoryFileError(InputError):
     """A trajectory file is malformed; the message names the file, row and column."""
-
-
-def read_text_file(path, expected: str) -> str:
-    """The text of a user's file, decoded as UTF-8.
-
-    Raises:
-        InputError: the file is missing, a folder, unreadable or not UTF-8 text; the
-            message names the path and `expected` (what the file should be).
-    """
-    path = Path(path)
-    try:
-        return path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise InputError(f"{path}: not a text file (byte {exc.start} is not UTF-8); give "
-                         f"{expected}") from None
-    except IsADirectoryError:
-        raise InputError(f"{path} is a folder; give {expected}") from None
-    except OSError as exc:
-        raise InputError(f"{path}: cannot be read ({exc.strerror or exc}); give "
-                         f"{expected}") from None
-
-
-def read_json_file(path, expected: str) -> dict:
-    """A user's JSON file that holds one object (see read_text_file for the errors)."""
-    import json
-    try:
-        data = json.loads(read_text_file(path, expected))
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno}); give "
-                         f"{expected}") from None
-    if not isinstance(data, dict):
-        raise InputError(f"{path}: holds a JSON {type(data).__name__}, not an object; give "
-                         f"{expected}")
-    return data
 
 
 def writable_folder(path, flag: str = "--out") -> Path:

@@ -167,6 +167,9 @@ class Truss:
     def __post_init__(self) -> None:
         for name in ("W", "h", "H", "top"):
             _check_positive(self, name)
+        if self.top < self.H:
+            raise InputError(f"Truss.top = {self.top!r} is invalid: it is below H = {self.H!r} "
+                             f"m, the first site gripper c grasps; give a top >= H")
 
 
 TRUSS_GEOMETRY = ("W", "h", "H")

@@ -18,6 +18,7 @@ CAPS = {
     "design cases": 20,
     "plan rungs": 50,
     "manipulation control steps": 10_000_000,
+    "track control steps": 10_000_000,
     "axis values": 100_000_000,
 }
 """What needs `large` above how many: one sweep point is one cycle search (about a
@@ -28,6 +29,15 @@ trusses) are capped by HARD alone: their grid is capped on its own."""
 
 HARD = 100_000_000
 """No count above this runs, even with `large`."""
+
+MAX_N = 1000
+"""Collocation intervals per step, at most: the NLP grows by about 70 variables per
+interval and step, and 1,000 is 25 times the default."""
+MAX_CYCLES = 100
+"""Gait cycles in one optimisation, at most (500 steps in one NLP)."""
+MAX_RUNGS_PER_RULE = 20
+"""A plan rule (max_rise, c_window, max_offset) spans at most this many rungs: the
+robot reaches about 4, and a larger rule only multiplies the transitions tried."""
 
 
 def check_count(what: str, n: int, option: str | None, given, large: bool = False) -> None:

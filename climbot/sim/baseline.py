@@ -62,6 +62,10 @@ from climbot.runtime.errors import InputError
 VARIANTS = ("literal", "consistent")
 
 
+MAX_SAMPLES = 100_000
+"""Samples per step of a baseline, at most (201 by default; 1e5 is a 10 µs grid)."""
+
+
 @dataclass(frozen=True)
 class BaselineOptions:
     """Options of the baseline planners.
@@ -83,8 +87,9 @@ class BaselineOptions:
         if self.variant not in VARIANTS:
             raise InputError(f"variant = {self.variant!r} is invalid: use one of "
                              f"{', '.join(VARIANTS)}")
-        if not (isinstance(self.samples, int) and self.samples >= 3):
-            raise InputError(f"samples = {self.samples!r} is invalid: it must be an integer >= 3")
+        if not (isinstance(self.samples, int) and 3 <= self.samples <= MAX_SAMPLES):
+            raise InputError(f"samples = {self.samples!r} is invalid: give an integer from 3 "
+                             f"to {MAX_SAMPLES} per step", "samples")
         if not (math.isfinite(self.step_duration) and self.step_duration > 0):
             raise InputError(f"step_duration = {self.step_duration!r} s must be > 0")
 

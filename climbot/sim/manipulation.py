@@ -79,19 +79,21 @@ class ManipulationSetup:
 
     def __post_init__(self):
         if not (math.isfinite(self.T) and self.T > 0):
-            raise InputError(f"T = {self.T!r} s is invalid: it must be > 0")
+            raise InputError(f"T = {self.T!r} s is invalid: it must be > 0", "T")
         if not (math.isfinite(self.dt) and 0 < self.dt <= self.T):
-            raise InputError(f"dt = {self.dt!r} s is invalid: it must lie in (0, T]")
+            raise InputError(f"dt = {self.dt!r} s is invalid: it must lie in (0, T]", "dt")
         steps = self.T / self.dt
         if abs(steps - round(steps)) > 1e-6:
-            raise InputError(f"T = {self.T} s is not a whole number of steps dt = {self.dt} s")
+            raise InputError(f"T = {self.T} s is not a whole number of steps dt = {self.dt} s",
+                             ("T", "dt"))
         check_count("manipulation control steps", int(round(steps)), "T", f"{self.T:g} s at "
                     f"dt = {self.dt:g} s", self.large)
         if self.load not in LOADS:
             raise InputError(f"load = {self.load!r} is invalid: use one of {', '.join(LOADS)}")
         if not (math.isfinite(self.mismatch) and -0.9 < self.mismatch < 10):
             raise InputError(f"mismatch = {self.mismatch!r} is invalid: use a fraction in "
-                             f"(-0.9, 10), e.g. 0.1 for plant masses 10 % above the model's")
+                             f"(-0.9, 10), e.g. 0.1 for plant masses 10 % above the model's",
+                             "mismatch")
         if not (isinstance(self.sample_every, int) and self.sample_every >= 1):
             raise InputError(f"sample_every = {self.sample_every!r} must be an integer >= 1")
 

@@ -48,9 +48,11 @@ from climbot.model.dynamics import model_for, symbolic_model
 from climbot.model.kinematics import COORDINATES, EFFORT_COORDINATE, EFFORTS, NQ, joint_bounds
 from climbot.model.params import LIMBS, Params, params_to_dict
 from climbot.model.trajectory import Segment, Trajectory
+from climbot.runtime.caps import check_count
 from climbot.runtime.compiled import BufferCall
 from climbot.runtime.errors import InputError
 from climbot.runtime.progress import Progress
+from climbot.runtime.store import atomic_write_json
 
 ENGINES = ("climbot", "mujoco")
 LIMIT_TOLERANCE = 1e-3
@@ -108,6 +110,7 @@ class TrackOptions:
             held; or "continuous", the law evaluated at every RK4 stage (the climbot
             plant only; the limit of a fast loop, used to check plant = model).
         mujoco: the MuJoCo plant's settings.
+        large: allow more control periods than `climbot.runtime.caps.CAPS` does.
     """
 
     controller: str = "adaptive"
@@ -122,6 +125,7 @@ class TrackOptions:
     compiled: bool = True
     hold: str = "zoh"
     mujoco: MujocoSettings = field(default_factory=MujocoSettings)
+    large: bool = False
 
     def __post_init__(self):
         if self.controller not in CONTROLLERS:
@@ -387,7 +391,7 @@ class TrackResult:
             status, reason = "collision", (
                 f"two limbs (or a limb and an obstacle) overlap at t = "
                 f"{clear.as_dict()['min_limb_limb_at'][0]:g} s")
-        summary = run_summary(self.trajectory, self.plant, "track", {
+        extra = {
             "source": self.source, "controller": o.controller, "engine": o.engine,
             "dt": o.dt, "payload_kg": o.payload, "wrench": list(map(float, o.wrench)),
             "capture_m": o.capture, "gains": o.gains.__dict__,
@@ -396,7 +400,17 @@ class TrackResult:
             "status": status, "reason": reason,
             "climbed": status == "ok" and all(s["target_reached"] for s in self.steps),
             "wall_time_s": self.wall_time, "simulated_s": self.simulated,
-            "real_time_factor": self.real_time_factor, "clearance": clear.as_dict()})
+            "real_time_factor": self.real_time_factor, "clearance": clear.as_dict()}
+        if not self.trajectory.segments:  # the first step diverged: nothing was flown
+            return {"command": "track", "params": params_to_dict(self.plant), **extra,
+                    "steps": [], "flown": False, "tracking": {
+                        "targets_reached": 0, "gripper_rms_m": math.nan,
+                        "gripper_max_m": math.nan, "largest_reaction_N": math.nan,
+                        "saturated_s": {n: 0.0 for n in EFFORTS},
+                        "peak_over_limit": {n: math.nan for n in EFFORTS},
+                        "joint_limit_excess": math.nan,
+                        "steps_planned": self.series.get("steps_planned", 0)}}
+        summary = run_summary(self.trajectory, self.plant, "track", extra)
         for rec, step in zip(summary["steps"], self.steps):
             rec["tracking"] = step
         summary["tracking"] = {
@@ -419,6 +433,11 @@ class TrackResult:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         summary = self.summary()
+        if not self.trajectory.segments:  # only the summary says what happened
+            for name in ("trajectory.csv", "actuators.md", "tracking.png"):
+                (out / name).unlink(missing_ok=True)
+            atomic_write_json(out / "summary.json", summary)
+            return summary
         write_run(out, self.trajectory, summary)
         plot_tracking(self, out / "tracking.png")
         return summary
@@ -443,6 +462,18 @@ def check_reachable_start(traj: Trajectory, plant: Params, model: Params) -> Non
             raise InputError(f"plant = robot.{name} = {b:g} m differs from the trajectory's "
                              f"{a:g} m: its poses do not hold the plant's grasps; a plant may "
                              f"differ in masses, inertias, gravity and limits only", "plant")
+
+
+def check_periods(traj: Trajectory, opts: TrackOptions) -> None:
+    """The control periods of flying `traj` at opts.dt, within the cap of
+    `climbot.runtime.caps` (unless opts.large).
+
+    Raises:
+        InputError: naming dt, the file's duration and the count.
+    """
+    span = traj.segments[-1].t[-1] - traj.segments[0].t[0]
+    check_count("track control steps", int(math.ceil(span / opts.dt)), "dt",
+                f"{opts.dt:g} s over the file's {span:g} s", opts.large)
 
 
 def prepare(path, model: Params, opts: TrackOptions) -> None:
@@ -589,6 +620,7 @@ def track(traj: Trajectory, model: Params, plant: Params, opts: TrackOptions,
     check_reachable_start(traj, plant, model)
     if not traj.segments:
         raise InputError(f"{source or 'the trajectory'}: no steps to track")
+    check_periods(traj, opts)
     flight = _Flight(traj, model, plant, opts)
     segments, records, series = [], [], {"t": [], "grip_err": [], "u": [],
                                          "u_max": flight.u_max,

@@ -17,13 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from climbot.io.files import read_json_file, read_trajectory
+from climbot.io.files import read_trajectory
 from climbot.io.plots import plot_verification
 from climbot.model.collision import clearances
 from climbot.model.dynamics import model_for
 from climbot.model.kinematics import COORDINATES
 from climbot.model.params import Params, params_from_dict
 from climbot.runtime.errors import InputError
+from climbot.runtime.reading import read_json_file
 from climbot.runtime.store import atomic_write_json
 
 
@@ -63,8 +64,12 @@ def summary_beside(path: Path) -> tuple[Params, dict | None]:
     if not summary.exists():
         return Params(), None
     data = read_json_file(summary, "the summary.json that climbot wrote beside the trajectory")
+    if "params" not in data:
+        raise InputError(f"{summary}: has no params, so it does not say which robot the "
+                         f"trajectory is for; give the summary.json that climbot wrote "
+                         f"beside it")
     try:
-        params = params_from_dict(data["params"]) if "params" in data else Params()
+        params = params_from_dict(data["params"])
     except (ValueError, TypeError, AttributeError) as exc:
         raise InputError(f"{summary}: cannot be read as a climbot summary ({exc})") from None
     return params, data
@@ -93,12 +98,15 @@ class FlightInput:
     summary: dict | None
 
 
-def flight_input(path, robot: Params | None = None, tol: float = GRASP_TOL) -> FlightInput:
+def flight_input(path, robot: Params | None = None, tol: float = GRASP_TOL,
+                 out=None) -> FlightInput:
     """A trajectory file, its summary and its robot, checked before anything flies it.
 
     Args:
         robot: the robot the file was planned for; None takes the summary.json's.
         tol: m, the largest motion of a held gripper within a step (GRASP_TOL).
+        out: the folder the flown run goes to, which must not be the file's own (the
+            run would overwrite the file and its summary).
 
     Raises:
         InputError: the file or its summary cannot be read; there is no summary and no
@@ -106,6 +114,10 @@ def flight_input(path, robot: Params | None = None, tol: float = GRASP_TOL) -> F
             gripper moves within a step under the robot (another robot's motion).
     """
     path = Path(path)
+    if out is not None and Path(out).resolve() == path.resolve().parent:
+        raise InputError(f"out = {out} is the folder of the file flown: the tracked run "
+                         f"would overwrite {path.name} and its summary; give another folder",
+                         "out")
     traj = read_trajectory(path)
     model, summary = summary_beside(path)
     if robot is not None:
@@ -117,30 +129,49 @@ def flight_input(path, robot: Params | None = None, tol: float = GRASP_TOL) -> F
     gap = coverage_gap(traj, summary)
     if gap is not None:
         raise InputError(f"{path}: {gap}; fly a whole file")
-    slip = grasp_slip(traj, model)
-    if slip[0] > tol:
-        worst, step, limb = slip
-        source = "the given robot" if robot is not None else "its summary.json's robot"
+    source = "the given robot" if robot is not None else "its summary.json's robot"
+    worst, step, limb = grasp_slip(traj, model)
+    if worst > tol:
         raise InputError(f"{path}: under {source}, held gripper {limb} moves {worst:.3g} m "
                          f"in step {step} (tolerance {tol:g} m); the file is another robot's "
                          f"motion or was altered")
+    off, step, limb = off_the_poles(traj, model)
+    if off > tol:
+        raise InputError(f"{path}: under {source}, held gripper {limb} is {off:.3g} m off "
+                         f"the poles (x = 0 and x = W = {model.truss.W:g} m) in step {step}; "
+                         f"the file is a motion on another truss, or was altered")
     return FlightInput(path, traj, model, summary)
+
+
+def _held_paths(traj, params: Params):
+    """(step, limb, 2 x n positions, m, world frame) of every held gripper of every
+    segment, under `params`."""
+    grippers = model_for(params).grippers
+    for seg in traj.segments:
+        at = np.asarray(grippers.map(len(seg.t))(seg.q.T)).reshape(2, 3, -1, order="F")
+        for limb in seg.grasping:
+            yield seg.step, limb, at[:, "abc".index(limb), :]
 
 
 def grasp_slip(traj, params: Params) -> tuple[float, int, str]:
     """(m, step, limb): the largest distance a held gripper moves from where it is at its
     step's first sample, under `params`, and where."""
-    grippers = model_for(params).grippers
     worst = (0.0, 0, "")
-    for seg in traj.segments:
-        if len(seg.t) < 2:
-            continue
-        at = np.asarray(grippers.map(len(seg.t))(seg.q.T)).reshape(2, 3, -1, order="F")
-        for limb in seg.grasping:
-            path_ = at[:, "abc".index(limb), :]
-            moved = float(np.linalg.norm(path_ - path_[:, :1], axis=0).max())
-            if moved > worst[0]:
-                worst = (moved, seg.step, limb)
+    for step, limb, path in _held_paths(traj, params):
+        moved = float(np.linalg.norm(path - path[:, :1], axis=0).max())
+        if moved > worst[0]:
+            worst = (moved, step, limb)
+    return worst
+
+
+def off_the_poles(traj, params: Params) -> tuple[float, int, str]:
+    """(m, step, limb): the largest horizontal distance of a held gripper from the nearer
+    pole of params.truss (x = 0 or x = W), and where."""
+    worst = (0.0, 0, "")
+    for step, limb, path in _held_paths(traj, params):
+        off = float(np.minimum(np.abs(path[0]), np.abs(path[0] - params.truss.W)).max())
+        if off > worst[0]:
+            worst = (off, step, limb)
     return worst
 
 
