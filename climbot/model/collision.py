@@ -24,14 +24,24 @@ def segment_distance(p0, p1, q0, q1) -> tuple[float, np.ndarray, np.ndarray]:
     p0, p1, q0, q1 = (np.asarray(v, float) for v in (p0, p1, q0, q1))
     d1, d2, r = p1 - p0, q1 - q0, p0 - q0
     a, e, f = d1 @ d1, d2 @ d2, d2 @ r
-    c, b = d1 @ r, d1 @ d2
-    denom = a * e - b * b
-    s = np.clip((b * f - c * e) / denom, 0.0, 1.0) if denom > 1e-18 else 0.0
-    t = (b * s + f) / e if e > 1e-18 else 0.0
-    if t < 0.0:
-        t, s = 0.0, np.clip(-c / a, 0.0, 1.0) if a > 1e-18 else 0.0
-    elif t > 1.0:
-        t, s = 1.0, np.clip((b - c) / a, 0.0, 1.0) if a > 1e-18 else 0.0
+    tiny = 1e-18
+    if a <= tiny and e <= tiny:  # two points
+        s = t = 0.0
+    elif a <= tiny:  # p is a point
+        s, t = 0.0, float(np.clip(f / e, 0.0, 1.0))
+    else:
+        c = d1 @ r
+        if e <= tiny:  # q is a point
+            s, t = float(np.clip(-c / a, 0.0, 1.0)), 0.0
+        else:  # Ericson, Real-Time Collision Detection, 5.1.9
+            b = d1 @ d2
+            denom = a * e - b * b
+            s = float(np.clip((b * f - c * e) / denom, 0.0, 1.0)) if denom > tiny else 0.0
+            t = (b * s + f) / e
+            if t < 0.0:
+                t, s = 0.0, float(np.clip(-c / a, 0.0, 1.0))
+            elif t > 1.0:
+                t, s = 1.0, float(np.clip((b - c) / a, 0.0, 1.0))
     cp, cq = p0 + s * d1, q0 + t * d2
     if _segments_cross(p0, p1, q0, q1):
         return 0.0, cp, cq

@@ -1,0 +1,158 @@
+"""The collision check against fixtures built to break it, and against brute force.
+
+Each fixture breaks one part of the check on purpose: capsules that overlap while their
+axes stay apart, limbs that cross only between two samples, an axis wholly inside an
+obstacle.  The distances are compared with a brute-force minimum over points spread
+along the segments."""
+
+import casadi as ca
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from climbot.model.collision import (Clearances, clearances, dense_configurations,
+                                     segment_distance, segment_polygon_distance)
+from climbot.model.params import CollisionModel, Obstacle
+from climbot.model.trajectory import Segment, Trajectory
+
+R = CollisionModel().limb_radius
+
+
+class _Limbs:
+    """A stand-in for the robot model whose limb axes are read straight off q (world
+    frame, m): limb k runs from (q[2k], q[2k+1] - 0.1) to (q[2k], q[2k+1] + 0.1) for a
+    vertical one, or horizontally when q[6 + k] = 1.  It has what `clearances` needs:
+    `vertices` and `grippers`, each q (9) -> 2 x 3."""
+
+    def __init__(self):
+        q = ca.SX.sym("q", 9)
+        starts, ends = [], []
+        for k in range(3):
+            x, y, flat = q[2 * k], q[2 * k + 1], q[6 + k]
+            starts.append(ca.vertcat(x - 0.1 * flat, y - 0.1 * (1 - flat)))
+            ends.append(ca.vertcat(x + 0.1 * flat, y + 0.1 * (1 - flat)))
+        self.vertices = ca.Function("vertices", [q], [ca.horzcat(*starts)])
+        self.grippers = ca.Function("grippers", [q], [ca.horzcat(*ends)])
+
+
+def _segment(t, q, qd):
+    n = len(t)
+    return Segment(1, "bc", "a", "", np.asarray(t, float), np.asarray(q, float),
+                   np.asarray(qd, float), np.zeros((n, 9)), np.zeros((n, 6)))
+
+
+def _far_apart(q):
+    """Limbs b and c far from a and from each other, all vertical."""
+    q = np.array(q, float)
+    q[2:6] = [5.0, 0.0, 10.0, 0.0]
+    return q
+
+
+def test_capsules_overlap_while_their_axes_stay_one_to_two_radii_apart():
+    """Two parallel axes 1.5 radii apart: the capsules (radius R each) overlap by half a
+    radius, so the check must call it a crossing although the axes never touch."""
+    q = _far_apart(np.zeros(9))
+    q[2:4] = [1.5 * R, 0.0]  # limb b beside limb a, both vertical
+    traj = Trajectory((_segment([0.0, 1.0], [q, q], np.zeros((2, 9))),))
+    clear = clearances(_Limbs(), traj, CollisionModel())
+    assert clear.limb_limb == pytest.approx(1.5 * R, rel=1e-9)
+    assert clear.crossing() and clear.as_dict()["capsules_overlap"]
+    q[2] = 2.5 * R  # 2.5 radii: the capsules are apart
+    traj = Trajectory((_segment([0.0, 1.0], [q, q], np.zeros((2, 9))),))
+    assert not clearances(_Limbs(), traj, CollisionModel()).crossing()
+
+
+@pytest.mark.parametrize("gap_over_r, overlaps", [(0.5, True), (1.0, True), (1.9, True),
+                                                  (2.1, False), (3.0, False)])
+def test_the_overlap_threshold_is_two_radii_for_limbs_and_one_for_obstacles(gap_over_r,
+                                                                             overlaps):
+    inf = float("inf")
+    limbs = Clearances(gap_over_r * R, (0.0, "ab"), inf, (), 2 * R, R, R)
+    assert limbs.crossing() is overlaps
+    obstacle = Clearances(inf, (), gap_over_r / 2 * R, (0.0, "a", "clamp"), 2 * R, R, R)
+    assert obstacle.crossing() is overlaps
+
+
+def test_limbs_that_cross_only_between_two_samples_are_found():
+    """Limb a (horizontal) sweeps from x = 0 to x = 1 between two samples, through limb b
+    (vertical, at x = 0.5).  At both samples the axes are 0.4 m apart; halfway they
+    cross.  A check of the samples alone would pass this motion."""
+    q0 = _far_apart(np.zeros(9))
+    q0[2:4] = [0.5, 0.0]
+    q0[6] = 1.0  # limb a horizontal
+    q1 = q0.copy()
+    q1[0] = 1.0
+    qd = np.zeros((2, 9))
+    qd[:, 0] = 1.0  # the motion between the samples: x of limb a at 1 m/s
+    traj = Trajectory((_segment([0.0, 1.0], [q0, q1], qd),))
+    at_samples = min(segment_distance(*_axes(q, "a"), *_axes(q, "b"))[0] for q in (q0, q1))
+    assert at_samples == pytest.approx(0.4, abs=1e-12)
+    clear = clearances(_Limbs(), traj, CollisionModel())
+    assert clear.limb_limb == 0.0 and clear.limb_limb_at[1] == "ab"
+    assert 0.0 < clear.limb_limb_at[0] < 1.0 and clear.crossing()
+
+
+def test_the_interpolation_between_samples_is_cubic_hermite_in_q_and_qdot():
+    """dense_configurations reproduces a cubic exactly from its ends' values and
+    slopes: the motion the check looks at between samples is the one the states imply."""
+    t = np.array([0.0, 0.7, 1.5])
+    coeff = np.array([0.3, -1.2, 0.8, 0.5])
+    q = np.polyval(coeff, t)[:, None] * np.ones(9)
+    qd = np.polyval(np.polyder(coeff), t)[:, None] * np.ones(9)
+    times, qs = dense_configurations(t, q, qd, per_interval=8)
+    assert len(times) == 17 and np.all(np.diff(times) > 0)
+    assert np.allclose(qs[:, 4], np.polyval(coeff, times), atol=1e-12)
+
+
+def test_an_axis_wholly_inside_an_obstacle_is_inside_it():
+    """No edge of the obstacle meets the axis, so only the inside test finds it."""
+    box = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+    assert segment_polygon_distance((-0.2, 0.0), (0.3, 0.1), box)[0] == 0.0
+    assert segment_polygon_distance((0.5, 2.0), (0.5, 3.0), box)[0] == pytest.approx(1.0)
+    q = _far_apart(np.zeros(9))
+    traj = Trajectory((_segment([0.0, 1.0], [q, q], np.zeros((2, 9))),))
+    model = CollisionModel(obstacles=(Obstacle("block", tuple(box)),))
+    clear = clearances(_Limbs(), traj, model)
+    assert clear.limb_obstacle == 0.0 and clear.limb_obstacle_at[1:] == ("a", "block")
+    assert clear.crossing()
+
+
+def _axes(q, limb):
+    m = _Limbs()
+    k = "abc".index(limb)
+    return (np.asarray(m.vertices(q))[:, k], np.asarray(m.grippers(q))[:, k])
+
+
+def _brute(p0, p1, q0, q1, n=401):
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    a = p0 + s * (p1 - p0)
+    b = q0 + s * (q1 - q0)
+    return float(np.min(np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)))
+
+
+point = st.tuples(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0)).map(np.array)
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(point, point, point, point)
+def test_segment_distance_is_the_brute_force_minimum(p0, p1, q0, q1):
+    d, cp, cq = segment_distance(p0, p1, q0, q1)
+    brute = _brute(p0, p1, q0, q1)
+    step = (np.linalg.norm(p1 - p0) + np.linalg.norm(q1 - q0)) / 400
+    assert d <= brute + 1e-9  # never more than some pair of points
+    assert brute <= d + step + 1e-9  # and the grid comes within its spacing of it
+    if d > 0:
+        assert np.linalg.norm(cp - cq) == pytest.approx(d, abs=1e-9)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(point, point, st.floats(0.05, 0.8), st.floats(0.05, 0.8), point)
+def test_polygon_distance_is_the_brute_force_minimum(p0, p1, w, h, centre):
+    box = [centre + [-w, -h], centre + [w, -h], centre + [w, h], centre + [-w, h]]
+    d = segment_polygon_distance(p0, p1, box)[0]
+    s = np.linspace(0.0, 1.0, 801)[:, None]
+    pts = p0 + s * (p1 - p0)
+    outside = np.maximum(np.abs(pts - centre) - [w, h], 0.0)  # distance to a box, per point
+    brute = float(np.min(np.linalg.norm(outside, axis=1)))
+    assert d == pytest.approx(brute, abs=np.linalg.norm(p1 - p0) / 800 + 1e-9)
