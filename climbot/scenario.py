@@ -419,8 +419,11 @@ def override(scenario: Scenario, **values) -> Scenario:
             raise ScenarioError(f"{key} = {value} is invalid: use an integer from "
                                 f"{1 + (key == 'N')} to {top}", key)
     for key in ("W", "h", "H"):
-        if values.get(key) is not None:
-            data[f"truss.{key}"] = values[key]
+        value = values.get(key)
+        if value is not None:
+            if not (math.isfinite(value) and value > 0):
+                raise ScenarioError(f"{key} = {value} m is invalid: give a length > 0", key)
+            data[f"truss.{key}"] = value
     for key in ("N", "design_space", "cycles", "singularity_margin"):
         if values.get(key) is not None:
             data[f"options.{key}"] = values[key]

@@ -66,6 +66,15 @@ class Objective:
             raise InputError(f"step_time = {self.step_time!r} is invalid: give (shortest, "
                              f"longest) seconds with 0 < shortest < longest", "step_time")
 
+    def check_steps(self, n: int) -> None:
+        """Raises InputError when max_time cannot be met by `n` steps of at least
+        step_time[0] s each (the NLP would be infeasible by arithmetic alone)."""
+        if self.max_time is not None and self.max_time < n * self.step_time[0] * (1 - 1e-12):
+            raise InputError(f"max_time = {self.max_time:g} s is below the {n} step(s)' "
+                             f"shortest time, {n} x step_time {self.step_time[0]:g} s = "
+                             f"{n * self.step_time[0]:g} s: raise the bound or lower the "
+                             f"shortest step time", ("max_time", "step_time"))
+
     @property
     def energy_active(self) -> bool:
         """The energy is minimised or bounded (its slacks then matter)."""

@@ -87,8 +87,8 @@ class PlanOptions:
         h = self.to_height
         if not (isinstance(h, (int, float)) and not isinstance(h, bool) and math.isfinite(h)
                 and h > 0):
-            raise InputError(f"height {h!r} is invalid: give a height in metres > 0 (the "
-                             f"robot starts with its grippers at 0)")
+            raise InputError(f"to_height = {h!r} m is invalid: give a height in metres > 0 (the "
+                             f"robot starts with its grippers at 0)", "to_height")
         object.__setattr__(self, "unusable", check_unusable(self.unusable))
         if not isinstance(self.rules, PlanRules):
             raise InputError(f"rules = {self.rules!r} is invalid: give a PlanRules")

@@ -234,6 +234,7 @@ class GaitProblem:
         bounding effort, energy and time, in place; the start's durations and z too."""
         tr = self.transcription
         lbx, ubx, lbg, ubg = bounds
+        objective.check_steps(len(steps))
         lo, hi = objective.step_time
         for k, st in enumerate(steps):
             sl = tr.blocks.col("T", k)

@@ -94,7 +94,7 @@ def test_cli_reports_bad_input_in_one_line(capsys):
     assert "climbot baseline: error: truss.W = 1.0: home pose" in err
     assert "W = 1.0000 m is unreachable" in err
     assert main(["baseline", "--variant", "fancy"]) == 2
-    assert "variant = 'fancy' is invalid" in capsys.readouterr().err
+    assert "--variant 'fancy' is invalid" in capsys.readouterr().err
     assert main(["verify", "/nonexistent/folder"]) == 2
     assert "no such file or folder" in capsys.readouterr().err
 

@@ -91,6 +91,19 @@ def test_track_refuses_a_file_cut_at_a_rows_end(flown, capsys, tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+def test_track_refuses_an_altered_step_column(flown, capsys, tmp_path):
+    """One row's step changed to 9: the file reads, but step 1 is split in two and step 9
+    is not in its summary."""
+    path = _copy(flown / "base", tmp_path / "f")
+    lines = path.read_text().splitlines(keepends=True)
+    cells = lines[10].split(",")
+    cells[1] = "9"
+    lines[10] = ",".join(cells)
+    path.write_text("".join(lines))
+    _refused(capsys, ["track", str(path), "--out", str(tmp_path / "o")],
+             "step 1 appears twice")
+
+
 def test_track_refuses_another_robots_motion(flown, capsys, tmp_path):
     """The file's motion with a summary whose L2 is 0.12 m: the held grippers would slide
     by millimetres, so the file is not this robot's motion."""
@@ -294,6 +307,11 @@ def test_the_truss_top_is_a_validated_scenario_value(tmp_path):
     (["manipulate", "--T", "0"], ("--T 0.0 s is invalid",)),
     (["sweep", "--point-time-limit", "0"], ("--point-time-limit 0.0 s is invalid",)),
     (["plan", "--to-height", "0.1", "--H", "2.5"], ("top = 2.0 is invalid", "below H")),
+    (["plan", "--to-height", "-0.1"], ("--to-height -0.1 m is invalid",)),
+    (["optimise", "--W", "nan"], ("--W nan m is invalid",)),
+    (["optimise", "--workers", "100000"], ("--workers 100000 is invalid",)),
+    (["optimise", "--step", "1", "--max-time", "0.1"],
+     ("--max-time 0.1 s is below the 1 step(s)' shortest time", "0.25 s")),
 ])
 def test_argument_mistakes_of_every_kind_are_one_line(capsys, tmp_path, argv, words):
     """Repeated flags, argparse's own errors, counts that build huge NLPs, empty items:

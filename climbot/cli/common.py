@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 
 import numpy as np
 
@@ -165,9 +166,14 @@ def params_of(args) -> Params:
     return scenario_of(args).params
 
 
+MAX_WORKERS = max(64, 4 * (os.cpu_count() or 1))
+"""Local worker processes, at most: more than this forks processes that only wait."""
+
+
 def check_workers(workers: int) -> None:
-    if workers < 1:
-        raise InputError(f"--workers {workers} is invalid: use an integer >= 1")
+    if not 1 <= workers <= MAX_WORKERS:
+        raise InputError(f"--workers {workers} is invalid: use an integer from 1 to "
+                         f"{MAX_WORKERS} (this machine has {os.cpu_count()} cores)")
 
 
 def schedule_of(gait, span: tuple, text: str, design_space: str) -> tuple:

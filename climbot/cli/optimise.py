@@ -67,6 +67,8 @@ def run(args) -> int:
     if args.step is not None and not 1 <= args.step <= n:
         raise InputError(f"--step {args.step} is invalid: this gait has steps 1..{n}")
     check_workers(args.workers)
+    if opts.objective is not None:
+        opts.objective.check_steps(1 if args.step else n)
     schedule = _schedule(args, gait, o.design_space)
     check_boundaries(params, gait)
     writable_folder(args.out)

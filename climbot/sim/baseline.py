@@ -86,7 +86,7 @@ class BaselineOptions:
     def __post_init__(self):
         if self.variant not in VARIANTS:
             raise InputError(f"variant = {self.variant!r} is invalid: use one of "
-                             f"{', '.join(VARIANTS)}")
+                             f"{', '.join(VARIANTS)}", "variant")
         if not (isinstance(self.samples, int) and 3 <= self.samples <= MAX_SAMPLES):
             raise InputError(f"samples = {self.samples!r} is invalid: give an integer from 3 "
                              f"to {MAX_SAMPLES} per step", "samples")

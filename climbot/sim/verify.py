@@ -186,8 +186,14 @@ def coverage_gap(traj, summary: dict | None) -> str | None:
         return "its summary.json lists steps without step, t_start and t_end"
     have = {}
     for seg in traj.segments:
-        t0, t1 = have.get(seg.step, (seg.t[0], seg.t[-1]))
-        have[seg.step] = (min(t0, seg.t[0]), max(t1, seg.t[-1]))
+        if seg.step in have:
+            return (f"step {seg.step} appears twice, apart, among its rows (one step is one "
+                    f"run of rows: an altered step column?)")
+        have[seg.step] = (seg.t[0], seg.t[-1])
+    extra = sorted(set(have) - set(want))
+    if extra:
+        return (f"steps {', '.join(map(str, extra))} of the file are not in its "
+                f"summary.json (an altered step column, or another run's summary?)")
     missing = sorted(set(want) - set(have))
     if missing:
         return (f"steps {', '.join(map(str, missing))} of its summary.json have no samples "
