@@ -1,21 +1,24 @@
 """Kill a command with SIGKILL at random moments, resume it, and compare with a clean run.
 
-    python scripts/kill_resume.py plan [--kills 10] [--seed 1] [--keep DIR]
+    python scripts/kill_resume.py plan [--kills 10] [--seed 1] [--window 0.05,0.95]
+                                       [--keep DIR] [--json FILE]
     python scripts/kill_resume.py design|pareto|optimise ...
 
 For the chosen study (a small-N command line from STUDIES) it runs:
 
 1. the command once, undisturbed, into ref/ (with its own climbot cache);
 2. the same command into run/ (another cache), killed with SIGKILL on its whole
-   process group at a moment drawn uniformly from [5 %, 95 %] of the undisturbed
-   run's wall time, `--kills` times, each attempt resuming the last;
+   process group at a moment drawn uniformly from `--window` (default [5 %, 95 %]) of
+   the undisturbed run's wall time, `--kills` times, each attempt resuming the last.
+   A resumed attempt is shorter, so a kill late in the window may find it finished; a
+   narrower window (0.05,0.35) lands more of them mid-run;
 3. the command once more to the end.
 
 Then the run's result files must equal the reference's: byte for byte for the CSV
 files, and for the JSON ones with every wall time removed (keys containing `time_s`,
-`solve_time`, ...) and the counts of what was loaded rather than solved; and no temporary file (`.*.tmp`) may be left in the
-run folder or its cache.  Prints one line per kill and a verdict; exits 1 when a file
-differs or a temporary is left.
+`solve_time`, ...) and the counts of what was loaded rather than solved; and no
+temporary file (`.*.tmp`) may be left in the run folder or its cache.  Prints one line
+per kill and a verdict; exits 1 when a file differs or a temporary is left.
 """
 
 from __future__ import annotations
@@ -102,7 +105,8 @@ def temporaries(*folders: Path) -> list[Path]:
     return [p for f in folders for p in Path(f).rglob(".*.tmp")]
 
 
-def kill_and_resume(study: str, kills: int, seed: int, root: Path, say=print) -> dict:
+def kill_and_resume(study: str, kills: int, seed: int, root: Path, say=print,
+                    window: tuple = (0.05, 0.95)) -> dict:
     """Steps 1-3 of the module doc in `root`; returns the verdict as plain data."""
     args, files = STUDIES[study]
     code, ref_time = _run(args, root / "ref", root / "ref-cache")
@@ -112,7 +116,7 @@ def kill_and_resume(study: str, kills: int, seed: int, root: Path, say=print) ->
     rng = random.Random(seed)
     landed = 0
     for k in range(kills):
-        at = rng.uniform(0.05, 0.95) * ref_time
+        at = rng.uniform(*window) * ref_time
         got, took = _run(args, root / "run", root / "run-cache", kill_after=at)
         landed += got is None
         say(f"  kill {k + 1}: at {at:.1f} s: " + ("killed mid-run" if got is None else
@@ -135,12 +139,15 @@ def main(argv=None) -> int:
     ap.add_argument("study", choices=sorted(STUDIES))
     ap.add_argument("--kills", type=int, default=10)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--window", default="0.05,0.95",
+                    help="fractions of the undisturbed run's time between which to kill")
     ap.add_argument("--keep", type=Path, default=None, help="work in this folder and keep it")
     ap.add_argument("--json", type=Path, default=None, help="write the verdict here")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         root = args.keep or Path(tmp)
-        verdict = kill_and_resume(args.study, args.kills, args.seed, root)
+        window = tuple(float(v) for v in args.window.split(","))
+        verdict = kill_and_resume(args.study, args.kills, args.seed, root, window=window)
     if args.json:
         args.json.write_text(json.dumps(verdict, indent=2) + "\n")
     return 0 if verdict["ok"] else 1

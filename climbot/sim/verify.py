@@ -77,8 +77,8 @@ def summary_beside(path: Path) -> tuple[Params, dict | None]:
 
 GRASP_TOL = 1e-6
 """m: how far a held gripper may move within a step of a file to be flown.  An optimised
-or baseline motion holds its grasps to 1e-13 m; the same motion under a robot with a link
-10 % longer moves them by millimetres."""
+or baseline motion holds its grasps to 1e-13 m; the same motion under a robot whose L2
+is 20 % longer (0.12 m) moves them by 7-10 mm."""
 
 
 @dataclass(frozen=True)
