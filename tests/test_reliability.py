@@ -120,7 +120,8 @@ def test_track_without_a_summary_needs_the_robot(flown, capsys, tmp_path):
     path = _copy(flown / "base", tmp_path / "f", summary=False)
     _refused(capsys, ["track", str(path), "--out", str(tmp_path / "o")], "--robot SCENARIO",
              "no summary.json")
-    code = main(["track", str(path), "--robot", "paper", "--out", str(tmp_path / "o"), "-q"])
+    code = main(["track", str(path), "--robot", "paper", "--out", str(tmp_path / "o"), "-q",
+                 "--interpreted"])
     capsys.readouterr()
     assert code in (0, 1) and (tmp_path / "o" / "summary.json").is_file()
     flown_summary = json.loads((tmp_path / "o" / "summary.json").read_text())

@@ -159,7 +159,7 @@ def test_an_unknown_axis_key_is_refused_before_any_solve(tmp_path, capsys):
     (["--W", "0.4,0.4"], r"--W '0.4,0.4' gives 0.4 twice: give each value once"),
     (["--W", "0.3:0.5:1000000"], r"the grid \(truss.W 1000000\) asks for 1,000,000 sweep "
                                  r"points, over the 1,000 that run without --large"),
-    (["--workers", "0"], r"--workers 0 is invalid: use an integer >= 1"),
+    (["--workers", "0"], r"--workers 0 is invalid: use an integer from 1 to"),
     (["--scheduler", "tcp://127.0.0.1:1"], r"--scheduler tcp://127.0.0.1:1: no Dask scheduler "
                                            r"answered within 10 s"),
 ])
