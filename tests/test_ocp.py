@@ -45,6 +45,16 @@ def test_step_solution_is_valid_and_beats_both_baselines(step1):
         assert eff["J"] < base["steps"][0]["J"]
 
 
+def test_the_nlps_cost_is_the_samples_effort_within_the_quadrature_error(step1):
+    """The J that the NLP minimises (Simpson's rule with the interval midpoints) and the
+    J that every summary reports (the trapezoid over the samples) are one J: at N = 40
+    they differ by the trapezoid's error on this grid, 1.6e-4 of J as measured.  An
+    objective that the NLP scales, drops a term of, or integrates wrongly fails here."""
+    _, res = step1
+    J = trajectory_effort(res.trajectory)["J"]
+    assert res.cost == pytest.approx(J, rel=1e-3)
+
+
 def test_step_solution_respects_grasps_target_limits_and_passive(step1):
     problem, res = step1
     model = model_for(PARAMS)
