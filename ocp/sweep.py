@@ -318,13 +318,23 @@ def waves(shape: tuple[int, ...]) -> tuple[list[list[int]], dict[int, int | None
     return order, neighbour
 
 
-def connect(scheduler: str, timeout: float = 10.0):
-    """A Dask client of the scheduler at `scheduler` (tcp://host:port).
+def connect(scheduler: str, timeout: float | None = None):
+    """A Dask client of the scheduler at `scheduler` (tcp://host:port), waiting at most
+    `timeout` seconds for it (default: $CLIMBOT_DASK_TIMEOUT, else 10).
 
     Raises:
         ScenarioError: `distributed` is not installed (with the install command), or the
             scheduler does not answer within `timeout` seconds.
     """
+    if timeout is None:
+        text = os.environ.get("CLIMBOT_DASK_TIMEOUT", "10")
+        try:
+            timeout = float(text)
+        except ValueError:
+            timeout = math.nan
+        if not (math.isfinite(timeout) and timeout > 0):
+            raise ScenarioError(f"CLIMBOT_DASK_TIMEOUT = {text!r} is invalid: give the "
+                                f"seconds to wait for a scheduler, > 0 (default 10)")
     try:
         from distributed import Client
     except ImportError:

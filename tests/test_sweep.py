@@ -161,11 +161,12 @@ def test_an_unknown_axis_key_is_refused_before_any_solve(tmp_path, capsys):
                                  r"points, over the 1,000 that run without --large"),
     (["--workers", "0"], r"--workers 0 is invalid: use an integer from 1 to"),
     (["--scheduler", "tcp://127.0.0.1:1"], r"--scheduler tcp://127.0.0.1:1: no Dask scheduler "
-                                           r"answered within 10 s"),
+                                           r"answered within 1 s"),
 ])
 def test_bad_sweep_arguments_exit_2_in_one_line_and_write_nothing(tmp_path, capsys, argv,
-                                                                   message):
+                                                                   message, monkeypatch):
     import re
+    monkeypatch.setenv("CLIMBOT_DASK_TIMEOUT", "1")  # the default 10 s, for the test's sake
     out = tmp_path / "s"
     assert main(["sweep", *argv, "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
