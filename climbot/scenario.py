@@ -197,12 +197,8 @@ def from_dict(data: dict, source: str = "", reach: bool = True) -> Scenario:
     parts = {name: _section(data, name, cls, where) for name, cls in SECTIONS.items()}
     params = Params(**parts)
     options = _section(data, "options", ScenarioOptions, where)
-    if not 2 <= options.N <= MAX_N:
-        raise ScenarioError(f"{where}options.N = {options.N} is invalid: use an integer from "
-                            f"2 to {MAX_N}")
-    if not 1 <= options.cycles <= MAX_CYCLES:
-        raise ScenarioError(f"{where}options.cycles = {options.cycles} is invalid: use an "
-                            f"integer from 1 to {MAX_CYCLES}")
+    for key, (low, high) in OPTION_RANGES.items():
+        _check_range(key, getattr(options, key), low, high, f"{where}options.")
     if options.design_space not in ("paper", "extended"):
         raise ScenarioError(f"{where}options.design_space = {options.design_space!r} is "
                             f"invalid: use paper or extended")
@@ -407,17 +403,27 @@ def _toml_value(value) -> str:
     raise TypeError(f"cannot write {value!r} to TOML")
 
 
+OPTION_RANGES = {"N": (2, MAX_N), "cycles": (1, MAX_CYCLES)}
+"""The integer options and their bounds (climbot.runtime.caps)."""
+
+
+def _check_range(key: str, value, low: int, high: int, prefix: str = "") -> None:
+    """Raises ScenarioError unless value is an integer in [low, high]; a message without
+    a prefix names the option `key` (the command line shows its flag)."""
+    if not (isinstance(value, int) and not isinstance(value, bool) and low <= value <= high):
+        raise ScenarioError(f"{prefix}{key} = {value} is invalid: use an integer from {low} "
+                            f"to {high}", None if prefix else key)
+
+
 def override(scenario: Scenario, **values) -> Scenario:
     """A copy with command-line values set where given (None leaves the file's value).
 
     Keys: W, h, H (truss), N, design_space, cycles (options), collisions (bool).
     """
     data = {}
-    for key, top in (("N", MAX_N), ("cycles", MAX_CYCLES)):
-        value = values.get(key)
-        if value is not None and not 1 + (key == "N") <= value <= top:
-            raise ScenarioError(f"{key} = {value} is invalid: use an integer from "
-                                f"{1 + (key == 'N')} to {top}", key)
+    for key, (low, high) in OPTION_RANGES.items():  # named as the flags, not options.KEY
+        if values.get(key) is not None:
+            _check_range(key, values[key], low, high)
     for key in ("W", "h", "H"):
         value = values.get(key)
         if value is not None:

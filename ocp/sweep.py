@@ -49,9 +49,8 @@ import numpy as np
 from climbot.gait.boundary import BoundaryError, boundary_configurations
 from climbot.gait.schedules import PAPER_PASSIVE, schedule_label
 from climbot.model.closure import UnreachableError
-from climbot.model.density import LENGTHS, follow_lengths
+from climbot.model.density import follow_lengths
 from climbot.model.kinematics import EFFORTS
-from climbot.model.params import TRUSS_GEOMETRY
 from climbot.runtime.caps import check_count
 from climbot.runtime.errors import InputError
 from climbot.runtime.pool import run_parallel
@@ -518,29 +517,20 @@ def _points(base: Scenario, grid: list, names: list, opts: SweepOptions) -> list
     return points
 
 
-FLOWN_GEOMETRY = tuple(f"robot.{n}" for n in LENGTHS) + tuple(f"truss.{n}" for n in
-                                                              TRUSS_GEOMETRY)
-"""The values that fix where a trajectory file's grippers are: a tracking sweep's plant
-keeps the file's own, or the file's grasps would not be on the truss."""
-
-
-def _value(params, key: str) -> float:
-    section, name = key.split(".")
-    return getattr(getattr(params, section), name)
-
-
 def _check_geometry(base, params, track: "TrackSweep") -> None:
-    for key in FLOWN_GEOMETRY:
-        have, want = _value(params, key), _value(track.model, key)
-        if abs(have - want) > 1e-12:
-            start = _value(base, key)
-            how = (f"the axis {key}" if abs(start - want) <= 1e-12 else
-                   f"the scenario (its {key} = {start:g})")
-            raise InputError(f"{how} changes the geometry of the flown robot: "
-                             f"{track.trajectory} was planned with {key} = {want:g}, and a "
-                             f"tracking sweep varies the plant's masses, limits, payload and "
-                             f"drives only; sweep the geometry without track, or plan a "
-                             f"trajectory for each")
+    """A tracking sweep's point flies the file's geometry (climbot.sim.track)."""
+    from climbot.sim.track import geometry_difference
+    differs = geometry_difference(track.model, params)
+    if differs is not None:
+        key, want, _ = differs
+        start = geometry_difference(track.model, base)
+        how = (f"the axis {key}" if start is None or start[0] != key else
+               f"the scenario (its {key} = {start[2]:g})")
+        raise InputError(f"{how} changes the geometry of the flown robot: "
+                         f"{track.trajectory} was planned with {key} = {want:g}, and a "
+                         f"tracking sweep varies the plant's masses, limits, payload and "
+                         f"drives only; sweep the geometry without track, or plan a "
+                         f"trajectory for each")
 
 
 def _point_line(record: dict, names: list, opts: SweepOptions) -> str:

@@ -449,19 +449,36 @@ def _rms_of(values, weights) -> float:
 
 
 # ----------------------------------------------------------------------------- the run
+FLOWN_GEOMETRY = ("robot.b", "robot.L1", "robot.L2", "truss.W", "truss.h", "truss.H")
+"""The values that fix where a trajectory's grippers are: a plant that flies a file keeps
+the file's own, or the file's poses would not hold the plant's grasps on its truss."""
+
+
+def geometry_difference(model: Params, plant: Params) -> tuple[str, float, float] | None:
+    """(key, model's value, plant's value) of the first FLOWN_GEOMETRY value in which the
+    plant differs from the model (m), or None."""
+    for key in FLOWN_GEOMETRY:
+        section, name = key.split(".")
+        a = getattr(getattr(model, section), name)
+        b = getattr(getattr(plant, section), name)
+        if abs(a - b) > 1e-12:
+            return key, a, b
+    return None
+
+
 def check_reachable_start(traj: Trajectory, plant: Params, model: Params) -> None:
-    """The plant must be able to hold the file's first grasps: same geometry as the model
-    (lengths and chassis side), or the file's poses are not the plant's.
+    """The plant must be able to hold the file's grasps: the model's geometry
+    (FLOWN_GEOMETRY), or the file's poses are not the plant's.
 
     Raises:
         InputError: naming the differing parameter.
     """
-    for name in ("b", "L1", "L2"):
-        a, b = getattr(model.robot, name), getattr(plant.robot, name)
-        if abs(a - b) > 1e-12:
-            raise InputError(f"plant = robot.{name} = {b:g} m differs from the trajectory's "
-                             f"{a:g} m: its poses do not hold the plant's grasps; a plant may "
-                             f"differ in masses, inertias, gravity and limits only", "plant")
+    differs = geometry_difference(model, plant)
+    if differs is not None:
+        key, a, b = differs
+        raise InputError(f"plant = {key} = {b:g} m differs from the trajectory's {a:g} m: "
+                         f"its poses do not hold the plant's grasps; a plant may differ in "
+                         f"masses, inertias, gravity and limits only", "plant")
 
 
 def check_periods(traj: Trajectory, opts: TrackOptions) -> None:
