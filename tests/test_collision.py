@@ -12,7 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from climbot.model.collision import (Clearances, clearances, dense_configurations,
-                                     segment_distance, segment_polygon_distance)
+                                     segment_distance, segment_polygon_distance,
+                                     separating_line)
 from climbot.model.params import CollisionModel, Obstacle
 from climbot.model.trajectory import Segment, Trajectory
 
@@ -58,6 +59,9 @@ def test_capsules_overlap_while_their_axes_stay_one_to_two_radii_apart():
     clear = clearances(_Limbs(), traj, CollisionModel())
     assert clear.limb_limb == pytest.approx(1.5 * R, rel=1e-9)
     assert clear.crossing() and clear.as_dict()["capsules_overlap"]
+    record = clear.as_dict()
+    assert record["min_limb_limb_m"] == pytest.approx(1.5 * R, rel=1e-9)
+    assert record["min_limb_obstacle_m"] is None  # no obstacle: no distance, not inf
     q[2] = 2.5 * R  # 2.5 radii: the capsules are apart
     traj = Trajectory((_segment([0.0, 1.0], [q, q], np.zeros((2, 9))),))
     assert not clearances(_Limbs(), traj, CollisionModel()).crossing()
@@ -103,6 +107,29 @@ def test_the_interpolation_between_samples_is_cubic_hermite_in_q_and_qdot():
     times, qs = dense_configurations(t, q, qd, per_interval=8)
     assert len(times) == 17 and np.all(np.diff(times) > 0)
     assert np.allclose(qs[:, 4], np.polyval(coeff, times), atol=1e-12)
+
+
+def test_a_repeated_sample_time_is_not_interpolated_across():
+    """Two samples at one time (a jump in q) are not an interval: nothing is drawn between
+    them, so no configuration blends the two."""
+    t = np.array([0.0, 1.0, 1.0, 2.0])
+    q = np.array([0.0, 1.0, 5.0, 6.0])[:, None] * np.ones(9)
+    qd = np.ones((4, 9))
+    times, qs = dense_configurations(t, q, qd, per_interval=4)
+    assert len(times) == 9 and np.all(np.diff(times) >= 0)
+    assert not np.any((qs[:, 0] > 1.0 + 1e-12) & (qs[:, 0] < 5.0 - 1e-12))
+
+
+@pytest.mark.parametrize("p, q", [((0.3, 0.1), (0.1, -0.2)), ((-0.05, 0.02), (0.04, 0.01)),
+                                  ((2.0, 1.0), (-1.0, 3.0))])
+def test_the_separating_line_guess_lies_halfway_with_p_on_its_positive_side(p, q):
+    """The OCP's starting line between two closest points: its normal points to p, and p
+    and q lie half their distance on either side (the module's convention)."""
+    alpha, c = separating_line(p, q)
+    n = np.array([np.cos(alpha), np.sin(alpha)])
+    half = np.linalg.norm(np.subtract(p, q)) / 2
+    assert n @ p - c == pytest.approx(half, abs=1e-12)
+    assert c - n @ q == pytest.approx(half, abs=1e-12)
 
 
 def test_an_axis_wholly_inside_an_obstacle_is_inside_it():
