@@ -35,7 +35,7 @@ from __future__ import annotations
 import heapq
 import math
 import time
-from collections import deque
+from collections import Counter, deque
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -375,9 +375,12 @@ def search_graph(params: Params, opts: OCPOptions, popts: PlanOptions,
                 heapq.heappush(heap, (cand, str(end), end))
     else:
         top = highest(done)
+        statuses = Counter(f["status"] for f in edges.failed)
+        why = ", ".join(f"{n} {status}" for status, n in sorted(statuses.items()))
         raise NoPlan(f"no path of transitions with valid OCPs reaches {popts.to_height:g} m: "
                      f"the highest stance reached is ({top}); "
-                     f"{len(edges.failed)} transitions failed (see the transition cache)")
+                     f"{len(edges.failed)} transitions failed ({why or 'none'}; see the "
+                     f"transition cache)")
     path, costs_on = _path_to(back, stance)
     return GraphPlan(path, costs_on, dist[stance], stance, len(done), len(graph),
                      edges.solved, edges.hits, edges.failed, time.perf_counter() - t0)

@@ -160,13 +160,17 @@ def run_design(cases: list[tuple[str, Params, Gait]], space: DesignSpace, opts: 
 def _starts(cases, opts: OCPOptions, out: Path, schedule, workers: int, say):
     """Per case the starting robot's optimum (the optimise search, written to
     start/<case>/): (cases with their schedules, decision vectors, J)."""
-    from ocp.optimisation import optimise
+    from ocp.optimisation import NoValidSolution, optimise
     start_cases, starts, start_J = [], [], []
     for name, params, gait in cases:
         say(f"{name}: the starting robot's optimum (the optimise search) ...")
         span = (0, len(gait.steps) - 1)
-        start = optimise(params, gait, opts, out / "start" / name, schedule=schedule,
-                         workers=workers, progress=say, pictures=())
+        try:
+            start = optimise(params, gait, opts, out / "start" / name, schedule=schedule,
+                             workers=workers, progress=say, pictures=())
+        except NoValidSolution as exc:
+            raise DesignFailed(f"{name}: the starting robot has no optimum to design "
+                               f"from: {exc}") from exc
         sched = start.schedule
         found = run_search(params, gait, opts, span, out / "start" / name / "candidates",
                            workers, fixed=schedule, progress=None)
