@@ -1,5 +1,7 @@
 """Optimal control: constraints hold, physics is exact at the points, the grid converges."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -71,6 +73,35 @@ def test_step_solution_respects_grasps_target_limits_and_passive(step1):
         lo, hi = lim.motor_range(limb)
         assert lo - 1e-9 <= seg.q[:, 6 + i].min() and seg.q[:, 6 + i].max() <= hi + 1e-9
     assert np.all(seg.u[:, EFFORTS.index("tau_e")] == 0.0)
+
+
+def test_a_tighter_effort_limit_and_singularity_margin_bind_and_hold(step1):
+    """Step 1's optimum pushes jack b to 110 N and keeps det A[:, (x, y, psi, phi_d)] above
+    0.92 of its start value.  With the jacks limited to 100 N and the margin raised to
+    0.96, the new optimum presses on both bounds and passes neither, at every sample
+    (midpoints included); it costs more than the free optimum."""
+    from ocp.transcription import chain_dets
+    _, free = step1
+    seg = free.trajectory.segments[0]
+    limit, frac = 100.0, 0.96
+    model = model_for(PARAMS)
+
+    def det_ratio(s):
+        d = np.abs([np.asarray(chain_dets(model, s.grasping)(q)).ravel() for q in s.q])
+        return (d / d[0]).min(axis=0)
+
+    assert np.abs(seg.u[:, :3]).max() > 1.05 * limit and det_ratio(seg)[0] < frac - 0.02
+    params = dataclasses.replace(PARAMS, limits=dataclasses.replace(PARAMS.limits,
+                                                                    jack_force_max=limit))
+    res = problem_for((1,), OCPOptions(N=40, singularity_margin=frac)).solve(
+        ("tau_e",), params, GAIT)
+    assert res.valid, res.status
+    tight = res.trajectory.segments[0]
+    peak = np.abs(tight.u[:, :3]).max()
+    assert limit - 1e-3 < peak <= limit + 1e-6
+    ratio = det_ratio(tight)
+    assert ratio.min() >= frac - 1e-7 and ratio[0] < frac + 1e-4
+    assert res.cost > free.cost
 
 
 def test_efforts_are_the_inverse_dynamics_of_the_states(step1):
