@@ -42,7 +42,8 @@ class OptimiseResult:
 
     Attributes:
         status: the chosen candidate's IPOPT status.
-        J: its effort measure J (the trapezoid over the samples, dimensionless·s; docs/model.md).
+        J: its effort measure J (dimensionless·s; docs/model.md): the NLP's Simpson sum, which
+            the summary reports too (climbot.model.trajectory.integral).
         schedule: the passive effort of each step ("" where all six are active).
         measures: effort, energy (J), peak (of the rating) and time (s) of the motion.
         solver: the chosen solve's statistics (status, iterations, solve and build s).

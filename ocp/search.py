@@ -47,7 +47,7 @@ from climbot.gait.schedules import schedule_label, step_candidates
 from climbot.gait.steps import Gait
 from climbot.model.kinematics import EFFORTS
 from climbot.model.params import Params, params_to_dict
-from climbot.model.trajectory import Segment, Trajectory, trapezoid
+from climbot.model.trajectory import Segment, Trajectory, integral
 from climbot.runtime.errors import InputError
 from climbot.runtime.pool import run_parallel
 from climbot.runtime.progress import Progress
@@ -261,8 +261,8 @@ class Search:
         for st, seg in zip(self.steps, traj.segments):
             cands = [c for c in step_candidates(st, self.opts.design_space) if c]
             ratings = np.array(self.params.limits.ratings())
-            load = {c: trapezoid((seg.u[:, EFFORTS.index(c)] / ratings[EFFORTS.index(c)]) ** 2,
-                                 seg.t) for c in cands}
+            load = {c: integral((seg.u[:, EFFORTS.index(c)] / ratings[EFFORTS.index(c)]) ** 2,
+                                seg.t) for c in cands}
             out.append(min(cands, key=lambda c: (load[c], cands.index(c))))
         return tuple(out)
 

@@ -117,7 +117,14 @@ def test_effort_measures_are_consistent_with_their_definition(cycles):
     seg = cycles["consistent"].segments[0]
     ratings = np.array(Params().limits.ratings())
     integrand = np.sum((seg.u / ratings) ** 2, axis=1)
-    assert eff["steps"][0]["J"] == pytest.approx(np.trapezoid(integrand, seg.t), rel=1e-12)
+    # an odd number of equally spaced samples: composite Simpson, weights 1 4 2 4 ... 4 1
+    assert len(seg.t) % 2 == 1 and np.allclose(np.diff(seg.t), seg.t[1] - seg.t[0])
+    weights = np.ones(len(seg.t))
+    weights[1:-1:2], weights[2:-1:2] = 4.0, 2.0
+    simpson = (seg.t[1] - seg.t[0]) / 3 * weights @ integrand
+    assert eff["steps"][0]["J"] == pytest.approx(simpson, rel=1e-12)
+    assert eff["steps"][0]["J_trapezoid"] == pytest.approx(np.trapezoid(integrand, seg.t),
+                                                           rel=1e-12)
     assert eff["J"] == pytest.approx(sum(s["J"] for s in eff["steps"]))
 
 

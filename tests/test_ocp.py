@@ -47,14 +47,17 @@ def test_step_solution_is_valid_and_beats_both_baselines(step1):
         assert eff["J"] < base["steps"][0]["J"]
 
 
-def test_the_nlps_cost_is_the_samples_effort_within_the_quadrature_error(step1):
-    """The J that the NLP minimises (Simpson's rule with the interval midpoints) and the
-    J that every summary reports (the trapezoid over the samples) are one J: at N = 40
-    they differ by the trapezoid's error on this grid, 1.6e-4 of J as measured.  An
-    objective that the NLP scales, drops a term of, or integrates wrongly fails here."""
+def test_the_j_reported_is_the_j_minimised_and_the_trapezoid_checks_it(step1):
+    """The J that every summary reports is the one the NLP minimises (Simpson's rule with
+    the interval midpoints), to round-off.  The trapezoid over the same samples, kept as
+    a check, differs from it by its own error on this grid, 1.6e-4 of J as measured at
+    N = 40: within 1e-3.  An objective that the NLP scales, drops a term of, or
+    integrates wrongly fails here."""
     _, res = step1
-    J = trajectory_effort(res.trajectory)["J"]
-    assert res.cost == pytest.approx(J, rel=1e-3)
+    step = trajectory_effort(res.trajectory)["steps"][0]
+    assert res.cost == pytest.approx(step["J"], rel=1e-9)
+    assert step["J_trapezoid"] == pytest.approx(step["J"], rel=1e-3)
+    assert step["J_trapezoid"] != pytest.approx(step["J"], rel=1e-6)  # two rules, not one
 
 
 def test_step_solution_respects_grasps_target_limits_and_passive(step1):

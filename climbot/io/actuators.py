@@ -3,7 +3,7 @@
 For each actuator (jacks F_a, F_b, F_c in N and m/s; motors tau_d, tau_e, tau_f in
 N·m and rad/s), from a trajectory's samples:
 
-  * peak |u| and RMS u over the run (trapezoidal rule on the samples);
+  * peak |u| and RMS u over the run (`climbot.model.trajectory.integral` per step);
   * peak |q̇| of its joint;
   * peak and mean mechanical power u·q̇ (W; mean of the signed power over the run, and
     peak of its magnitude);
@@ -23,7 +23,7 @@ import numpy as np
 
 from climbot.model.kinematics import EFFORT_COORDINATE, EFFORTS
 from climbot.model.params import Limits
-from climbot.model.trajectory import Trajectory, trapezoid
+from climbot.model.trajectory import Trajectory, integral
 
 UNITS = {"F_a": ("N", "m/s"), "F_b": ("N", "m/s"), "F_c": ("N", "m/s"),
          "tau_d": ("N·m", "rad/s"), "tau_e": ("N·m", "rad/s"), "tau_f": ("N·m", "rad/s")}
@@ -59,8 +59,8 @@ def actuator_report(traj: Trajectory, limits: Limits) -> dict:
             peak = max(peak, float(np.abs(u).max()))
             speed = max(speed, float(np.abs(rate).max()))
             p_peak = max(p_peak, float(np.abs(power).max()))
-            rms_sq += trapezoid(u ** 2, seg.t)
-            energy += trapezoid(power, seg.t)
+            rms_sq += integral(u ** 2, seg.t)
+            energy += integral(power, seg.t)
             above += _time_above(seg.t, u, ratings[j])
             duration += float(seg.t[-1] - seg.t[0])
         rms = float(np.sqrt(rms_sq / duration)) if duration > 0 else 0.0

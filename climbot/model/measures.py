@@ -11,9 +11,10 @@
   * time = the motion's duration, s.
 
 `power_function` is the one definition of P_j: the optimiser's energy objective and
-the reports below both evaluate it.  A report integrates over the trajectory's samples
-by the trapezoidal rule (as the model page's J in every summary); the optimiser integrates
-over the collocation points by Simpson's rule.
+the reports below both evaluate it.  A report integrates over each step's samples with
+`climbot.model.trajectory.integral`: on an OCP's step (nodes and midpoints) that is
+Simpson's rule, the optimiser's own quadrature, so a report's measure is the one the
+optimiser minimised.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import numpy as np
 
 from climbot.model.kinematics import EFFORT_COORDINATE, EFFORTS
 from climbot.model.params import Params
-from climbot.model.trajectory import Trajectory, trapezoid
+from climbot.model.trajectory import Trajectory, integral
 
 MEASURES = ("effort", "energy", "peak", "time")
 UNITS = {"effort": "s", "energy": "J", "peak": "of the rating", "time": "s"}
@@ -56,8 +57,8 @@ def run_measures(traj: Trajectory, params: Params) -> dict:
         power = np.asarray(power_function().map(n)(seg.u.T, joint_rates(seg.qd).T, drives)).T
         if not params.drives.regeneration:
             power = np.maximum(power, 0.0)
-        effort += trapezoid(np.sum((seg.u / ratings) ** 2, axis=1), seg.t)
-        energy += trapezoid(power.sum(axis=1), seg.t)
+        effort += integral(np.sum((seg.u / ratings) ** 2, axis=1), seg.t)
+        energy += integral(power.sum(axis=1), seg.t)
         peak = max(peak, float(np.abs(seg.u / ratings).max()))
         duration += float(seg.t[-1] - seg.t[0])
     return {"effort": effort, "energy": energy, "peak": peak, "time": duration}

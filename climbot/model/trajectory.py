@@ -73,11 +73,32 @@ def trapezoid(y: np.ndarray, t: np.ndarray) -> float:
     return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
 
 
+def simpson_grid(t: np.ndarray) -> bool:
+    """Whether samples t are an odd number (>= 3) of equally spaced times: a collocation
+    step's nodes and midpoints, or a uniform baseline."""
+    dt = np.diff(np.asarray(t, float))
+    return (len(t) >= 3 and len(t) % 2 == 1 and dt[0] > 0
+            and bool(np.all(np.abs(dt - dt[0]) <= 1e-6 * dt[0])))
+
+
+def integral(y: np.ndarray, t: np.ndarray) -> float:
+    """∫ y dt over one step's samples, as every report gives it: composite Simpson's rule
+    on a `simpson_grid` (on an OCP's step, the nodes and midpoints, this is the NLP's own
+    quadrature, so the J reported is the J minimised), else the trapezoidal rule."""
+    y, t = np.asarray(y, float), np.asarray(t, float)
+    if not simpson_grid(t):
+        return trapezoid(y, t)
+    h = (t[-1] - t[0]) / (len(t) - 1)
+    return float(h / 3 * (y[0] + y[-1] + 4 * y[1:-1:2].sum() + 2 * y[2:-1:2].sum()))
+
+
 def segment_effort(segment: Segment, limits: Limits | None = None) -> dict:
     """Peak |effort| and signed peak per joint, J and mechanical work of one step.
 
     J = ∫ Σ_j (u_j / u_ref_j)² dt (dimensionless·s), work = ∫ Σ_j |u_j q̇_j| dt (J),
-    both by the trapezoidal rule on the segment's samples.
+    both by `integral` over the segment's samples.  J_trapezoid is J by the trapezoidal
+    rule on the same samples, kept as a check: the two differ by the trapezoid's error,
+    which is small only where the samples resolve the efforts.
     """
     limits = limits or Limits()
     ratings = np.array(limits.ratings())
@@ -87,8 +108,9 @@ def segment_effort(segment: Segment, limits: Limits | None = None) -> dict:
     return {
         "peak_abs": dict(zip(EFFORTS, np.abs(u).max(axis=0).tolist())),
         "peak_signed": dict(zip(EFFORTS, u[idx, range(6)].tolist())),
-        "J": trapezoid(np.sum((u / ratings) ** 2, axis=1), segment.t),
-        "work": trapezoid(np.sum(np.abs(u * rates), axis=1), segment.t),
+        "J": integral(np.sum((u / ratings) ** 2, axis=1), segment.t),
+        "J_trapezoid": trapezoid(np.sum((u / ratings) ** 2, axis=1), segment.t),
+        "work": integral(np.sum(np.abs(u * rates), axis=1), segment.t),
     }
 
 

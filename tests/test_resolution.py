@@ -1,0 +1,138 @@
+"""The discretisation error estimate (climbot.sim.resolution) against an independent
+replay, on every step of a cycle and of a free-time solve, in q, q̇ and the grasps.
+
+The replay here is fixed-step RK4 on the robot's bound forward dynamics, interval by
+interval from each node with Hermite-Simpson's quadratic effort interpolant; the
+product integrates the same intervals with CVODES through the symbolic model.  They
+must agree to well below the misses they report, and the misses must be what the
+motion is: tiny for a motion built to satisfy its dynamics (the consistent baseline),
+and large for one whose efforts do not produce it between the samples."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from climbot.gait.steps import paper_gait
+from climbot.model.dynamics import model_for
+from climbot.model.params import CollisionModel, Params
+from climbot.model.trajectory import Trajectory
+from climbot.sim.baseline import BaselineOptions, plan_baseline
+from climbot.sim.resolution import TOLERANCE, resolution, step_resolution
+from ocp.objectives import Objective
+from ocp.problem import GaitProblem, OCPOptions, gait_problem
+
+PARAMS = Params(collision=CollisionModel(enabled=False))
+GAIT = paper_gait(PARAMS)
+SCHEDULE = ("tau_d", "tau_e", "tau_d", "tau_d", "tau_d")
+
+
+def rk4_misses(seg, params, substeps=40):
+    """Per interval: the largest |q| and |q̇| miss at the next node, and the held
+    grippers' largest drift from the next node's (m)."""
+    model = model_for(params)
+    fd = model.forward_dynamics_function(seg.grasping)
+    held = ["abc".index(k) for k in seg.grasping]
+    out = []
+    for i in range((len(seg.t) - 1) // 2):
+        t0, h = seg.t[2 * i], seg.t[2 * i + 2] - seg.t[2 * i]
+        u0, um, u1 = seg.u[2 * i], seg.u[2 * i + 1], seg.u[2 * i + 2]
+
+        def f(x, t):
+            s = (t - t0) / h
+            u = u0 * (1 - s) * (1 - 2 * s) + um * 4 * s * (1 - s) + u1 * s * (2 * s - 1)
+            qdd = np.asarray(fd(x[:9], x[9:], u, np.zeros(3))[0]).ravel()
+            return np.concatenate([x[9:], qdd])
+
+        x, t, dt = np.concatenate([seg.q[2 * i], seg.qd[2 * i]]), t0, h / substeps
+        for _ in range(substeps):
+            k1 = f(x, t)
+            k2 = f(x + dt / 2 * k1, t + dt / 2)
+            k3 = f(x + dt / 2 * k2, t + dt / 2)
+            k4 = f(x + dt * k3, t + dt)
+            x, t = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt
+        end = seg.q[2 * i + 2]
+        drift = (np.asarray(model.grippers(x[:9])) - np.asarray(model.grippers(end)))[:, held]
+        out.append((np.abs(x[:9] - end).max(), np.abs(x[9:] - seg.qd[2 * i + 2]).max(),
+                    np.linalg.norm(drift, axis=0).max()))
+    return np.array(out)
+
+
+@pytest.fixture(scope="module")
+def cycle():
+    """The paper's cycle at N = 10, the main job's schedule: coarse enough that its
+    efforts do not resolve the motion everywhere."""
+    res = gait_problem(GAIT, 0, 4, OCPOptions(N=10), PARAMS.collision).solve(
+        SCHEDULE, PARAMS, GAIT)
+    assert res.valid, res.status
+    return res.trajectory
+
+
+def _agree(seg, params):
+    est = step_resolution(seg, params)
+    replay = rk4_misses(seg, params)
+    assert est.intervals == len(replay)
+    np.testing.assert_allclose(est.q_misses, replay[:, 0], rtol=1e-3, atol=1e-9)
+    assert est.q_miss == pytest.approx(replay[:, 0].max(), rel=1e-3, abs=1e-9)
+    assert est.qd_miss == pytest.approx(replay[:, 1].max(), rel=1e-3, abs=1e-8)
+    # the grasps hold between the samples in both (rigid in the dynamics): what drift
+    # there is, is each integrator's own (CVODES's is the smaller)
+    assert est.grasp_drift < 1e-8 and replay[:, 2].max() < 1e-6
+    assert est.worst_interval == int(np.argmax(replay[:, 0]))
+    assert est.over == int((replay[:, 0] > TOLERANCE).sum())
+    return est
+
+
+def test_the_estimate_is_the_replay_on_every_step_of_a_cycle(cycle):
+    """Every step of the cycle, every interval: the product's misses are the replay's.
+    At N = 10 some intervals miss by more than the tolerance: the estimate says so."""
+    ests = [_agree(seg, PARAMS) for seg in cycle.segments]
+    record = resolution(cycle, PARAMS)
+    assert [s["step"] for s in record["steps"]] == [1, 2, 3, 4, 5]
+    assert record["q_miss"] == max(e.q_miss for e in ests)
+    assert record["resolved"] is (sum(e.over for e in ests) == 0)
+    assert not record["resolved"]  # N = 10 does not resolve this cycle
+
+
+def test_the_estimate_is_the_replay_on_a_free_time_step():
+    """A step whose duration the solver chose (the fastest within 1.2 times the fixed-
+    time effort): its samples' spacing is the decided one, and the estimate follows."""
+    problem = GaitProblem(GAIT, 0, 0, OCPOptions(N=10, objective=Objective()),
+                          PARAMS.collision)
+    fixed = problem.solve(("tau_e",), PARAMS, GAIT, objective=Objective())
+    fast = problem.solve(("tau_e",), PARAMS, GAIT, x0=fixed.x, objective=Objective(
+        "time", max_effort=1.2 * fixed.measures["effort"]))
+    assert fast.valid, fast.status
+    seg = fast.trajectory.segments[0]
+    assert seg.t[-1] - seg.t[0] < 0.99 * (fixed.trajectory.segments[0].t[-1])
+    _agree(seg, PARAMS)
+
+
+def test_a_motion_built_on_its_dynamics_is_resolved_and_one_on_another_robots_is_not():
+    """The consistent baseline's efforts are its motion's inverse dynamics at 101 samples
+    a step: it misses by less than 1e-6 everywhere and its grasps hold.  The same file
+    read as a robot with pistons twice as heavy (its efforts now too weak) misses by
+    more than the tolerance: the estimate is of the motion against the robot named."""
+    base = plan_baseline(PARAMS, BaselineOptions("consistent"))
+    first = Trajectory(base.segments[:1])
+    good = resolution(first, PARAMS)
+    assert good["resolved"] and good["q_miss"] < 1e-6 and good["grasp_drift_m"] < 1e-9
+    heavy = dataclasses.replace(PARAMS, robot=dataclasses.replace(PARAMS.robot,
+                                                                  m_piston=4.0))
+    bad = resolution(first, heavy)
+    assert not bad["resolved"] and bad["q_miss"] > 10 * TOLERANCE
+    assert bad["grasp_drift_m"] < 1e-9  # the other robot's grasps hold: rigid in the model
+
+
+def test_samples_off_a_collocation_grid_have_no_estimate():
+    """An even number of samples, or unequal spacing, is not a collocation step."""
+    seg = plan_baseline(PARAMS, BaselineOptions("consistent")).segments[0]
+    even = dataclasses.replace(seg, t=seg.t[:-1], q=seg.q[:-1], qd=seg.qd[:-1],
+                               qdd=seg.qdd[:-1], u=seg.u[:-1])
+    assert step_resolution(even, PARAMS) is None
+    t = seg.t.copy()
+    t[3] += 0.3 * (t[4] - t[3])
+    assert step_resolution(dataclasses.replace(seg, t=t), PARAMS) is None
+    assert resolution(Trajectory((even,)), PARAMS)["resolved"] is False
