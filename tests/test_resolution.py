@@ -1,4 +1,4 @@
-"""The discretisation error estimate (climbot.sim.resolution) against an independent
+"""The discretisation error estimate (climbot.model.resolution) against an independent
 replay, on every step of a cycle and of a free-time solve, in q, q̇ and the grasps.
 
 The replay here is fixed-step RK4 on the robot's bound forward dynamics, interval by
@@ -20,7 +20,7 @@ from climbot.model.dynamics import model_for
 from climbot.model.params import CollisionModel, Params
 from climbot.model.trajectory import Trajectory
 from climbot.sim.baseline import BaselineOptions, plan_baseline
-from climbot.sim.resolution import TOLERANCE, resolution, step_resolution
+from climbot.model.resolution import TOLERANCE, resolution, step_resolution
 from ocp.objectives import Objective
 from ocp.problem import GaitProblem, OCPOptions, gait_problem
 

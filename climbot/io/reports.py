@@ -37,13 +37,18 @@ def versions() -> dict:
 def run_summary(traj: Trajectory, params: Params, command: str, extra: dict | None = None
                 ) -> dict:
     """The summary.json record of a run: parameters, versions, per-step and cycle efforts,
-    and the four measures (`climbot.model.measures`: effort, energy, peak, time)."""
+    the four measures (`climbot.model.measures`: effort, energy, peak, time) and, for a
+    planned motion, how well its samples resolve it (`climbot.model.resolution`)."""
     from climbot.model.measures import run_measures
+    from climbot.model.resolution import resolution
     eff = trajectory_effort(traj, params.limits)
-    return {"command": command, "params": params_to_dict(params), "versions": versions(),
-            **(extra or {}), "steps": step_summaries(traj, eff),
-            "cycle": {"J": eff["J"], "work": eff["work"], "peak_abs": eff["peak_abs"]},
-            "measures": run_measures(traj, params)}
+    summary = {"command": command, "params": params_to_dict(params), "versions": versions(),
+               **(extra or {}), "steps": step_summaries(traj, eff),
+               "cycle": {"J": eff["J"], "work": eff["work"], "peak_abs": eff["peak_abs"]},
+               "measures": run_measures(traj, params)}
+    if command != "track":  # a flight is sampled at its control rate, not on a grid
+        summary["resolution"] = resolution(traj, params)
+    return summary
 
 
 def write_run(out: Path, traj: Trajectory, summary: dict) -> None:

@@ -22,7 +22,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from climbot.model.dynamics import symbolic_model
+from climbot.model.dynamics import model_for, symbolic_model
 from climbot.model.kinematics import NQ
 from climbot.model.params import LIMBS, ROBOT_FIELDS, Params
 from climbot.model.trajectory import Segment, Trajectory, simpson_grid
@@ -100,7 +100,6 @@ def step_resolution(seg: Segment, params: Params,
     q_end, qd_end = xf[:NQ].T, xf[NQ:].T
     q_err = np.abs(q_end - seg.q[2::2]).max(axis=1)
     qd_err = np.abs(qd_end - seg.qd[2::2]).max(axis=1)
-    from climbot.model.dynamics import model_for
     grippers = model_for(params).grippers.map(n)
     held = [LIMBS.index(k) for k in seg.grasping]
     flown = np.asarray(grippers(q_end.T)).reshape(2, 3, n, order="F")[:, held]

@@ -23,6 +23,7 @@ from climbot.model.collision import clearances
 from climbot.model.dynamics import model_for
 from climbot.model.kinematics import COORDINATES
 from climbot.model.params import Params, params_from_dict
+from climbot.model.resolution import resolution
 from climbot.runtime.errors import InputError
 from climbot.runtime.reading import read_json_file
 from climbot.runtime.store import atomic_write_json
@@ -41,6 +42,8 @@ class VerifyReport:
         tol: the tolerance used.
         clearance: climbot.model.collision.Clearances.as_dict() of the file.
         coverage_gap: why the samples do not cover summary.json's steps (None if they do).
+        resolution: climbot.model.resolution.resolution() of the file against the summary's
+            robot: how far its efforts, flown between the samples, miss the next node.
     """
 
     path: Path
@@ -51,6 +54,7 @@ class VerifyReport:
     tol: float
     clearance: dict
     coverage_gap: str | None = None
+    resolution: dict | None = None
 
 
 def summary_beside(path: Path) -> tuple[Params, dict | None]:
@@ -234,10 +238,10 @@ def verify_file(path: Path, tol: float = 1e-6, plot: bool = True) -> VerifyRepor
     clear = clearances(model_for(params), traj, params.collision)
     report = VerifyReport(path, max_rel < tol and not clear.crossing() and gap is None,
                           max_rel, dict(zip(COORDINATES, diff.max(axis=0).tolist())),
-                          len(ours), tol, clear.as_dict(), gap)
+                          len(ours), tol, clear.as_dict(), gap, resolution(traj, params))
     atomic_write_json(path.with_name("verify.json"), {
         "file": path.name, "passed": report.passed, "max_relative": max_rel, "tol": tol,
-        "clearance": report.clearance, "coverage_gap": gap,
+        "clearance": report.clearance, "coverage_gap": gap, "resolution": report.resolution,
         "per_joint_max_abs": report.per_joint, "samples": report.samples,
         "method": "MuJoCo rigid-pin KKT from mj_fullM, qfrc_bias, efc_J, mj_jacDot"})
     if plot:
