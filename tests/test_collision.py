@@ -5,6 +5,8 @@ axes stay apart, limbs that cross only between two samples, an axis wholly insid
 obstacle.  The distances are compared with a brute-force minimum over points spread
 along the segments."""
 
+import dataclasses
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -12,8 +14,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from climbot.model.collision import (Clearances, clearances, dense_configurations,
-                                     segment_distance, segment_polygon_distance,
-                                     separating_line)
+                                     inside_polygon, segment_distance,
+                                     segment_polygon_distance, separating_line)
 from climbot.model.params import CollisionModel, Obstacle
 from climbot.model.trajectory import Segment, Trajectory
 
@@ -62,13 +64,15 @@ def test_capsules_overlap_while_their_axes_stay_one_to_two_radii_apart():
     record = clear.as_dict()
     assert record["min_limb_limb_m"] == pytest.approx(1.5 * R, rel=1e-9)
     assert record["min_limb_obstacle_m"] is None  # no obstacle: no distance, not inf
+    assert clear.reason().startswith("limbs a and b overlap at t = 0 s")
     q[2] = 2.5 * R  # 2.5 radii: the capsules are apart
     traj = Trajectory((_segment([0.0, 1.0], [q, q], np.zeros((2, 9))),))
-    assert not clearances(_Limbs(), traj, CollisionModel()).crossing()
+    apart = clearances(_Limbs(), traj, CollisionModel())
+    assert not apart.crossing() and apart.reason() == ""
 
 
 @pytest.mark.parametrize("gap_over_r, overlaps", [(0.5, True), (1.0, True), (1.9, True),
-                                                  (2.1, False), (3.0, False)])
+                                                  (2.0, True), (2.1, False), (3.0, False)])
 def test_the_overlap_threshold_is_two_radii_for_limbs_and_one_for_obstacles(gap_over_r,
                                                                              overlaps):
     inf = float("inf")
@@ -135,7 +139,13 @@ def test_the_separating_line_guess_lies_halfway_with_p_on_its_positive_side(p, q
 def test_an_axis_wholly_inside_an_obstacle_is_inside_it():
     """No edge of the obstacle meets the axis, so only the inside test finds it."""
     box = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
-    assert segment_polygon_distance((-0.2, 0.0), (0.3, 0.1), box)[0] == 0.0
+    d, on_axis, on_box = segment_polygon_distance((-0.2, 0.0), (0.3, 0.1), box)
+    assert d == 0.0
+    # the closest points (which seed the OCP's separating line) are on the axis and on
+    # the box's boundary, even inside it
+    assert on_axis[1] == pytest.approx(0.2 * (on_axis[0] + 0.2), abs=1e-12)
+    assert np.max(np.abs(on_box)) == pytest.approx(1.0, abs=1e-12)
+    assert inside_polygon((0.0, -1.0), box) and inside_polygon((1.0, 1.0), box[::-1])  # edges
     assert segment_polygon_distance((0.5, 2.0), (0.5, 3.0), box)[0] == pytest.approx(1.0)
     q = _far_apart(np.zeros(9))
     traj = Trajectory((_segment([0.0, 1.0], [q, q], np.zeros((2, 9))),))
@@ -143,6 +153,12 @@ def test_an_axis_wholly_inside_an_obstacle_is_inside_it():
     clear = clearances(_Limbs(), traj, model)
     assert clear.limb_obstacle == 0.0 and clear.limb_obstacle_at[1:] == ("a", "block")
     assert clear.crossing()
+
+
+def test_a_clearance_record_cannot_be_changed():
+    clear = Clearances(1.0, (0.0, "ab"), 2.0, (), 0.05, 0.03, 0.02)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        clear.limb_limb = 0.0
 
 
 def _axes(q, limb):
@@ -183,3 +199,36 @@ def test_polygon_distance_is_the_brute_force_minimum(p0, p1, w, h, centre):
     outside = np.maximum(np.abs(pts - centre) - [w, h], 0.0)  # distance to a box, per point
     brute = float(np.min(np.linalg.norm(outside, axis=1)))
     assert d == pytest.approx(brute, abs=np.linalg.norm(p1 - p0) / 800 + 1e-9)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(point, st.floats(0.1, 3.0), st.floats(0.1, 3.0), st.floats(0.0, np.pi),
+       st.floats(0.1, 0.9), st.floats(0.1, 0.9))
+def test_segments_that_cross_are_exactly_zero_apart(x, a, b, angle, s, t):
+    """Two segments through one point x, at an angle, each reaching past it: their
+    distance is exactly 0 (not Ericson's round-off), and moved apart along the first's
+    normal by more than their reach they are not."""
+    u = np.array([1.0, 0.0])
+    v = np.array([np.cos(angle + 0.05), np.sin(angle + 0.05)])
+    p0, p1 = x - s * a * u, x + (1 - s) * a * u
+    q0, q1 = x - t * b * v, x + (1 - t) * b * v
+    if abs(u[0] * v[1] - u[1] * v[0]) < 1e-3:
+        return  # nearly parallel: crossing is ill-conditioned
+    assert segment_distance(p0, p1, q0, q1)[0] == 0.0
+    shift = np.array([0.0, 2 * b + 1.0])
+    assert segment_distance(p0 + shift, p1 + shift, q0, q1)[0] > 0.0
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(point, point, point, point)
+def test_inside_a_triangle_is_the_barycentric_test(a, b, c, x):
+    """inside_polygon against barycentric coordinates, either winding, edges included."""
+    m = np.column_stack([b - a, c - a])
+    if abs(np.linalg.det(m)) < 1e-3:
+        return  # a degenerate triangle
+    lam = np.linalg.solve(m, x - a)
+    inside = bool(lam.min() >= 1e-9 and lam.sum() <= 1 - 1e-9)
+    outside = bool(lam.min() < -1e-9 or lam.sum() > 1 + 1e-9)
+    if inside or outside:
+        assert inside_polygon(x, [a, b, c]) is inside
+        assert inside_polygon(x, [c, b, a]) is inside

@@ -70,3 +70,26 @@ def test_design_that_cannot_converge_exits_1_with_the_status(starved, tmp_path, 
     assert code == 1
     assert "Maximum_Iterations_Exceeded" in err, err
     _no_result(tmp_path)
+
+
+def test_a_tracked_climb_through_an_obstacle_is_reported_as_a_collision():
+    """The consistent baseline's first step flown on a plant whose truss has a block at
+    gripper a's grasp: the flight itself succeeds, but the limb's axis ends inside the
+    block, so the summary's status is "collision" (not ok) and nothing is "climbed".
+    Without the block the same flight is ok."""
+    from climbot.model.params import Obstacle, Params
+    from climbot.model.trajectory import Trajectory
+    from climbot.sim.baseline import BaselineOptions, plan_baseline
+    from climbot.sim.track import TrackOptions, track
+    params = Params()
+    first = Trajectory(plan_baseline(params, BaselineOptions("consistent")).segments[:1])
+    block = Obstacle("block", ((-0.02, -0.02), (0.02, -0.02), (0.02, 0.02), (-0.02, 0.02)))
+    blocked = dataclasses.replace(params, collision=dataclasses.replace(
+        params.collision, obstacles=(block,)))
+    opts = TrackOptions(compiled=False)
+    clear = track(first, params, params, opts).summary()
+    assert clear["status"] == "ok" and clear["climbed"]
+    hit = track(first, params, blocked, opts).summary()
+    assert hit["status"] == "collision" and not hit["climbed"]
+    assert hit["clearance"]["min_limb_obstacle_m"] == 0.0
+    assert hit["reason"].startswith("limb a enters obstacle 'block' at t = 0 s"), hit["reason"]

@@ -126,9 +126,21 @@ class Clearances:
     radius: float
 
     def crossing(self) -> bool:
-        """Two capsules overlap (axes closer than 2 radii, or crossing), or one enters an
-        obstacle (axis closer than one radius)."""
+        """Two capsules overlap or touch (axes no farther than 2 radii apart, or crossing),
+        or one reaches an obstacle (axis no farther than one radius from it)."""
         return bool(self.limb_limb <= 2 * self.radius or self.limb_obstacle <= self.radius)
+
+    def reason(self) -> str:
+        """What overlaps, and when: one line for a report ("" when nothing does)."""
+        if self.limb_obstacle <= self.radius:
+            t, limb, name = self.limb_obstacle_at
+            return (f"limb {limb} enters obstacle {name!r} at t = {t:g} s (axis "
+                    f"{self.limb_obstacle:.4g} m from it, radius {self.radius:g} m)")
+        if self.limb_limb <= 2 * self.radius:
+            t, pair = self.limb_limb_at
+            return (f"limbs {pair[0]} and {pair[1]} overlap at t = {t:g} s (axes "
+                    f"{self.limb_limb:.4g} m apart, two radii {2 * self.radius:g} m)")
+        return ""
 
     def as_dict(self) -> dict:
         fin = lambda v: None if not np.isfinite(v) else float(v)  # noqa: E731

@@ -388,9 +388,7 @@ class TrackResult:
         clear = clearances(model_for(self.plant), self.trajectory, self.plant.collision)
         status, reason = self.status, self.reason
         if status == "ok" and clear.crossing():
-            status, reason = "collision", (
-                f"two limbs (or a limb and an obstacle) overlap at t = "
-                f"{clear.as_dict()['min_limb_limb_at'][0]:g} s")
+            status, reason = "collision", clear.reason()
         extra = {
             "source": self.source, "controller": o.controller, "engine": o.engine,
             "dt": o.dt, "payload_kg": o.payload, "wrench": list(map(float, o.wrench)),
