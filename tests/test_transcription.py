@@ -289,3 +289,84 @@ def test_the_separating_rows_are_the_axis_distance_less_the_gap():
 
 
 ROBOT_DEFAULT = RobotParams().vector()
+
+
+def test_each_margin_row_is_its_motors_determinant(nlp, robot):
+    """The bounds of the singularity margin are set at solve time through
+    `vars[k].margin_rows`: each (motor, row) must be that motor's det A[:, (x, y, psi,
+    phi)] at that point, and the fixed points have none."""
+    params, model = robot
+    phases, sites = consistent_motion(model, np.random.default_rng(7))
+    x = nlp.pack(*[[ph[i] for ph in phases] for i in range(5)])
+    g = np.asarray(nlp.nlp_function(x, _p(nlp, params, sites))[1]).ravel()
+    limb_of = {"tau_d": "a", "tau_e": "b", "tau_f": "c"}
+    for k, ph in enumerate(PHASES):
+        jac = model.grasp(ph.pair).jacobian
+        for j, rows in enumerate(nlp.vars[k].margin_rows):
+            s = k * 2 * N + j
+            if s in FIXED:
+                assert rows == []
+                continue
+            assert sorted(m for m, _ in rows) == sorted(MOTOR_OF[limb] for limb in ph.pair)
+            a = np.asarray(jac(phases[k][0][j]))
+            for motor, row in rows:
+                cols = [0, 1, 2, motor_index(limb_of[motor])]
+                assert g[row] == pytest.approx(np.linalg.det(a[:, cols]), rel=1e-12)
+
+
+def test_the_parameter_vector_is_laid_out_as_documented():
+    """p = (theta, u_ref, durations, sites, limb gap, obstacle gap, obstacle vertices
+    [, weights, drives]): consecutive slices from 0, each of its documented size."""
+    from climbot.model.measures import MEASURES
+    from climbot.model.params import ROBOT_FIELDS
+    from ocp.transcription import ParameterLayout
+    for measures in (False, True):
+        layout = ParameterLayout(2, 3, CollisionStructure(True, (3, 4)), measures)
+        sizes = [("theta", len(ROBOT_FIELDS)), ("u_ref", 6), ("durations", 2), ("sites", 6),
+                 ("limb_gap", 1), ("obstacle_gap", 1), ("obstacles", 14)]
+        sizes += [("weights", len(MEASURES)), ("drives", 13)] if measures else []
+        assert list(layout.slices) == [name for name, _ in sizes]
+        start = 0
+        for name, size in sizes:
+            assert layout.slices[name] == slice(start, start + size)
+            start += size
+        assert layout.size == start
+        p = layout.pack(sites=np.arange(6.0), limb_gap=0.5)
+        assert p[layout.slices["sites"]].tolist() == list(range(6))
+        assert p[layout.slices["limb_gap"]] == 0.5 and p.sum() == 15.5
+        with pytest.raises(ValueError, match="p.sites: 5 values, expected 6"):
+            layout.pack(sites=np.arange(5.0))
+
+
+def test_a_limb_that_no_phase_holds_has_no_pin_rows_and_the_others_keep_theirs():
+    """One phase grasping with b and c, start and end fixed: b and c are pinned at the
+    2N - 1 points between, a at none.  The row count is the module doc's, kind by kind."""
+    n = 2
+    npp = 2 * n + 1
+    tr = Transcription([PhaseDef("bc", (("b", 0), ("c", 1)))], n, n_slots=2,
+                       fixed=(0, 2 * n), backend="sx")
+    free = npp - 2
+    rows = (9 * npp + 4 * npp + 4 * (npp - 2)  # dynamics, acceleration, velocity
+            + 4 * 5 * n                       # four defects on five coordinates
+            + 2 * free                        # two margin determinants per free point
+            + 2 * 2 * free)                   # b and c pinned at each free point
+    assert tr.nlp_size == (2 * 9 * npp + (9 + 6 + 4) * npp, rows)
+    assert [dict(p) for p in tr.pins] == [{"b": 0, "c": 1}] * npp
+
+
+def test_the_reduced_form_is_satisfied_by_the_same_exact_motion(robot):
+    """The reduced form (the dependent velocities, accelerations and reactions
+    eliminated through the grasps) has every equality row zero on the motion that solves
+    the separated form's equations, and the same Simpson objective."""
+    params, model = robot
+    phases, sites = consistent_motion(model, np.random.default_rng(7))
+    tr = Transcription(PHASES, N, n_slots=4, fixed=FIXED, backend="sx", form="reduced")
+    sep = Transcription(PHASES, N, n_slots=4, fixed=FIXED, backend="sx")
+    p = _p(tr, params, sites)
+    f, g = tr.nlp_function(tr.pack(*[[ph[i] for ph in phases] for i in range(5)]), p)
+    g = np.asarray(g).ravel()
+    eq = tr.lbg == tr.ubg
+    assert eq.sum() > 0.5 * g.size and np.max(np.abs(g[eq])) < 1e-9
+    f_sep, _ = sep.nlp_function(sep.pack(*[[ph[i] for ph in phases] for i in range(5)]), p)
+    assert float(f) == pytest.approx(float(f_sep), rel=1e-12)
+    assert tr.nx < 0.6 * sep.nx

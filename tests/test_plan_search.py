@@ -1,0 +1,83 @@
+"""The planner's graph search against an exhaustive one, on the real stance graph with
+synthetic edge costs.
+
+`ocp.plan.search_graph` runs Dijkstra and solves an edge's OCP only when it expands the
+edge's stance.  Here every OCP is replaced by a cost drawn from the transition's name
+(deterministic, some edges failing), so the search can be checked against Bellman-Ford
+relaxation over every edge of the graph: the same cheapest cost to the height, a path
+that is a chain of the graph's edges from home, and no failed edge on it."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+
+import pytest
+
+import ocp.plan as plan
+from climbot.gait.stance import HOME, Reach
+from climbot.model.params import Params
+from ocp.plan import PlanOptions, TransitionCache, reachable_graph, search_graph
+from ocp.problem import OCPOptions
+
+PARAMS = Params()
+
+
+def synthetic(label: str, salt: str) -> dict:
+    """A record as _solve_transition gives it: J in (0.1, 1.1), one edge in five failed."""
+    h = int(hashlib.sha256((salt + label).encode()).hexdigest()[:12], 16)
+    valid = h % 5 != 0
+    return {"transition": label, "J": 0.1 + (h % 10007) / 10007 if valid else math.nan,
+            "valid": valid, "status": "Solve_Succeeded" if valid else "Infeasible",
+            "iterations": 0, "solve_time_s": 0.0, "solver": None}
+
+
+def exhaustive(graph: dict, cost, height: float) -> float:
+    """The cheapest cost from home to any stance at the height, relaxing every edge until
+    nothing changes (no ordering, no early stop: independent of Dijkstra's)."""
+    dist = {HOME: 0.0}
+    for _ in range(len(graph) + 1):
+        changed = False
+        for stance, moves in graph.items():
+            if stance not in dist or stance.reaches(height):
+                continue
+            for t in moves:
+                rec = cost(t)
+                if rec["valid"] and dist[stance] + rec["J"] < dist.get(t.end, math.inf) - 1e-12:
+                    dist[t.end] = dist[stance] + rec["J"]
+                    changed = True
+        if not changed:
+            break
+    return min((d for s, d in dist.items() if s.reaches(height)), default=math.inf)
+
+
+HEIGHT = 0.2
+
+
+@pytest.fixture(scope="module")
+def graph():
+    """The stance graph to 0.2 m (its poses are solved once: the costly part)."""
+    return reachable_graph(PARAMS, PlanOptions(HEIGHT), Reach(PARAMS))
+
+
+@pytest.mark.parametrize("salt", ["a", "b", "c", "d"])
+def test_the_search_finds_the_exhaustive_optimum(monkeypatch, tmp_path, graph, salt):
+    monkeypatch.setattr(plan, "_solve_transition", lambda task: synthetic(task["label"], salt))
+    monkeypatch.setattr(plan, "transition_gait", lambda *args: None)  # no OCP: no guess
+    monkeypatch.setattr(plan, "reachable_graph", lambda *args: graph)
+    height = HEIGHT
+    found = search_graph(PARAMS, OCPOptions(N=6), PlanOptions(height),
+                         TransitionCache(tmp_path), progress=False)
+    best = exhaustive(graph, lambda t: synthetic(str(t.relative()[0]), salt), height)
+    assert found.cost == pytest.approx(best, abs=1e-12)
+    assert found.goal.reaches(height)
+    # the path is a chain of the graph's edges from home, each valid, costs as drawn
+    stance = HOME
+    for t, c in zip(found.transitions, found.costs):
+        assert t in graph[stance]
+        rec = synthetic(str(t.relative()[0]), salt)
+        assert rec["valid"] and c == pytest.approx(rec["J"])
+        stance = t.end
+    assert stance == found.goal and sum(found.costs) == pytest.approx(found.cost)
+    # Dijkstra solves only what it expands: fewer edges than the graph has
+    assert found.solved < sum(map(len, graph.values()))
