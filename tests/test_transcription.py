@@ -18,7 +18,7 @@ import pytest
 from climbot import Params, home_pose, model_for
 from climbot.model.closure import close_chain_newton
 from climbot.model.collision import segment_distance, segment_polygon_distance
-from climbot.model.kinematics import EFFORT_COORDINATE, MOTOR_OF, motor_index
+from climbot.model.kinematics import EFFORT_COORDINATE, EFFORTS, MOTOR_OF, motor_index
 from climbot.model.params import LIMBS, RobotParams
 from ocp.transcription import (DYNAMICS_SCALE, REACTION_SCALE, CollisionStructure, PhaseDef,
                                Transcription, separation_function)
@@ -29,7 +29,7 @@ S = 2 * NPP - 1  # state points of two phases (the switch point shared)
 DURATIONS = (0.7, 0.9)
 # phase 0 grasps with a and b and moves c onto slot 2; phase 1 grasps with b and c and
 # moves a onto slot 3
-PHASES = (PhaseDef("ab", (("a", 0), ("b", 1)), end_sites=(("c", 2),)),
+PHASES = (PhaseDef("ab", (("a", 0), ("b", 1)), end_sites=(("c", 2),), end_angle=True),
           PhaseDef("bc", (("b", 1), ("c", 2)), end_sites=(("a", 3),)))
 PINNED = [("a", "b")] * (NPP - 1) + [("a", "b", "c")] + [("b", "c")] * (NPP - 2) + [("a", "b", "c")]
 """The grippers pinned at each state point, as the phases above define them."""
@@ -62,8 +62,9 @@ def _columns(x, offset, rows, cols):
     return x[offset:offset + rows * cols].reshape(cols, rows).T, offset + rows * cols
 
 
-def _blocks(x):
-    """Q, V (9 x S) and per phase A (9 x NPP), W (6 x NPP), R (4 x NPP), read from x."""
+def _blocks(x, measures=False):
+    """Q, V (9 x S) and per phase A (9 x NPP), W (6 x NPP), R (4 x NPP), read from x; with
+    the measures also T (1 x P), Z (1 x P NPP), C (2 x (P N + 1)) and per phase S (6 x NPP)."""
     Q, o = _columns(x, 0, 9, S)
     V, o = _columns(x, o, 9, S)
     per_phase = []
@@ -72,17 +73,29 @@ def _blocks(x):
         W, o = _columns(x, o, 6, NPP)
         R, o = _columns(x, o, 4, NPP)
         per_phase.append((A, W, R))
+    if not measures:
+        assert o == x.size
+        return Q, V, per_phase
+    P = len(PHASES)
+    T, o = _columns(x, o, 1, P)
+    Z, o = _columns(x, o, 1, P * NPP)
+    C, o = _columns(x, o, 2, P * N + 1)
+    slack = []
+    for _ in PHASES:
+        s, o = _columns(x, o, 6, NPP)
+        slack.append(s)
     assert o == x.size
-    return Q, V, per_phase
+    return Q, V, per_phase, (T, Z, C, slack)
 
 
 def _vec(m):
     return np.asarray(m).T.ravel()  # column-major, as casadi's vec
 
 
-def expected_rows(model, params, x, sites):
-    """Every row of g and the objective, evaluated here from the equations (numpy)."""
-    Q, V, per_phase = _blocks(x)
+def expected_rows(model, params, x, sites, measures=None):
+    """Every row of g and the objective, evaluated here from the equations (numpy).
+    measures: (weights, drives) of a problem with the measures (module doc)."""
+    Q, V, per_phase, *extra = _blocks(x, measures is not None)
     u_ref = np.array(params.limits.ratings())
     rows, cost = [], 0.0
     for k, ph in enumerate(PHASES):
@@ -103,7 +116,7 @@ def expected_rows(model, params, x, sites):
             if k * 2 * N + j not in FIXED:
                 det.append([np.linalg.det(jac[:, [0, 1, 2, motor_index(m)]]) for m in ph.pair])
         rows += [np.ravel(dyn), np.ravel(acc), np.ravel(vel[1:-1])]
-        h = DURATIONS[k] / N
+        h = (extra[0][0][0, k] if extra else DURATIONS[k]) / N
         dep = EFFORT_COORDINATE[MOTOR_OF[ph.pair[1]]]
         ind = [i for i in range(3, 9) if i != dep]
         n0, nm, n1 = slice(0, NPP - 1, 2), slice(1, NPP, 2), slice(2, NPP, 2)
@@ -116,13 +129,37 @@ def expected_rows(model, params, x, sites):
         effort = (W ** 2).sum(axis=0)
         cost += h / 6 * sum(effort[i] + 4 * effort[i + 1] + effort[i + 2]
                             for i in range(0, NPP - 1, 2))
+        if extra:
+            rows += _measure_rows(k, v, W, u_ref, h, effort, extra[0], measures[1])
+        if ph.end_angle:
+            rows.append([q[2, -1] + q[motor_index(ph.moving), -1]])
     for limb in LIMBS:
         pts = [s for s in range(S) if s not in FIXED and limb in PINNED[s]]
         grip = [np.asarray(model.grippers(Q[:, s]))[:, LIMBS.index(limb)] - sites[SLOT[limb]]
                 for s in pts]
         if grip:
             rows.append(np.ravel(grip))
+    if extra:
+        T, Z, C, _ = extra[0]
+        rows += [np.diff(Z[0]), [T.sum()]]  # one peak (every copy equal), the time
+        cost = float(np.dot(measures[0], [C[0, -1], C[1, -1], Z[0, 0], T.sum()]))
     return np.concatenate(rows), cost
+
+
+def _measure_rows(k, v, W, u_ref, h, effort, blocks, drives):
+    """Phase k's rows of the measures: drawn power under its slack, |w| under the peak's
+    copies, and the running sums of effort and drawn energy from node to node."""
+    T, Z, C, slack = blocks
+    u = W * u_ref[:, None]
+    rates = v[[EFFORT_COORDINATE[n] for n in EFFORTS]]
+    k_const, resist, regen = np.asarray(drives[:6]), np.asarray(drives[6:12]), drives[12]
+    power = resist[:, None] * (u / k_const[:, None]) ** 2 + u * rates
+    z = Z[:, k * NPP:(k + 1) * NPP]
+    drawn = slack[k] + regen * power
+    rate = np.vstack([effort, drawn.sum(axis=0)])
+    inc = h / 6 * (rate[:, 0:NPP - 1:2] + 4 * rate[:, 1:NPP:2] + rate[:, 2:NPP:2])
+    c = C[:, k * N:k * N + N + 1]
+    return [_vec(power - slack[k]), _vec(W - z), _vec(-W - z), _vec(c[:, 1:] - c[:, :N] - inc)]
 
 
 def consistent_motion(model, rng):
@@ -291,6 +328,43 @@ def test_the_separating_rows_are_the_axis_distance_less_the_gap():
 ROBOT_DEFAULT = RobotParams().vector()
 
 
+def test_the_measures_rows_and_objective_are_the_documented_equations(robot):
+    """With the measures (energy, peak, free time): the power under its slack, |w| under
+    the peak's copies, the running sums of effort and drawn energy (Simpson on each
+    interval, with the decided durations), one peak, the time row, and the weighted
+    objective, all at a random point, against this file's own evaluation."""
+    params, model = robot
+    tr = Transcription(PHASES, N, n_slots=4, fixed=FIXED, backend="sx", measures=True)
+    rng = np.random.default_rng(5)
+    sites = rng.uniform(-0.5, 0.5, (4, 2))
+    weights = np.array([0.3, 0.02, 1.5, 0.7])
+    drives = np.array([*params.drives.vector()[:12], 1.0])  # with regeneration: S + P drawn
+    x = rng.normal(size=tr.nx) * 0.3
+    Q, *_ = _blocks(x, measures=True)
+    Q += home_pose()[:, None]
+    p = tr.layout.pack(theta=params.robot.vector(), u_ref=params.limits.ratings(),
+                       durations=DURATIONS, sites=sites.ravel(), limb_gap=0.05,
+                       obstacle_gap=0.03, obstacles=[], weights=weights, drives=drives)
+    f, g = tr.nlp_function(x, p)
+    rows, cost = expected_rows(model, params, x, sites, (weights, drives))
+    g = np.asarray(g).ravel()
+    assert g.size == rows.size
+    assert np.max(np.abs(g - rows)) < 1e-9 * max(1.0, np.max(np.abs(rows)))
+    assert float(f) == pytest.approx(cost, rel=1e-12)
+
+
+def test_the_decision_vector_unpacks_to_what_was_packed(nlp, robot):
+    """pack then unpack (the values Function that the result is read through) gives back
+    every quantity at every point, the reactions in N."""
+    params, model = robot
+    phases, sites = consistent_motion(model, np.random.default_rng(7))
+    x = nlp.pack(*[[ph[i] for ph in phases] for i in range(5)])
+    back = nlp.unpack(x, _p(nlp, params, sites))
+    for got, want in zip(back, phases):
+        for a, b in zip(got, want):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+
+
 def test_each_margin_row_is_its_motors_determinant(nlp, robot):
     """The bounds of the singularity margin are set at solve time through
     `vars[k].margin_rows`: each (motor, row) must be that motor's det A[:, (x, y, psi,
@@ -352,6 +426,21 @@ def test_a_limb_that_no_phase_holds_has_no_pin_rows_and_the_others_keep_theirs()
             + 2 * 2 * free)                   # b and c pinned at each free point
     assert tr.nlp_size == (2 * 9 * npp + (9 + 6 + 4) * npp, rows)
     assert [dict(p) for p in tr.pins] == [{"b": 0, "c": 1}] * npp
+
+
+def test_a_gripper_let_go_of_or_landed_is_pinned_at_that_point_only():
+    """A phase's start_sites pin a gripper at its first point (the site a planner's
+    transition lets go of), its end_sites at its last (the target)."""
+    n = 2
+    held = (("b", 0), ("c", 1))
+    start = Transcription([PhaseDef("bc", held, start_sites=(("a", 2),))], n, n_slots=3,
+                          backend="sx")
+    end = Transcription([PhaseDef("bc", held, end_sites=(("a", 2),))], n, n_slots=3,
+                        backend="sx")
+    both = {"a": 2, "b": 0, "c": 1}
+    assert [dict(p) for p in start.pins] == [both] + [{"b": 0, "c": 1}] * (2 * n)
+    assert [dict(p) for p in end.pins] == [{"b": 0, "c": 1}] * (2 * n) + [both]
+    assert start.nlp_size[1] == end.nlp_size[1]
 
 
 def test_the_reduced_form_is_satisfied_by_the_same_exact_motion(robot):
