@@ -142,12 +142,13 @@ def _interval_replay_error(problem, seg, N):
 
 
 def test_grid_refinement_converges_in_j_and_at_fifth_order_locally(step1):
-    """J changes < 1 % from N to 2N; the efforts replayed through climbot's forward
-    dynamics reproduce each interval, with an error shrinking at HS's fifth order."""
+    """J changes < 0.1 % from N = 20 to 40 (0.03 % measured); the efforts replayed
+    through climbot's forward dynamics reproduce each interval, with an error shrinking
+    at HS's fifth order."""
     fine_problem, fine = step1
     coarse_problem = problem_for((1,), OCPOptions(N=20))
     coarse = coarse_problem.solve(("tau_e",), PARAMS, GAIT)
-    assert abs(fine.cost - coarse.cost) / fine.cost < 0.01
+    assert abs(fine.cost - coarse.cost) / fine.cost < 1e-3
     e20 = _interval_replay_error(coarse_problem, coarse.trajectory.segments[0], 20)
     e40 = _interval_replay_error(fine_problem, fine.trajectory.segments[0], 40)
     assert e40 < 1e-4
