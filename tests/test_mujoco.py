@@ -74,3 +74,27 @@ def test_a_workless_coriolis_error_passes_the_energy_check_but_not_mujoco(model)
         theirs = replica.rigid_accelerations(q, qd, u)
         caught += np.abs(bad - theirs).max() > 1e-6 * np.abs(theirs).max()
     assert caught == 5
+
+
+def test_the_ocps_grasp_reactions_are_mujocos_pin_forces():
+    """Step 1 optimised at N = 10: at every point, the reactions the NLP decided (lam,
+    world x and y per grasped gripper, N) are the forces MuJoCo's rigid pins exert under
+    the solution's state and efforts, solved from MuJoCo's own pieces."""
+    from climbot.gait.steps import paper_gait
+    from climbot.model.params import CollisionModel, Params
+    from ocp.problem import OCPOptions, gait_problem
+    params = Params(collision=CollisionModel(enabled=False))
+    gait = paper_gait(params)
+    problem = gait_problem(gait, 0, 0, OCPOptions(N=10), params.collision)
+    res = problem.solve(("tau_e",), params, gait)
+    assert res.valid, res.status
+    tr = problem.transcription
+    (q, v, _, w, lam), = tr.unpack(res.x, problem.p(params, gait))
+    u = w * np.array(params.limits.ratings())
+    replica = MujocoReplica(params.robot, tr.phases[0].pair)
+    worst, scale = 0.0, np.abs(lam).max()
+    for j in range(len(q)):
+        _, forces = replica.rigid_solution(q[j], v[j], u[j])
+        worst = max(worst, np.abs(forces - lam[j]).max())
+    assert scale > 50.0  # the grippers carry the robot's weight
+    assert worst <= 1e-6 * scale

@@ -148,6 +148,12 @@ class MujocoReplica:
 
     def rigid_accelerations(self, q, qd, u, F=None) -> np.ndarray:
         """Canonical accelerations (9,) under efforts u (6,) with rigid pins."""
+        return self.rigid_solution(q, qd, u, F)[0]
+
+    def rigid_solution(self, q, qd, u, F=None) -> tuple[np.ndarray, np.ndarray]:
+        """(canonical accelerations (9,), pin forces (4,)) under efforts u (6,) with rigid
+        pins: the forces are what each grasped gripper's pin exerts on it, world x and y
+        (N), the grasping pair's first gripper first."""
         mj, m, d = self._mj, self.model, self.data
         self._load(np.asarray(q, float), np.asarray(qd, float), np.asarray(u, float), F)
         nv = m.nv
@@ -162,8 +168,8 @@ class MujocoReplica:
         jac = np.vstack(rows)
         kkt = np.block([[mass, -jac.T], [jac, np.zeros((4, 4))]])
         rhs = np.concatenate([d.qfrc_applied - d.qfrc_bias, -np.concatenate(drift)])
-        qacc = np.linalg.solve(kkt, rhs)[:nv]
-        return qacc[self.perm]
+        sol = np.linalg.solve(kkt, rhs)
+        return sol[:nv][self.perm], sol[nv:]
 
     def gripper_positions(self, q) -> np.ndarray:
         """World positions (2x3, columns a, b, c) of the grippers at canonical q."""
