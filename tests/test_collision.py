@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from climbot.model.collision import (Clearances, clearances, dense_configurations,
-                                     inside_polygon, segment_distance,
+                                     inside_polygon, limb_axes, segment_distance,
                                      segment_polygon_distance, separating_line)
 from climbot.model.params import CollisionModel, Obstacle
 from climbot.model.trajectory import Segment, Trajectory
@@ -76,10 +76,16 @@ def test_capsules_overlap_while_their_axes_stay_one_to_two_radii_apart():
 def test_the_overlap_threshold_is_two_radii_for_limbs_and_one_for_obstacles(gap_over_r,
                                                                              overlaps):
     inf = float("inf")
-    limbs = Clearances(gap_over_r * R, (0.0, "ab"), inf, (), 2 * R, R, R)
+    limbs = Clearances(gap_over_r * R, (0.5, "ab"), inf, (), 2 * R, R, R)
     assert limbs.crossing() is overlaps
-    obstacle = Clearances(inf, (), gap_over_r / 2 * R, (0.0, "a", "clamp"), 2 * R, R, R)
+    assert limbs.reason() == ("limbs a and b overlap at t = 0.5 s (axes "
+                              f"{gap_over_r * R:.4g} m apart, two radii 0.04 m)"
+                              if overlaps else "")
+    obstacle = Clearances(inf, (), gap_over_r / 2 * R, (0.25, "c", "clamp"), 2 * R, R, R)
     assert obstacle.crossing() is overlaps
+    assert obstacle.reason() == ("limb c enters obstacle 'clamp' at t = 0.25 s (axis "
+                                 f"{gap_over_r / 2 * R:.4g} m from it, radius 0.02 m)"
+                                 if overlaps else "")
 
 
 def test_limbs_that_cross_only_between_two_samples_are_found():
@@ -125,15 +131,26 @@ def test_a_repeated_sample_time_is_not_interpolated_across():
 
 
 @pytest.mark.parametrize("p, q", [((0.3, 0.1), (0.1, -0.2)), ((-0.05, 0.02), (0.04, 0.01)),
-                                  ((2.0, 1.0), (-1.0, 3.0))])
+                                  ((2.0, 1.0), (-1.0, 3.0)), ((0.3, 0.1), (0.3, 0.1))])
 def test_the_separating_line_guess_lies_halfway_with_p_on_its_positive_side(p, q):
     """The OCP's starting line between two closest points: its normal points to p, and p
-    and q lie half their distance on either side (the module's convention)."""
+    and q lie half their distance on either side (the module's convention).  For one
+    point twice, the line is the vertical one through it (normal +x)."""
     alpha, c = separating_line(p, q)
     n = np.array([np.cos(alpha), np.sin(alpha)])
     half = np.linalg.norm(np.subtract(p, q)) / 2
     assert n @ p - c == pytest.approx(half, abs=1e-12)
     assert c - n @ q == pytest.approx(half, abs=1e-12)
+    if half == 0:
+        assert (alpha, c) == (0.0, p[0])
+
+
+def test_limb_axes_run_from_each_vertex_to_its_gripper():
+    q = _far_apart(np.zeros(9))
+    q[0:2] = [0.3, -0.2]
+    axes = limb_axes(_Limbs(), q)
+    for limb in "abc":
+        np.testing.assert_array_equal(np.array(axes[limb]), np.array(_axes(q, limb)))
 
 
 def test_an_axis_wholly_inside_an_obstacle_is_inside_it():
