@@ -12,6 +12,7 @@ from climbot.model.closure import (UnreachableError, close_chain_closed_form, cl
                                    dependent_indices)
 from climbot.model.dynamics import PAIRS
 from climbot.model.kinematics import MOTOR_OF
+from climbot.model.params import Params
 
 # The suite builds many small NLPs of different structures.  Compiling each (the "auto"
 # backend's choice where gcc exists) would cost more than interpreting it, so the suite
@@ -26,6 +27,27 @@ PASSIVE_CHOICES = {pair: tuple(MOTOR_OF[k] for k in pair) for pair in PAIRS}
 @pytest.fixture(scope="session")
 def model():
     return model_for()
+
+
+@pytest.fixture(scope="session")
+def paper_baselines():
+    """{variant: the paper's baseline cycle} for the default robot, truss and options
+    (201 samples per step), planned once for every module that compares with it.  The
+    trajectories are shared: copy an array before changing it."""
+    from climbot.sim.baseline import BaselineOptions, plan_baseline
+    return {v: plan_baseline(Params(), BaselineOptions(variant=v))
+            for v in ("literal", "consistent")}
+
+
+@pytest.fixture(scope="session")
+def baseline_command_files(tmp_path_factory):
+    """The folder that `climbot baseline --samples 41` writes, made once for the modules
+    that read its files.  Leave it as it is: a module that writes beside the files (or
+    changes them) works on a copy (`shutil.copytree`)."""
+    from climbot.cli import main
+    out = tmp_path_factory.mktemp("baseline-command") / "base"
+    assert main(["baseline", "--out", str(out), "--samples", "41", "-q"]) == 0
+    return out
 
 
 def random_configuration(model, pair: str, rng: np.random.Generator):

@@ -5,9 +5,9 @@ import pytest
 
 import climbot
 from climbot.api import baseline_measures, design_cases, plan_options
+from climbot.model.params import Params
 from climbot.model.trajectory import trajectory_effort
 from climbot.runtime.errors import InputError
-from climbot.sim.baseline import BaselineOptions, plan_baseline
 from ocp.design import DesignSpace
 
 SPACE = DesignSpace.parse("robot.L2", None, "follow", True)
@@ -47,11 +47,12 @@ def test_the_library_names_its_options_and_the_command_line_its_flags(
     assert len(err) == 1 and command_line in err[0], err
 
 
-def test_the_baselines_measures_are_their_own_effort():
+def test_the_baselines_measures_are_their_own_effort(paper_baselines):
     params = climbot.load_scenario().params
     refs = baseline_measures(params)
+    assert params == Params()  # the scenario's robot is the one paper_baselines planned for
     for variant in ("literal", "consistent"):
-        traj = plan_baseline(params, BaselineOptions(variant=variant))
+        traj = paper_baselines[variant]
         assert refs[f"paper baseline ({variant})"]["effort"] == pytest.approx(
             trajectory_effort(traj, params.limits)["J"], rel=1e-12)
 

@@ -128,9 +128,10 @@ def test_effort_measures_are_consistent_with_their_definition(cycles):
     assert eff["J"] == pytest.approx(sum(s["J"] for s in eff["steps"]))
 
 
-def test_more_samples_change_the_effort_little():
+def test_more_samples_change_the_effort_little(paper_baselines):
     coarse = trajectory_effort(plan_baseline(Params(), BaselineOptions("consistent", 51)))
-    fine = trajectory_effort(plan_baseline(Params(), BaselineOptions("consistent", 201)))
+    fine = trajectory_effort(paper_baselines["consistent"])  # 201 samples per step
+    assert len(paper_baselines["consistent"].segments[0].t) == 201
     assert abs(coarse["J"] - fine["J"]) / fine["J"] < 1e-3
 
 

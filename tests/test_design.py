@@ -9,8 +9,6 @@ physical ones, but they are the NLP's.
 """
 
 import json
-import subprocess
-import sys
 from dataclasses import replace
 
 import casadi as ca
@@ -26,7 +24,6 @@ from ocp.design import Case, DesignProblem, DesignSpace, sensitivities, warm_sol
 from ocp.problem import OCPOptions, gait_problem
 from ocp.solution import solve
 
-CLIMBOT = [sys.executable, "-m", "climbot.cli"]
 FREE = Params(collision=replace(Params().collision, enabled=False))
 GAIT = paper_gait(FREE)
 OPTS = OCPOptions(N=8, backend="sx")
@@ -121,19 +118,27 @@ def test_worst_case_design_over_two_trusses_bounds_every_case():
 
 
 @pytest.mark.slow
-def test_design_run_is_reproduced_verified_resumed_and_unbeaten(tmp_path):
+def test_design_run_is_reproduced_verified_resumed_and_unbeaten(tmp_path, capsys):
     """The command's whole path at N = 8 with a fixed schedule: a design below the
     starting robot's J, reproduced by its fixed-design solve to 1e-6, each gradient
     zero or pointing out of a bound; its files pass MuJoCo's verify with the design's
     twin; a rerun loads the solve; and no robot of a 3 x 2 grid around it, optimised
-    from its own motion, beats it."""
+    from its own motion, beats it.  (The command runs in this process, as `climbot
+    design` would run it, so the reruns and the grid reuse the NLPs it built.)"""
+    from climbot.cli import main
     from climbot.sim.verify import verify_file
-    command = [*CLIMBOT, "design", "--free", "robot.L2,limits.d_max", "--N", "8",
+    command = ["design", "--free", "robot.L2,limits.d_max", "--N", "8",
                "--collisions", "off", "--schedule", ",".join(PAPER_PASSIVE), "--out",
                str(tmp_path)]
-    run = subprocess.run(command, capture_output=True, text=True)
-    assert run.returncode == 0, run.stderr
-    assert "| robot.L2 |" in run.stdout
+
+    def design():
+        code = main(command)
+        said = capsys.readouterr()
+        return code, said.out, said.err
+
+    code, stdout, stderr = design()
+    assert code == 0, stderr
+    assert "| robot.L2 |" in stdout
     summary = json.loads((tmp_path / "design.json").read_text())
     assert summary["status"] == "ok"
     assert (tmp_path / "design.png").stat().st_size > 0
@@ -147,21 +152,24 @@ def test_design_run_is_reproduced_verified_resumed_and_unbeaten(tmp_path):
     assert written["params"]["robot"]["L2"] == pytest.approx(summary["design"]["robot.L2"])
     report = verify_file(traj, plot=False)  # the dynamics: the collision model is off here
     assert report.max_relative < report.tol and report.samples > 0, report
-    assert case["written"] and "`design/W=0.4/`: the design's motion" in run.stdout
-    rerun = subprocess.run(command, capture_output=True, text=True)
-    assert rerun.returncode == 0 and "design solve loaded" in rerun.stderr, rerun.stderr
-    again = json.loads((tmp_path / "design.json").read_text())
-    assert again["design"] == pytest.approx(summary["design"], abs=1e-9)
-    assert again["cases"][0]["design_J"] == pytest.approx(case["design_J"], abs=1e-8)
-    # a design solve's arrays cut by a kill: set aside, solved again, the same design
-    cut = sorted((tmp_path / "solves").glob("*.npz"))[-1]
+    assert case["written"] and "`design/W=0.4/`: the design's motion" in stdout
+    # a design solve's arrays cut by a kill: set aside, solved again, the same design.
+    # The last round's solve is cut; a rerun loads the rounds before it (with a single
+    # round there are none, and a plain rerun first shows the loading)
+    solves = sorted((tmp_path / "solves").glob("*.npz"), key=lambda p: p.stat().st_mtime_ns)
+    if len(solves) == 1:
+        code, _, stderr = design()
+        assert code == 0 and "design solve loaded" in stderr, stderr
+    cut = solves[-1]
     cut.write_bytes(cut.read_bytes()[:200])
-    third = subprocess.run(command, capture_output=True, text=True)
-    assert third.returncode == 0, third.stderr
-    assert f"design solve record {cut.with_suffix('.json')} could not be read" in third.stderr
+    code, _, stderr = design()
+    assert code == 0, stderr
+    assert len(solves) == 1 or "design solve loaded" in stderr, stderr
+    assert f"design solve record {cut.with_suffix('.json')} could not be read" in stderr
     assert cut.with_name(cut.name + ".corrupt").is_file()
     again = json.loads((tmp_path / "design.json").read_text())
     assert again["design"] == pytest.approx(summary["design"], abs=1e-9)
+    assert again["cases"][0]["design_J"] == pytest.approx(case["design_J"], abs=1e-8)
     # a sweep's points around it, each optimised as a sweep does, from its own baseline
     design = np.array([summary["design"][n] for n in SPACE.free])
     schedule = tuple(summary["cases"][0]["schedule"])
@@ -187,12 +195,13 @@ def test_design_run_is_reproduced_verified_resumed_and_unbeaten(tmp_path):
     (["--free", "robot.L2", "--trusses", "Q=1:2:3"], "KEY one of W, h, H"),
     (["--free", "robot.L2", "--W", "0.9"], "unreachable"),
 ])
-def test_bad_design_input_is_one_line_exit_2(tmp_path, args, message):
-    out = subprocess.run([*CLIMBOT, "design", *args, "--out", str(tmp_path / "d")],
-                         capture_output=True, text=True)
-    assert out.returncode == 2, out.stderr
-    lines = out.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0], out.stderr
+def test_bad_design_input_is_one_line_exit_2(tmp_path, capsys, args, message):
+    from climbot.cli import main
+    code = main(["design", *args, "--out", str(tmp_path / "d")])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], err
     assert not (tmp_path / "d").exists()
 
 

@@ -18,9 +18,11 @@ needs_mujoco = pytest.mark.skipif(find_spec("mujoco") is None,
 
 
 @pytest.fixture(scope="module")
-def baseline_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("baseline")
-    assert main(["baseline", "--out", str(out), "--samples", "41"]) == 0
+def baseline_dir(tmp_path_factory, baseline_command_files):
+    """`climbot baseline --samples 41`'s files (conftest's run, copied: verify writes here)."""
+    import shutil
+    out = tmp_path_factory.mktemp("baseline") / "base"
+    shutil.copytree(baseline_command_files, out)
     return out
 
 

@@ -2,6 +2,7 @@
 
 These run `climbot optimise` as a user would, in its own process group, and signal
 it as a terminal (Ctrl-C to the group) or the kernel (SIGKILL) would.  N is small
+(4: the first candidate of the cycle's search is in about 9 s, against 16 s at N = 6)
 to keep them fast; the optima there are not physical, but they are deterministic.
 """
 
@@ -66,7 +67,7 @@ def alive(marker: str) -> list[int]:
 @pytest.mark.parametrize("workers", ["1", "2"])
 def test_ctrl_c_stops_at_once_and_caches_only_finished_solves(tmp_path, workers):
     out, log = tmp_path / "run", tmp_path / "log"
-    proc = start(["optimise", "--N", "6", "--policy", "enumerate", "--workers", workers,
+    proc = start(["optimise", "--N", "4", "--policy", "enumerate", "--workers", workers,
                   "--out", str(out),
                   "--no-animation"], log)
     wait_for(log, "[1/32]", proc)
@@ -86,7 +87,7 @@ def test_ctrl_c_stops_at_once_and_caches_only_finished_solves(tmp_path, workers)
 
 def test_sigkill_of_the_parent_leaves_no_workers(tmp_path):
     out, log = tmp_path / "run", tmp_path / "log"
-    proc = start(["optimise", "--N", "6", "--policy", "enumerate", "--workers", "2",
+    proc = start(["optimise", "--N", "4", "--policy", "enumerate", "--workers", "2",
                   "--out", str(out),
                   "--no-animation"], log)
     wait_for(log, "[1/32]", proc)
@@ -101,24 +102,34 @@ def test_sigkill_of_the_parent_leaves_no_workers(tmp_path):
 
 @pytest.mark.slow
 def test_killed_ten_times_and_resumed_it_ends_as_an_uninterrupted_run(tmp_path):
-    # collisions off: at N = 6 every schedule of the cycle may pass its limbs through each
-    # other between the samples (seen with casadi 3.8), and this test is about resuming
-    args = ["optimise", "--N", "6", "--policy", "enumerate", "--workers", "2", "--no-animation",
+    # collisions off: at small N every schedule of the cycle may pass its limbs through each
+    # other between the samples (seen with casadi 3.8), and this test is about resuming.
+    # N = 4 (it was 6): the two whole runs take 40 % less; an attempt lives 1.5 to 6 s,
+    # and at either N it dies in its imports, its build or its relaxation's solve
+    args = ["optimise", "--N", "4", "--policy", "enumerate", "--workers", "2", "--no-animation",
             "--collisions", "off"]
     ref = tmp_path / "ref"
-    assert subprocess.run([*CLIMBOT, *args, "--out", str(ref)], capture_output=True
-                          ).returncode == 0
+    # the uninterrupted run goes on beside the killed ones, in its own folder and process
+    # group (nothing else is shared: the interpreted NLPs use no cache): a killed attempt
+    # is mostly one process importing and building, which would leave a core idle
+    reference = start([*args, "--out", str(ref)], tmp_path / "ref.log")
     out, log = tmp_path / "run", tmp_path / "log"
     rng = random.Random(20261213)
-    for _ in range(10):
-        proc = start([*args, "--out", str(out)], log)
-        time.sleep(rng.uniform(1.5, 6.0))
-        if proc.poll() is not None:
-            break
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
-    assert subprocess.run([*CLIMBOT, *args, "--out", str(out)], capture_output=True
-                          ).returncode == 0
+    try:
+        for _ in range(10):
+            proc = start([*args, "--out", str(out)], log)
+            time.sleep(rng.uniform(1.5, 6.0))
+            if proc.poll() is not None:
+                break
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        assert subprocess.run([*CLIMBOT, *args, "--out", str(out)], capture_output=True
+                              ).returncode == 0
+        assert reference.wait() == 0, (tmp_path / "ref.log").read_text()
+    finally:
+        if reference.poll() is None:
+            os.killpg(reference.pid, signal.SIGKILL)
+            reference.wait()
     for name in ("trajectory.csv", "comparison.csv", "comparison.md"):
         assert (out / name).read_bytes() == (ref / name).read_bytes(), name
     assert records(out / "candidates") == records(ref / "candidates")

@@ -115,13 +115,13 @@ def test_a_bad_objective_is_refused_naming_it(kwargs, words):
         Objective(**kwargs)
 
 
-def test_a_time_effort_front_is_monotone_and_dominates_the_baseline(tmp_path):
+def test_a_time_effort_front_is_monotone_and_dominates_the_baseline(tmp_path,
+                                                                     paper_baselines):
     """Eight points on step 1 between its fastest motion and its least effort."""
     from climbot.gait.steps import build_gait, paper_specs
     from ocp.pareto import pareto_front
     gait = build_gait(PARAMS.truss, paper_specs(PARAMS.truss)[:1], closed=False)
-    from climbot.sim.baseline import BaselineOptions, plan_baseline
-    first = plan_baseline(PARAMS, BaselineOptions(variant="consistent")).segments[:1]
+    first = paper_baselines["consistent"].segments[:1]
     base = {"baseline step": run_measures(Trajectory(first), PARAMS)}
     summary = pareto_front(PARAMS, gait, OPTS, "time", "effort", 8, tmp_path,
                            schedule=("tau_e",), progress=False, references=base).summary
@@ -131,23 +131,20 @@ def test_a_time_effort_front_is_monotone_and_dominates_the_baseline(tmp_path):
     assert summary["references"]["baseline step"]["dominated"]
     assert (tmp_path / "pareto.png").stat().st_size > 10_000
     assert len((tmp_path / "pareto.csv").read_text().splitlines()) == 9
-    # a rerun loads every finished point instead of solving it again
+    # a rerun loads every finished point instead of solving it again; a point cut by a
+    # kill is set aside and solved again, from the point before it, to the same motion,
+    # and the points after it are loaded again (one rerun shows both)
     records = sorted((tmp_path / "points").glob("*/point.json"))
     before = {p: p.stat().st_mtime_ns for p in records}
-    again = pareto_front(PARAMS, gait, OPTS, "time", "effort", 8, tmp_path,
-                         schedule=("tau_e",), progress=False, references=base).summary
-    assert [p["effort"] for p in again["points"]] == [p["effort"] for p in summary["points"]]
-    assert {p: p.stat().st_mtime_ns for p in records} == before
-    # a point cut by a kill is set aside and solved again, from the point before it,
-    # to the same motion; its neighbours stay loaded
     cut = records[3]
     cut.write_text(cut.read_text()[:40])
     said = io.StringIO()
-    third = pareto_front(PARAMS, gait, OPTS, "time", "effort", 8, tmp_path,
+    again = pareto_front(PARAMS, gait, OPTS, "time", "effort", 8, tmp_path,
                          schedule=("tau_e",), progress=said, references=base).summary
     assert cut.with_name("point.json.corrupt").is_file()
     assert f"pareto point record {cut} could not be read" in said.getvalue(), said.getvalue()
-    assert [p["effort"] for p in third["points"]] == [p["effort"] for p in summary["points"]]
+    assert said.getvalue().count(": loaded") == len(records) - 1, said.getvalue()
+    assert [p["effort"] for p in again["points"]] == [p["effort"] for p in summary["points"]]
     assert {p: p.stat().st_mtime_ns for p in records if p != cut} == {
         p: t for p, t in before.items() if p != cut}
 

@@ -439,8 +439,10 @@ def test_the_neighbourhood_search_finds_the_enumerations_best_cycle(tmp_path):
     """On one cycle the neighbourhood search ends on the schedule that enumerating all 32
     finds, with fewer distinct schedules; the records are shared, so it solves nothing.
     (At N = 20 it stops one flip short, in step 4, where schedules differ by < 0.1 %:
-    a local optimum of the search; N = 20 is below the grid this project trusts.)"""
-    opts = OCPOptions(N=40)
+    a local optimum of the search; N = 20 is below the grid this project trusts.  At
+    N = 30, used here, both end on the N = 40 optimum, tau_d-tau_e-tau_d-tau_d-tau_d,
+    0.03 % below the next of the 32, after 10 distinct schedules.)"""
+    opts = OCPOptions(N=30)
     full = run_search(PARAMS, GAIT, opts, (0, 4), tmp_path, workers=2, policy="enumerate",
                       progress=None)
     local = run_search(PARAMS, GAIT, opts, (0, 4), tmp_path, workers=2,

@@ -1,8 +1,6 @@
 """The climb planner: stances and transitions as data, reach, the graph search, the plan."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -101,12 +99,13 @@ def test_a_blocked_pole_is_unreachable_before_any_ocp(pole):
     assert blocking_site(top, parse_sites("1:0.1,1:0.2", H)) == Site(1, 0.1)
 
 
-def test_plan_command_reports_unreachable_height_in_one_line(tmp_path):
-    run = subprocess.run([sys.executable, "-m", "climbot.cli", "plan", "--to-height", "0.5",
-                          "--unusable", "1:0.1,1:0.2,1:0.3,1:0.4", "--out", str(tmp_path),
-                          "--cache", "none"], capture_output=True, text=True, timeout=300)
-    assert run.returncode == 2, run.stderr
-    lines = run.stderr.strip().splitlines()
+def test_plan_command_reports_unreachable_height_in_one_line(tmp_path, capsys):
+    from climbot.cli import main
+    code = main(["plan", "--to-height", "0.5", "--unusable", "1:0.1,1:0.2,1:0.3,1:0.4",
+                 "--out", str(tmp_path), "--cache", "none"])
+    stderr = capsys.readouterr().err
+    assert code == 2, stderr
+    lines = stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("climbot plan: error")
     assert "cannot be reached" in lines[0] and "1:0.1" in lines[0]
     assert not (tmp_path / "trajectory.csv").exists()
@@ -119,26 +118,26 @@ def test_plan_command_reports_unreachable_height_in_one_line(tmp_path):
     (["--to-height", "0.3", "--unusable", "0:0"], "0:0"),
     (["--to-height", "0.3", "--max-rise", "0"], "--max-rise 0 is invalid"),
 ])
-def test_plan_command_rejects_bad_input(tmp_path, argv, words):
-    run = subprocess.run([sys.executable, "-m", "climbot.cli", "plan", *argv, "--out",
-                          str(tmp_path), "--cache", "none"], capture_output=True, text=True,
-                         timeout=300)
-    assert run.returncode == 2
-    err = run.stderr.strip().splitlines()
-    assert len(err) == 1 and words in err[0], run.stderr
+def test_plan_command_rejects_bad_input(tmp_path, capsys, argv, words):
+    from climbot.cli import main
+    code = main(["plan", *argv, "--out", str(tmp_path), "--cache", "none"])
+    stderr = capsys.readouterr().err
+    assert code == 2, stderr
+    err = stderr.strip().splitlines()
+    assert len(err) == 1 and words in err[0], stderr
 
 
-def test_optimise_skips_a_schedule_whose_limbs_cross_between_points(tmp_path, monkeypatch):
+def test_optimise_skips_a_schedule_whose_limbs_cross_between_points(tmp_path, monkeypatch,
+                                                                    paper_baselines):
     """The cheaper of two valid schedules passes limb a through limb b between its points:
     optimise writes the other one and lists the first as rejected."""
     from dataclasses import replace as dc_replace
 
     from climbot.gait.steps import paper_gait
     from climbot.model.trajectory import Trajectory
-    from climbot.sim.baseline import BaselineOptions, plan_baseline
     from ocp import optimisation as run
     gait = paper_gait(PARAMS)
-    clean = plan_baseline(PARAMS, BaselineOptions(variant="consistent"), gait)
+    clean = paper_baselines["consistent"]  # the baseline of this gait: PARAMS are the default
     seg = clean.segments[0]
     q = seg.q.copy()
     q[len(q) // 2, 6] = 2 * np.pi - 0.3  # limb a swung into limb b at one sample
@@ -167,18 +166,25 @@ def test_optimise_skips_a_schedule_whose_limbs_cross_between_points(tmp_path, mo
 # through each other between the samples (optimise then rightly refuses to write it).
 FAST = OCPOptions(N=14)
 """Coarse collocation for the planner's slow tests: every comparison is made at one N."""
+RULES = PlanRules(c_window=3)
+"""The planner's slow tests let gripper c reach three rungs above the lowest held site, not
+the default four.  Both plans under the default rules lie inside these (to 0.1 m: c to
+1:0.2, b, a; past 1:0.1 to 0.2 m: c to 1:0.2, a, c to 1:0.3, b to 1:0.2, a), so both
+searches find the default rules' plans, edge costs and sequences, and the cold catalogue
+takes 105 transition OCPs instead of 182 (17 stances expanded instead of 22; measured at
+N = 14).  c_window = 2 finds the same one-rung plan but another, crossing, plan to 0.2 m."""
 
 
 @pytest.fixture(scope="module")
 def catalogue(tmp_path_factory):
-    """One cold plan to one rung at N = 14: its summary, its transition cache (shared by
-    the planner's slow tests, which then solve only what the first plan did not) and the
-    number of records the cold run left there."""
+    """One cold plan to one rung at N = 14 under RULES: its summary, its transition cache
+    (shared by the planner's slow tests, which then solve only what the first plan did
+    not) and the number of records the cold run left there."""
     from ocp.plan import plan_climb
     root = tmp_path_factory.mktemp("catalogue")
     cache = root / "cache"
-    plan = plan_climb(PARAMS, FAST, PlanOptions(0.1), root / "plan", cache, workers=2,
-                      progress=False, pictures=()).summary
+    plan = plan_climb(PARAMS, FAST, PlanOptions(0.1, rules=RULES), root / "plan", cache,
+                      workers=2, progress=False, pictures=()).summary
     return plan, cache, len(list(cache.glob("*.json")))
 
 
@@ -201,15 +207,15 @@ def test_plan_to_one_rung_costs_no_more_than_the_cycle_and_a_warm_cache_solves_n
     first = plan["plan"]
     assert first["transitions_solved"] > 0 and first["cache_hits"] == 0
     assert records == first["transitions_solved"]
-    warm = search_graph(PARAMS, FAST, PlanOptions(0.1), TransitionCache(cache), workers=1,
-                        progress=False)
+    warm = search_graph(PARAMS, FAST, PlanOptions(0.1, rules=RULES), TransitionCache(cache),
+                        workers=1, progress=False)
     assert warm.solved == 0 and warm.cache_hits == first["transitions_solved"]
     assert warm.as_dict()["transitions"] == first["transitions"]
     assert warm.goal.reaches(0.1) and warm.cost == pytest.approx(sum(warm.costs))
     victim = sorted(cache.glob("*.json"))[0]
     victim.write_text("{not json")
-    third = search_graph(PARAMS, FAST, PlanOptions(0.1), TransitionCache(cache), workers=1,
-                         progress=False)
+    third = search_graph(PARAMS, FAST, PlanOptions(0.1, rules=RULES), TransitionCache(cache),
+                         workers=1, progress=False)
     assert third.solved == 1 and third.transitions == warm.transitions
     assert victim.with_name(victim.name + ".corrupt").exists()
 
@@ -225,8 +231,8 @@ def test_a_plan_past_an_unusable_site_holds_no_unusable_site_and_verifies(tmp_pa
     _, cache, _ = catalogue
     unusable = parse_sites("1:0.1", H)
     # the passive search is "rounding": this test is about the sites held, not the schedule
-    summary = plan_climb(PARAMS, FAST, PlanOptions(0.2, unusable), tmp_path, cache,
-                         workers=2, policy="rounding", progress=False,
+    summary = plan_climb(PARAMS, FAST, PlanOptions(0.2, unusable, rules=RULES), tmp_path,
+                         cache, workers=2, policy="rounding", progress=False,
                          pictures=("truss.png",)).summary
     steps = summary["gait"]["steps"]
     held = {site for st in steps for site in [*st["holds"].values(), st["target"]]}

@@ -31,10 +31,12 @@ def _refused(capsys, argv, *words):
 
 
 @pytest.fixture(scope="module")
-def flown(tmp_path_factory):
-    """A baseline's trajectory.csv and summary.json, and a PNG that is not text."""
+def flown(tmp_path_factory, baseline_command_files):
+    """A baseline's trajectory.csv and summary.json (`climbot baseline --samples 41`,
+    conftest's run, copied), and a PNG that is not text."""
+    import shutil
     out = tmp_path_factory.mktemp("flown")
-    assert main(["baseline", "--out", str(out / "base"), "--samples", "41", "-q"]) == 0
+    shutil.copytree(baseline_command_files, out / "base")
     png = out / "picture.png"
     png.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(range(256)))
     return out
@@ -376,7 +378,7 @@ def test_a_first_step_that_diverges_leaves_only_a_summary(flown, capsys, tmp_pat
     out.mkdir()
     (out / "trajectory.csv").write_text("an earlier run's")
     code = main(["track", str(flown / "base" / "trajectory.csv"), "--payload", "1e9",
-                 "--out", str(out), "-q"])
+                 "--interpreted", "--out", str(out), "-q"])  # (gcc would add ~20 s)
     text = capsys.readouterr()
     assert code == 1 and "Traceback" not in text.err
     assert "nothing was flown" in text.out
