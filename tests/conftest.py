@@ -91,3 +91,18 @@ def random_state(model, pair: str, rng: np.random.Generator):
 
 def newton_close(model, pair, anchors, q, passive):
     return close_chain_newton(model, pair, anchors, q, passive)
+
+
+def assert_picture(path, min_px: int = 300) -> None:
+    """`path` is a PNG that decodes to at least `min_px` pixels a side with data drawn on
+    it: at least 1 % of its pixels differ from the corner's colour, and at least 100 are in
+    colour (channels 40 of 255 apart).  A file that is not a PNG, a blank canvas, or axes
+    with their frames, ticks and labels but no curve (all grey) fail; climbot's figures
+    have 400 (a sweep of one point: five dots) to 70 000 pixels in colour."""
+    import matplotlib.image as mpimg
+    img = mpimg.imread(path)
+    assert img.ndim == 3 and min(img.shape[:2]) >= min_px, (path, img.shape)
+    rgb = np.round(img[..., :3] * 255).astype(np.int16).reshape(-1, 3)
+    drawn = np.any(rgb != rgb[0], axis=1).mean()
+    coloured = int(np.count_nonzero(np.ptp(rgb, axis=1) > 40))
+    assert drawn > 0.01 and coloured >= 100, (path, drawn, coloured)

@@ -8,6 +8,7 @@ from importlib.util import find_spec
 import numpy as np
 import pytest
 
+from conftest import assert_picture
 from climbot.cli import main
 from climbot.io.files import BASE_COLUMNS, TrajectoryFileError, read_trajectory, write_trajectory
 from climbot.model.params import Params
@@ -27,9 +28,10 @@ def baseline_dir(tmp_path_factory, baseline_command_files):
 
 
 def test_baseline_writes_every_promised_file(baseline_dir):
-    for name in ("trajectory.csv", "summary.json", "table2.md", "notes.md", "joints.png",
-                 "efforts.png"):
+    for name in ("trajectory.csv", "summary.json", "table2.md", "notes.md"):
         assert (baseline_dir / name).stat().st_size > 0, name
+    for name in ("joints.png", "efforts.png"):
+        assert_picture(baseline_dir / name)
     summary = json.loads((baseline_dir / "summary.json").read_text())
     assert [s["passive"] for s in summary["steps"]] == ["tau_e", "tau_f", "tau_f", "tau_e",
                                                          "tau_e"]
@@ -57,7 +59,7 @@ def test_verify_passes_on_the_baseline(baseline_dir, capsys):
     assert "PASS" in capsys.readouterr().out
     report = json.loads((baseline_dir / "verify.json").read_text())
     assert report["passed"] and report["max_relative"] < 1e-9
-    assert (baseline_dir / "verify.png").stat().st_size > 0
+    assert_picture(baseline_dir / "verify.png")
 
 
 @needs_mujoco
@@ -116,8 +118,9 @@ def test_optimise_one_step_writes_its_files_and_passes_verify(tmp_path, capsys):
     assert main(["optimise", "--step", "1", "--passive", "tau_e", "--out", str(out),
                  "--pictures", "all", "--no-animation"]) == 0
     for name in ("trajectory.csv", "summary.json", "comparison.md", "comparison.csv",
-                 "efforts.png", "actuators.md"):
+                 "actuators.md"):
         assert (out / name).stat().st_size > 0, name
+    assert_picture(out / "efforts.png")
     assert not (out / "cycle.gif").exists()
     summary = json.loads((out / "summary.json").read_text())
     assert summary["pictures"] == ["efforts.png"]

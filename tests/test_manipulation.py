@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from conftest import assert_picture
 from climbot.cli import main
 from climbot.control.laws import Gains
 from climbot.model.params import Params
@@ -86,8 +87,9 @@ def test_manipulate_writes_files_that_pass_verify(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["tracking"]["adaptive"]["rms_m"] < summary["tracking"]["fbl"]["rms_m"]
     assert len(summary["paper_claims"]) == 3
-    for name in ("path.png", "estimates.png", "inputs.png", "fbl/trajectory.csv",
-                 "adaptive/trajectory.csv"):
+    for name in ("path.png", "estimates.png", "inputs.png"):
+        assert_picture(out / name)
+    for name in ("fbl/trajectory.csv", "adaptive/trajectory.csv"):
         assert (out / name).stat().st_size > 0
     header = (out / "adaptive" / "trajectory.csv").read_text().splitlines()[0]
     assert header.endswith("Fx,Fy,Mz,Fx_hat,Fy_hat,Mz_hat")

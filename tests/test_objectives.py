@@ -10,6 +10,7 @@ import io
 import numpy as np
 import pytest
 
+from conftest import assert_picture
 from climbot.gait.steps import paper_gait
 from climbot.model.measures import run_measures
 from climbot.model.params import Drives, Params
@@ -129,7 +130,7 @@ def test_a_time_effort_front_is_monotone_and_dominates_the_baseline(tmp_path,
     times = [p["time"] for p in summary["points"]]
     assert max(times) > min(times) * 1.5
     assert summary["references"]["baseline step"]["dominated"]
-    assert (tmp_path / "pareto.png").stat().st_size > 10_000
+    assert_picture(tmp_path / "pareto.png")
     assert len((tmp_path / "pareto.csv").read_text().splitlines()) == 9
     # a rerun loads every finished point instead of solving it again; a point cut by a
     # kill is set aside and solved again, from the point before it, to the same motion,

@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from conftest import assert_picture
 from climbot.gait.stance import (HOME, PlanRules, Reach, Stance, Transition, blocking_site,
                                  parse_sites, transitions)
 from climbot.gait.steps import Site
@@ -253,7 +254,7 @@ def test_a_plan_past_an_unusable_site_holds_no_unusable_site_and_verifies(tmp_pa
     rep = verify_file(tmp_path / "trajectory.csv")
     assert rep.passed, rep.max_relative
     assert (tmp_path / "plan.md").read_text().count("\n| ") == len(steps) + 1
-    assert (tmp_path / "truss.png").stat().st_size > 10_000
+    assert_picture(tmp_path / "truss.png")
     data = json.loads((tmp_path / "summary.json").read_text())
     assert {"states_expanded", "transitions_solved", "cache_hits"} <= set(data["plan"])
 

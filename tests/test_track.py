@@ -15,6 +15,7 @@ import json
 import numpy as np
 import pytest
 
+from conftest import assert_picture
 from climbot.cli import main
 from climbot.control.reference import Reference
 from climbot.gait.steps import paper_gait
@@ -146,7 +147,7 @@ def test_track_writes_files_that_pass_verify_against_the_plant(cycle, tmp_path, 
             assert set(step["tracking"]["saturated_s"]) == set(step["peak_abs"])
         header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
         assert "phi_c_ref" in header and "x_ref" in header
-        assert (out / "tracking.png").stat().st_size > 10_000
+        assert_picture(out / "tracking.png")
         # the sizing report: the same samples as the per-step peaks, nothing over a limit
         act = summary["actuators"]["actuators"]
         for name, a in act.items():
@@ -253,7 +254,7 @@ def test_a_tracking_sweep_maps_failure_and_resumes(cycle, tmp_path, capsys):
     assert rows[3]["status"] == ("climbed" if direct.status == "ok" else direct.status)
     assert float(rows[3]["gripper_rms_m"]) == pytest.approx(direct.summary()["tracking"][
         "gripper_rms_m"], rel=1e-12)
-    assert (tmp_path / "sw" / "maps.png").stat().st_size > 10_000
+    assert_picture(tmp_path / "sw" / "maps.png")
     capsys.readouterr()
     assert main(argv) == 0
     assert "4 of 4 points loaded" in capsys.readouterr().err
