@@ -5,6 +5,8 @@ import json
 import pytest
 
 from climbot.cli import main
+from climbot.io.files import read_trajectory
+from climbot.model.trajectory import trajectory_effort
 from climbot.scenario import Scenario
 from ocp.problem import OCPOptions
 from ocp.sweep import SweepOptions, parse_axis, run_sweep
@@ -33,7 +35,11 @@ def swept(tmp_path_factory):
 def test_an_unreachable_point_is_a_failure_with_its_reason(swept):
     out, records = swept
     ok, bad = records
-    assert ok["status"] == "ok" and ok["J"] > 0
+    assert ok["status"] == "ok"
+    # the record's J is its written motion's effort (the file's samples, read back)
+    motion = read_trajectory(out / "points" / ok["key"] / "trajectory.csv")
+    assert ok["J"] == pytest.approx(trajectory_effort(motion, BASE.params.limits)["J"],
+                                    rel=1e-6)
     assert bad["status"] == "unreachable" and "W = 0.7000 m is unreachable" in bad["reason"]
     rows = (out / "sweep.csv").read_text().splitlines()
     assert len(rows) == 3 and rows[0].startswith("truss.W,status,reason,schedule,J")
