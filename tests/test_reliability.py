@@ -6,8 +6,10 @@ import json
 import os
 import subprocess
 import sys
-import time
+import tracemalloc
+from unittest import mock
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -17,16 +19,21 @@ from climbot.runtime.errors import InputError
 from climbot.runtime.store import atomic_write_text, sweep_stale, temp_folder
 
 
+def _no_solver(*args, **kwargs):
+    raise AssertionError("an NLP solver or integrator was built before the input was refused")
+
+
 def _refused(capsys, argv, *words):
-    """Run the command in-process; it must exit 2 with one line naming `words`."""
-    t0 = time.perf_counter()
-    code = main(argv)
+    """Run the command in-process; it must exit 2 with one line naming `words`, without
+    building an NLP solver or an integrator first (each raises here)."""
+    with mock.patch.object(ca, "nlpsol", _no_solver), \
+            mock.patch.object(ca, "integrator", _no_solver):
+        code = main(argv)
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2, (argv, err)
     assert len(err) == 1 and err[0].startswith(f"climbot {argv[0]}: error: "), err
     for w in words:
         assert w in err[0], (w, err[0])
-    assert time.perf_counter() - t0 < 30, "refused only after expensive work"
     return err[0]
 
 
@@ -176,10 +183,14 @@ def test_large_lifts_a_cap_but_not_the_memory_bound():
 
 def test_a_huge_axis_is_refused_without_allocating_it():
     from ocp.sweep import parse_axis
-    t0 = time.perf_counter()
-    with pytest.raises(InputError, match="axis values"):
-        parse_axis("W", f"0.3:0.5:{10 * HARD}")
-    assert time.perf_counter() - t0 < 1.0
+    tracemalloc.start()
+    try:
+        with pytest.raises(InputError, match="axis values"):
+            parse_axis("W", f"0.3:0.5:{10 * HARD}")
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 1_000_000, peak  # bytes: the axis would take 8 * 10 * HARD
 
 
 @pytest.mark.parametrize("height, words", [
