@@ -15,6 +15,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from conftest import assert_picture
 from climbot.gait.schedules import PAPER_PASSIVE
 from climbot.gait.steps import paper_gait
 from climbot.model.density import follow_lengths, robot_values
@@ -69,35 +70,46 @@ def test_free_ends_problem_is_the_fixed_one_and_its_home_is_closures():
                        atol=1e-9)
 
 
-def test_multiplier_gradient_matches_finite_differences_of_the_optimum():
-    """dJ*/dL2 (through the density rule) and dJ*/dd_max from one solve's multipliers,
-    against central differences of warm re-solves at L2 ± 1e-4 and d_max ± 1e-5 (the
-    singularity margins held, as within a design round)."""
+def reoptimum(prob, res, solver, space, start, value, gait=GAIT, schedule=PAPER_PASSIVE):
+    """J* of `prob` for the robot `start` with the one free parameter of `space` at
+    `value`: a warm re-solve from `res` (its motion and multipliers, solved for `start`)
+    that keeps `res`'s singularity margins, as a design round does."""
+    base = prob.prepare(schedule, start, gait, res.x, signs_from_start=True)
+    here = space.apply(start, np.array([value]))
+    prep = prob.prepare(schedule, here, gait, res.x, signs_from_start=True)
+    bounds = (prep.bounds[0], prep.bounds[1], base.bounds[2], base.bounds[3])
+    r = solve(prob.transcription, model_for(here), here.limits, prep.p, bounds,
+              np.clip(res.x, bounds[0], bounds[1]), prep.times, schedule, prep.steps,
+              prep.cycles, prep.config, solver=solver, multipliers=(res.lam_x, res.lam_g))
+    assert r.valid, r.status
+    return r.cost
+
+
+@pytest.fixture(scope="module")
+def free_ends_optimum():
+    """The cycle's optimum with free end poses, and a warm solver for its re-solves."""
     prob = gait_problem(GAIT, 0, 4, OPTS, FREE.collision, free_ends=True)
     res = prob.solve(PAPER_PASSIVE, FREE, GAIT)
-    assert res.valid
-    grads = sensitivities(res, prob, SPACE, FREE, FREE)
-    solver, _stop = warm_solver(prob.transcription)
-    base = prob.prepare(PAPER_PASSIVE, FREE, GAIT, res.x, signs_from_start=True)
+    assert res.valid, res.status
+    return prob, res, warm_solver(prob.transcription)  # (solver, the stop IPOPT calls)
 
-    def optimum(values):
-        here = SPACE.apply(FREE, values)
-        prep = prob.prepare(PAPER_PASSIVE, here, GAIT, res.x, signs_from_start=True)
-        bounds = (prep.bounds[0], prep.bounds[1], base.bounds[2], base.bounds[3])
-        r = solve(prob.transcription, model_for(here), here.limits, prep.p, bounds,
-                  np.clip(res.x, bounds[0], bounds[1]), prep.times, PAPER_PASSIVE,
-                  prep.steps, prep.cycles, prep.config, solver=solver,
-                  multipliers=(res.lam_x, res.lam_g))
-        assert r.valid, r.status
-        return r.cost
 
-    v0 = SPACE.values(FREE)
-    assert abs(grads["limits.d_max"]) > 0.5  # the stroke binds: the test has teeth
-    for j, step in ((0, 1e-4), (1, 1e-5)):
-        e = np.zeros(2)
-        e[j] = step
-        fd = (optimum(v0 + e) - optimum(v0 - e)) / (2 * step)
-        assert fd == pytest.approx(grads[SPACE.free[j]], rel=1e-4, abs=1e-6)
+@pytest.mark.parametrize("name, step", [("robot.L2", 1e-4), ("limits.d_max", 1e-5),
+                                        ("robot.b", 1e-4), ("robot.L1", 1e-4)])
+def test_multiplier_gradient_matches_finite_differences_of_the_optimum(free_ends_optimum,
+                                                                        name, step):
+    """dJ*/d(name) from one solve's multipliers, against the central difference of warm
+    re-solves at ± step (the singularity margins held, as within a design round).  Each
+    length moves the masses and inertias through the density rule, so its gradient passes
+    through that rule too; the stroke d_max binds."""
+    prob, res, (solver, _stop) = free_ends_optimum
+    space = DesignSpace.parse(name)
+    grad = sensitivities(res, prob, space, FREE, FREE)[name]
+    v0 = space.values(FREE)[0]
+    fd = (reoptimum(prob, res, solver, space, FREE, v0 + step)
+          - reoptimum(prob, res, solver, space, FREE, v0 - step)) / (2 * step)
+    assert abs(fd) > 0.5, fd  # J moves with the parameter: the comparison has teeth
+    assert grad == pytest.approx(fd, rel=1e-4, abs=1e-6)
 
 
 def test_worst_case_design_over_two_trusses_bounds_every_case():
@@ -141,7 +153,7 @@ def test_design_run_is_reproduced_verified_resumed_and_unbeaten(tmp_path, capsys
     assert "| robot.L2 |" in stdout
     summary = json.loads((tmp_path / "design.json").read_text())
     assert summary["status"] == "ok"
-    assert (tmp_path / "design.png").stat().st_size > 0
+    assert_picture(tmp_path / "design.png")
     case = summary["cases"][0]
     assert summary["reproduced"] and summary["difference"] <= 1e-6
     assert case["reproduced"] and case["home_difference_m"] < 1e-9
@@ -174,15 +186,12 @@ def test_design_run_is_reproduced_verified_resumed_and_unbeaten(tmp_path, capsys
     design = np.array([summary["design"][n] for n in SPACE.free])
     schedule = tuple(summary["cases"][0]["schedule"])
     prob = gait_problem(GAIT, 0, 4, OPTS, FREE.collision)
-    solved = 0
     for dL2 in (0.0, 0.01, 0.02):
         for dd in (0.0, -0.01):
             values = np.clip(design + [dL2, dd], SPACE.lower, SPACE.upper)
             r = prob.solve(schedule, SPACE.apply(FREE, values), GAIT)
-            if r.valid:
-                solved += 1
-                assert r.cost >= case["design_J"] - 1e-6, (values, r.cost)
-    assert solved >= 4
+            assert r.valid, (values, r.status)
+            assert r.cost >= case["design_J"] - 1e-6, (values, r.cost)
 
 
 @pytest.mark.parametrize("args, message", [
