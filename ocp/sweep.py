@@ -53,7 +53,7 @@ from climbot.model.density import follow_lengths
 from climbot.model.kinematics import EFFORTS
 from climbot.runtime.caps import check_count
 from climbot.runtime.errors import InputError
-from climbot.runtime.pool import run_parallel
+from climbot.runtime.pool import THREAD_VARIABLES, run_parallel
 from climbot.runtime.progress import Progress
 from climbot.runtime.store import (UNREADABLE, RecordStore, atomic_save_npy, atomic_write_text,
                                    content_key, record_key, set_aside)
@@ -202,7 +202,7 @@ def _ocp(scenario: Scenario, sweep: SweepOptions) -> OCPOptions:
 
 def solve_point(task: dict) -> dict:
     """Worker: one point from plain data; returns its record (never raises on failure)."""
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    for var in THREAD_VARIABLES:  # a Dask worker's process: 1 unless its owner chose
         os.environ.setdefault(var, "1")
     scenario, sweep = task["scenario"], task["sweep"]
     if sweep.track is not None:

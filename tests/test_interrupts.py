@@ -102,10 +102,12 @@ def test_sigkill_of_the_parent_leaves_no_workers(tmp_path):
 
 @pytest.mark.slow
 def test_killed_ten_times_and_resumed_it_ends_as_an_uninterrupted_run(tmp_path):
+    """Each attempt is killed (SIGKILL to its group) at a random moment up to 2 s after it
+    has solved a candidate of its own, so with two workers each kill lands mid-search,
+    while other candidates are being solved; the run that finishes loads at least one
+    candidate per kill, and its files equal an uninterrupted run's."""
     # collisions off: at small N every schedule of the cycle may pass its limbs through each
-    # other between the samples (seen with casadi 3.8), and this test is about resuming.
-    # N = 4 (it was 6): the two whole runs take 40 % less; an attempt lives 1.5 to 6 s,
-    # and at either N it dies in its imports, its build or its relaxation's solve
+    # other between the samples (seen with casadi 3.8), and this test is about resuming
     args = ["optimise", "--N", "4", "--policy", "enumerate", "--workers", "2", "--no-animation",
             "--collisions", "off"]
     ref = tmp_path / "ref"
@@ -115,21 +117,32 @@ def test_killed_ten_times_and_resumed_it_ends_as_an_uninterrupted_run(tmp_path):
     reference = start([*args, "--out", str(ref)], tmp_path / "ref.log")
     out, log = tmp_path / "run", tmp_path / "log"
     rng = random.Random(20261213)
+    solved_one = re.compile(r"\] \[\d+/\d+\] tau_")  # a candidate this attempt solved
+    landed = 0
     try:
         for _ in range(10):
             proc = start([*args, "--out", str(out)], log)
-            time.sleep(rng.uniform(1.5, 6.0))
+            t0 = time.monotonic()
+            while not solved_one.search(log.read_text()) and proc.poll() is None:
+                assert time.monotonic() - t0 < 300, log.read_text()
+                time.sleep(0.1)
+            time.sleep(rng.uniform(0.0, 2.0))
             if proc.poll() is not None:
                 break
-            os.killpg(proc.pid, signal.SIGKILL)
+            os.killpg(proc.pid, signal.SIGKILL)  # alive a moment ago: still searching
             proc.wait()
-        assert subprocess.run([*CLIMBOT, *args, "--out", str(out)], capture_output=True
-                              ).returncode == 0
+            landed += 1
+        final = subprocess.run([*CLIMBOT, *args, "--out", str(out)], capture_output=True,
+                               text=True)
+        assert final.returncode == 0, final.stderr
         assert reference.wait() == 0, (tmp_path / "ref.log").read_text()
     finally:
         if reference.poll() is None:
             os.killpg(reference.pid, signal.SIGKILL)
             reference.wait()
+    assert landed >= 5, landed
+    loaded = re.search(r"(\d+) of 32 candidates loaded", final.stderr)
+    assert loaded and int(loaded.group(1)) >= landed, final.stderr
     for name in ("trajectory.csv", "comparison.csv", "comparison.md"):
         assert (out / name).read_bytes() == (ref / name).read_bytes(), name
     assert records(out / "candidates") == records(ref / "candidates")

@@ -5,14 +5,34 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 
 from climbot.runtime import interrupts
 
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+"""Set to 1 wherever a task runs: the workers are the parallelism, and a solve's record
+(its `threads`) is the same whichever process solved it."""
+
 
 def _init_worker() -> None:
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = "1"
+    os.environ.update({var: "1" for var in THREAD_VARIABLES})
     interrupts.die_with_parent()
+
+
+@contextmanager
+def worker_environment():
+    """Run a task in this process as a worker would: THREAD_VARIABLES at 1 for the
+    block's duration, restored after it."""
+    saved = {var: os.environ.get(var) for var in THREAD_VARIABLES}
+    os.environ.update({var: "1" for var in THREAD_VARIABLES})
+    try:
+        yield
+    finally:
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
 
 
 def run_parallel(fn, tasks: list, workers: int):
