@@ -107,6 +107,29 @@ def test_limbs_that_cross_only_between_two_samples_are_found():
     assert 0.0 < clear.limb_limb_at[0] < 1.0 and clear.crossing()
 
 
+def test_the_check_looks_at_eight_points_per_interval():
+    """The default density, as docs/model.md states it: the check looks at t_k + j h / 8.
+    Limb a (horizontal) sweeps past limb b at 14/3 m/s, so their capsules overlap only
+    while t is within 0.03 h of 3/8 h: found at 8 points per interval, missed at 6, 7 or
+    9 (no point of theirs falls in the window)."""
+    v, t_cross = 14 / 3, 0.375
+    q0 = _far_apart(np.zeros(9))
+    q0[2:4] = [0.0, 0.0]  # limb b vertical at the origin
+    q0[6] = 1.0  # limb a horizontal, on the line y = 0
+    q0[0] = -v * t_cross
+    q1 = q0.copy()
+    q1[0] += v
+    qd = np.zeros((2, 9))
+    qd[:, 0] = v
+    traj = Trajectory((_segment([0.0, 1.0], [q0, q1], qd),))
+    found = clearances(_Limbs(), traj, CollisionModel())
+    assert found.crossing() and found.limb_limb_at == (pytest.approx(t_cross), "ab")
+    for density in (6, 7, 9):
+        assert not clearances(_Limbs(), traj, CollisionModel(), density).crossing(), density
+    times, _ = dense_configurations([0.0, 1.0], [q0, q1], qd)
+    assert np.allclose(times, np.arange(9) / 8)
+
+
 def test_the_interpolation_between_samples_is_cubic_hermite_in_q_and_qdot():
     """dense_configurations reproduces a cubic exactly from its ends' values and
     slopes: the motion the check looks at between samples is the one the states imply."""
