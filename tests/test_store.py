@@ -31,6 +31,7 @@ def copy_of_code(tmp_path_factory):
 
 def test_the_digest_is_of_the_installed_code():
     assert digest_of(ROOT) == code_digest()
+    assert source_files() == source_files(ROOT)  # the default root is this checkout's
     found = {p.relative_to(ROOT).as_posix() for p in source_files(ROOT)}
     on_disk = {p.relative_to(ROOT).as_posix() for pkg in ("climbot", "ocp")
                for p in (ROOT / pkg).rglob("*.py") if "__pycache__" not in p.parts}

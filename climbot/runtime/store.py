@@ -51,10 +51,14 @@ UNREADABLE = (OSError, ValueError, KeyError, TypeError, EOFError, AttributeError
 """What reading a cut or foreign record can raise."""
 
 
+CODE_ROOT = Path(__file__).resolve().parents[2]
+"""The folder that holds this checkout's or installation's packages (PACKAGES)."""
+
+
 def source_files(root: Path | None = None) -> list[Path]:
     """Every .py file of the packages below `root` (default: this checkout or install),
     sorted by their path relative to root."""
-    root = Path(root) if root is not None else Path(__file__).resolve().parents[2]
+    root = Path(root) if root is not None else CODE_ROOT
     files = [p for pkg in PACKAGES for p in (root / pkg).rglob("*.py")
              if "__pycache__" not in p.parts]
     return sorted(files, key=lambda p: p.relative_to(root).as_posix())
@@ -63,7 +67,7 @@ def source_files(root: Path | None = None) -> list[Path]:
 def digest_of(root: Path | None = None) -> str:
     """Hash of CasADi's version and every source file below root (see source_files)."""
     import casadi as ca
-    root = Path(root) if root is not None else Path(__file__).resolve().parents[2]
+    root = Path(root) if root is not None else CODE_ROOT
     return content_key(ca.__version__, *(part for path in source_files(root) for part in (
         path.relative_to(root).as_posix().encode() + b"\0", path.read_bytes())))
 
