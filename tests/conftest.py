@@ -106,3 +106,37 @@ def assert_picture(path, min_px: int = 300) -> None:
     drawn = np.any(rgb != rgb[0], axis=1).mean()
     coloured = int(np.count_nonzero(np.ptp(rgb, axis=1) > 40))
     assert drawn > 0.01 and coloured >= 100, (path, drawn, coloured)
+
+
+def rk4_misses(seg, params, substeps=40):
+    """Per interval of a collocated segment: the largest |q| and |q̇| miss at the next
+    node, and the held grippers' largest drift from the next node's (m), by fixed-step
+    RK4 (`substeps` per interval) on the bound forward dynamics from each node, with
+    Hermite-Simpson's quadratic effort interpolant: the independent replay that
+    climbot.model.resolution's CVODES estimate is checked against."""
+    model = model_for(params)
+    fd = model.forward_dynamics_function(seg.grasping)
+    held = ["abc".index(k) for k in seg.grasping]
+    out = []
+    for i in range((len(seg.t) - 1) // 2):
+        t0, h = seg.t[2 * i], seg.t[2 * i + 2] - seg.t[2 * i]
+        u0, um, u1 = seg.u[2 * i], seg.u[2 * i + 1], seg.u[2 * i + 2]
+
+        def f(x, t):
+            s = (t - t0) / h
+            u = u0 * (1 - s) * (1 - 2 * s) + um * 4 * s * (1 - s) + u1 * s * (2 * s - 1)
+            qdd = np.asarray(fd(x[:9], x[9:], u, np.zeros(3))[0]).ravel()
+            return np.concatenate([x[9:], qdd])
+
+        x, t, dt = np.concatenate([seg.q[2 * i], seg.qd[2 * i]]), t0, h / substeps
+        for _ in range(substeps):
+            k1 = f(x, t)
+            k2 = f(x + dt / 2 * k1, t + dt / 2)
+            k3 = f(x + dt / 2 * k2, t + dt / 2)
+            k4 = f(x + dt * k3, t + dt)
+            x, t = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt
+        end = seg.q[2 * i + 2]
+        drift = (np.asarray(model.grippers(x[:9])) - np.asarray(model.grippers(end)))[:, held]
+        out.append((np.abs(x[:9] - end).max(), np.abs(x[9:] - seg.qd[2 * i + 2]).max(),
+                    np.linalg.norm(drift, axis=0).max()))
+    return np.array(out)

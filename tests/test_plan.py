@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import assert_picture
+from conftest import assert_picture, rk4_misses
 from climbot.gait.stance import (HOME, PlanRules, Reach, Stance, Transition, blocking_site,
                                  parse_sites, transitions)
 from climbot.gait.steps import Site
@@ -253,6 +253,16 @@ def test_a_plan_past_an_unusable_site_holds_no_unusable_site_and_verifies(tmp_pa
             assert d.min() > 0.05
     rep = verify_file(tmp_path / "trajectory.csv")
     assert rep.passed, rep.max_relative
+    # between the samples: every step's misses in the summary are an RK4 replay's of
+    # the written file
+    record = json.loads((tmp_path / "summary.json").read_text())["resolution"]
+    assert [s["step"] for s in record["steps"]] == [seg.step for seg in traj.segments]
+    for seg, est in zip(traj.segments, record["steps"]):
+        replay = rk4_misses(seg, PARAMS)
+        assert est["intervals"] == len(replay)
+        assert est["q_miss"] == pytest.approx(replay[:, 0].max(), rel=1e-3, abs=1e-9)
+        assert est["qd_miss"] == pytest.approx(replay[:, 1].max(), rel=1e-3, abs=1e-8)
+        assert est["grasp_drift_m"] < 1e-8 and replay[:, 2].max() < 1e-6
     assert (tmp_path / "plan.md").read_text().count("\n| ") == len(steps) + 1
     assert_picture(tmp_path / "truss.png")
     data = json.loads((tmp_path / "summary.json").read_text())

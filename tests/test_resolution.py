@@ -15,8 +15,8 @@ import dataclasses
 import numpy as np
 import pytest
 
+from conftest import rk4_misses
 from climbot.gait.steps import paper_gait
-from climbot.model.dynamics import model_for
 from climbot.model.params import CollisionModel, Params
 from climbot.model.trajectory import Trajectory
 from climbot.sim.baseline import BaselineOptions, plan_baseline
@@ -27,37 +27,6 @@ from ocp.problem import GaitProblem, OCPOptions, gait_problem
 PARAMS = Params(collision=CollisionModel(enabled=False))
 GAIT = paper_gait(PARAMS)
 SCHEDULE = ("tau_d", "tau_e", "tau_d", "tau_d", "tau_d")
-
-
-def rk4_misses(seg, params, substeps=40):
-    """Per interval: the largest |q| and |q̇| miss at the next node, and the held
-    grippers' largest drift from the next node's (m)."""
-    model = model_for(params)
-    fd = model.forward_dynamics_function(seg.grasping)
-    held = ["abc".index(k) for k in seg.grasping]
-    out = []
-    for i in range((len(seg.t) - 1) // 2):
-        t0, h = seg.t[2 * i], seg.t[2 * i + 2] - seg.t[2 * i]
-        u0, um, u1 = seg.u[2 * i], seg.u[2 * i + 1], seg.u[2 * i + 2]
-
-        def f(x, t):
-            s = (t - t0) / h
-            u = u0 * (1 - s) * (1 - 2 * s) + um * 4 * s * (1 - s) + u1 * s * (2 * s - 1)
-            qdd = np.asarray(fd(x[:9], x[9:], u, np.zeros(3))[0]).ravel()
-            return np.concatenate([x[9:], qdd])
-
-        x, t, dt = np.concatenate([seg.q[2 * i], seg.qd[2 * i]]), t0, h / substeps
-        for _ in range(substeps):
-            k1 = f(x, t)
-            k2 = f(x + dt / 2 * k1, t + dt / 2)
-            k3 = f(x + dt / 2 * k2, t + dt / 2)
-            k4 = f(x + dt * k3, t + dt)
-            x, t = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt
-        end = seg.q[2 * i + 2]
-        drift = (np.asarray(model.grippers(x[:9])) - np.asarray(model.grippers(end)))[:, held]
-        out.append((np.abs(x[:9] - end).max(), np.abs(x[9:] - seg.qd[2 * i + 2]).max(),
-                    np.linalg.norm(drift, axis=0).max()))
-    return np.array(out)
 
 
 @pytest.fixture(scope="module")
