@@ -1,5 +1,7 @@
 """The closed chain: closed form (paper Eq. 1-2, generalised) against Newton."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from conftest import random_configuration
@@ -8,9 +10,11 @@ from hypothesis import strategies as st
 
 from climbot import home_pose
 from climbot.model.closure import (UnreachableError, close_chain_closed_form, close_chain_newton,
-                                   home_anchors, paper_coordinates)
-from climbot.model.dynamics import PAIRS
-from climbot.model.params import Truss
+                                   dependent_indices, home_anchors, paper_coordinates)
+from climbot.model.dynamics import PAIRS, SingularActiveSet
+from climbot.model.kinematics import jack_index, motor_index
+from climbot.model.params import Params, Truss
+from climbot.runtime.errors import InputError
 
 
 @pytest.mark.parametrize("pair", PAIRS)
@@ -67,6 +71,55 @@ def test_newton_reports_non_convergence(model):
 def test_closed_form_rejects_a_passive_jack(model):
     with pytest.raises(ValueError, match="use close_chain_newton"):
         close_chain_closed_form(model, "ab", home_anchors(Truss()), home_pose(), "F_a")
+
+
+def test_the_other_branch_is_returned_for_a_reference_on_its_side(model):
+    """With a reference whose chassis lies below the anchors' line, the closed form picks
+    Eq. 2's other root: the chassis below, the grasps still exact."""
+    q = home_pose()
+    anchors = home_anchors(Truss())
+    below = q.copy()
+    below[1] = -q[1]
+    out = close_chain_closed_form(model, "ab", anchors, below, "tau_e")
+    assert out[1] < 0
+    grip = np.asarray(model.grippers(out))
+    assert np.allclose(grip[:, :2].T.ravel(), anchors, atol=1e-12)
+
+
+def test_coinciding_anchors_are_unreachable(model):
+    with pytest.raises(UnreachableError, match="coincide"):
+        close_chain_closed_form(model, "ab", np.zeros(4), home_pose(), "tau_e")
+
+
+def test_the_chain_takes_exactly_one_passive_effort_and_four_unknowns(model):
+    with pytest.raises(InputError, match="exactly one passive effort"):
+        dependent_indices(())
+    with pytest.raises(InputError, match="at most one effort may be passive"):
+        dependent_indices(("tau_d", "tau_e"))
+    anchors = home_anchors(Truss())
+    with pytest.raises(ValueError, match="exactly four coordinates"):
+        close_chain_newton(model, "ab", anchors, home_pose(), unknowns=[0, 1, 2, 6, 7])
+    off = home_pose()
+    off[0] += 0.01  # a residual, so Newton needs its Jacobian: singular in a repeated column
+    with pytest.raises(SingularActiveSet, match="singular"):
+        close_chain_newton(model, "ab", anchors, off, unknowns=[0, 1, 7, 7])
+
+
+def test_home_pose_names_the_spacings_it_can_span():
+    """Retracted limbs of L1 + L2 = 0.2 m and b = 0.2 m span W in (0, 0.6) m."""
+    with pytest.raises(UnreachableError, match=r"W must lie in \(0\.0000, 0\.6000\) m"):
+        home_pose(Params(truss=Truss(W=1.0)))
+    wide = Params(robot=dataclasses.replace(Params().robot, b=0.9))
+    with pytest.raises(UnreachableError, match=r"W must lie in \(0\.5000, 1\.3000\) m"):
+        home_pose(dataclasses.replace(wide, truss=Truss(W=0.4)))
+
+
+def test_paper_coordinates_are_the_named_joints():
+    q = np.arange(1.0, 10.0) / 10
+    d1, d2, gamma, theta3, d3 = paper_coordinates(q)
+    assert (d1, d2, d3) == (q[jack_index("a")], q[jack_index("b")], q[jack_index("c")])
+    assert gamma == pytest.approx(2 * np.pi - q[motor_index("a")])
+    assert theta3 == pytest.approx(q[2] + q[motor_index("c")])
 
 
 def test_paper_coordinates_at_the_initial_state_of_eq_28():
