@@ -1,5 +1,8 @@
 """Dynamics invariants, each of which fails if the model is wrong."""
 
+import dataclasses
+import re
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -8,9 +11,11 @@ from conftest import PASSIVE_CHOICES, random_configuration, random_state
 import climbot
 from climbot import SingularActiveSet, forward_dynamics, home_pose, inverse_dynamics
 from climbot.model.closure import close_chain_newton
-from climbot.model.dynamics import PAIRS, moving_limb
+from climbot.model.dynamics import (PAIRS, moving_limb, normalise_pair, normalise_passive,
+                                    symbolic_model)
 from climbot.model.kinematics import EFFORTS
 from climbot.model.params import Params, RobotParams
+from climbot.runtime.errors import InputError
 
 
 def test_mass_matrix_is_symmetric_positive_definite(model):
@@ -120,6 +125,66 @@ def test_all_active_efforts_minimise_the_rated_effort(model):
     for passive in PASSIVE_CHOICES["ab"] + ("F_a", "F_b"):
         u = np.asarray(model.inverse_dynamics_function("ab", passive)(q, qd, qdd, np.zeros(3))[0])
         assert cost_all <= np.sum((u.ravel() / ratings) ** 2) + 1e-12
+
+
+def test_all_active_efforts_are_stationary_on_the_line_of_efforts_that_move_the_robot(model):
+    """Six efforts for five degrees of freedom: the efforts that produce one motion form
+    a line, and every one-passive solution lies on it.  The all-active efforts are the
+    minimum of sum((u/u_ref)^2) on that line: its gradient u / u_ref^2 is orthogonal to
+    the line's direction (measured: 2e-9 of the product of their norms at most)."""
+    rng = np.random.default_rng(11)
+    ratings = np.array(Params().limits.ratings())
+    for pair in PAIRS:
+        q, qd, qdd, _, _ = random_state(model, pair, rng)
+        u_all = np.asarray(model.inverse_dynamics_function(pair, ())(q, qd, qdd,
+                                                                     np.zeros(3))[0]).ravel()
+        for passive in PASSIVE_CHOICES[pair]:
+            u = np.asarray(model.inverse_dynamics_function(pair, passive)(
+                q, qd, qdd, np.zeros(3))[0]).ravel()
+            along = u - u_all
+            assert np.linalg.norm(along / ratings) > 1e-3  # a distinct point of the line
+            slope = (u_all / ratings ** 2) @ along
+            assert abs(slope) < 1e-6 * np.linalg.norm(u_all / ratings ** 2) * np.linalg.norm(
+                along), (pair, passive, slope)
+
+
+def test_the_forward_kkt_reactions_are_the_inverse_dynamics_reactions(model):
+    """Forward dynamics with both grasps rigid returns the grasp reactions; the inverse
+    dynamics of its own acceleration needs the same reactions (in sign too)."""
+    rng = np.random.default_rng(12)
+    for pair in PAIRS:
+        q, qd, _, _, passive = random_state(model, pair, rng)
+        u = rng.normal(size=6) * np.array(Params().limits.ratings()) * 0.1
+        u[EFFORTS.index(passive)] = 0.0
+        force = rng.normal(size=3)
+        qdd, lam = (np.asarray(v).ravel() for v in model.forward_dynamics_function(pair)(
+            q, qd, u, force))
+        u_back, lam_back, _ = (np.asarray(v).ravel() for v in
+                               model.inverse_dynamics_function(pair, passive)(q, qd, qdd,
+                                                                              force))
+        assert np.abs(lam).max() > 1.0  # the grasps carry load
+        np.testing.assert_allclose(lam_back, lam, rtol=1e-8, atol=1e-8)
+        np.testing.assert_allclose(u_back, u, rtol=1e-8, atol=1e-8)
+
+
+@pytest.mark.parametrize("call, words", [
+    (lambda: normalise_pair("a"), "grasping = 'a' is invalid"),
+    (lambda: normalise_pair("abc"), "grasping = 'abc' is invalid"),
+    (lambda: normalise_pair("aa"), "grasping = 'aa' is invalid"),
+    (lambda: normalise_passive(("tau_d", "tau_d")), "names a joint twice"),
+    (lambda: symbolic_model().end_effector("d"), "limb = 'd' is invalid"),
+    (lambda: symbolic_model().reduced_function("ab", ()), "exactly one passive effort"),
+    (lambda: symbolic_model().forward_dynamics_function("ab", ()), "exactly one passive"),
+])
+def test_bad_names_are_refused_naming_them(call, words):
+    with pytest.raises(InputError, match=re.escape(words)):
+        call()
+
+
+def test_grasp_functions_cannot_be_changed(model):
+    grasp = model.grasp("ab")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        grasp.pair = "bc"
 
 
 def _energy_drift(model, pair, q0, qd0):
