@@ -29,6 +29,7 @@ import os
 import random
 import re
 import shutil
+import signal
 import sqlite3
 import subprocess
 import sys
@@ -39,6 +40,22 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 TARGETS = Path(__file__).with_name("mutation.toml")
+
+
+def run_group(cmd: list, **kwargs) -> None:
+    """Run `cmd` in a process group of its own, and kill the whole group when it ends or
+    when this script stops (Ctrl-C, SIGTERM, an error): a mutant that makes its tests
+    loop would otherwise keep a core busy after the run is gone."""
+    proc = subprocess.Popen(cmd, start_new_session=True, **kwargs)
+    try:
+        code = proc.wait()
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    if code != 0:
+        raise subprocess.CalledProcessError(code, cmd)
 
 
 def targets() -> dict:
@@ -224,8 +241,8 @@ def run(name: str, out: Path, fresh: bool, sample: int | None = None, seed: int 
         raise SystemExit(f"error: the tests of {name} fail without a mutant:\n"
                          f"{baseline.stdout[-2000:]}")
     t0 = time.perf_counter()
-    subprocess.run(cr + ["exec", str((work / "cosmic-ray.toml").resolve()),
-                         str(session.resolve())], cwd=tree, env=env, check=True)
+    run_group(cr + ["exec", str((work / "cosmic-ray.toml").resolve()), str(session.resolve())],
+              cwd=tree, env=env)
     report = summarise(name, target, session, time.perf_counter() - t0)
     atomic_write_json(out / f"{name}.json", report)
     atomic_write_text(out / f"{name}.md", markdown(report))
@@ -245,6 +262,7 @@ def main(argv=None) -> int:
                     help="copy tests/ again and test the survivors again")
     ap.add_argument("--list", action="store_true", help="list the targets")
     args = ap.parse_args(argv)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # so run_group cleans up
     if args.list or not args.target:
         for name, t in known.items():
             print(f"{name:15s} {t['module']}  tests: {' '.join(t['tests'])}")
