@@ -317,11 +317,8 @@ class _EdgeCosts:
         if not todo:
             return False
         tasks = list(todo.values())
-        finished = (((task, _solve_transition(task)) for task in tasks)
-                    if self.workers <= 1 or len(tasks) <= 1
-                    else run_parallel(_solve_transition, tasks, self.workers))
         by_key = {task["key"]: rel for rel, task in todo.items()}
-        for task, record in finished:
+        for task, record in run_parallel(_solve_transition, tasks, self.workers):
             self.cache.put(task["key"], record)
             self.costs[by_key[task["key"]]] = record
             self.solved += 1

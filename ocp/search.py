@@ -49,7 +49,7 @@ from climbot.model.kinematics import EFFORTS
 from climbot.model.params import Params, params_to_dict
 from climbot.model.trajectory import Segment, Trajectory, integral
 from climbot.runtime.errors import InputError
-from climbot.runtime.pool import run_parallel, worker_environment
+from climbot.runtime.pool import run_parallel
 from climbot.runtime.progress import Progress
 from climbot.runtime.store import RecordStore, record_key
 from ocp.problem import OCPOptions, gait_problem
@@ -235,16 +235,7 @@ class Search:
                      f"J = {record['J']:.5f}, {record['iterations']} it, "
                      f"{record['solve_time_s']:.2f} s{flag}; ETA {eta:.0f} s")
 
-        if self.workers <= 1 or len(tasks) <= 1:
-            def in_process():
-                for task in tasks:
-                    with worker_environment():
-                        solved = _solve_one(task)
-                    yield task, solved
-            finished = in_process()
-        else:
-            finished = run_parallel(_solve_one, tasks, self.workers)
-        for task, (record, payload) in finished:
+        for task, (record, payload) in run_parallel(_solve_one, tasks, self.workers):
             self._store(tuple(task["schedule"]), record, _traj_from(payload))
             self.last_x = payload["x"]
             report(record)

@@ -604,10 +604,10 @@ def _solve_waves(todo_waves: list, arrived, base: Scenario, opts: SweepOptions,
                     _retried(client, run, starts, say)
                     arrived(_dask_record(fut, futures[fut]), done)
         return
-    if workers <= 1 or len(todo) <= 1:
-        for task in todo:
+    if workers <= 1 or len(todo) <= 1:  # in order, in this process: nothing to build first
+        for _, record in run_parallel(solve_point, todo, 1):
             done += 1
-            arrived(solve_point(task), done)
+            arrived(record, done)
         return
     try:  # built before the fork, so every worker inherits it
         if opts.track is not None:

@@ -37,12 +37,19 @@ def worker_environment():
 
 def run_parallel(fn, tasks: list, workers: int):
     """Yield (task, fn(task)) in the order they finish, on min(workers, len(tasks))
-    forked processes.
+    forked processes; with one worker or one task, in this process, in order, each
+    under `worker_environment` (so a task's result does not depend on where it ran).
 
     On any exception, an interrupt, or the caller leaving the loop, the workers are
     terminated at once and the pending tasks cancelled; what was yielded stays yielded.
     """
     if not tasks:
+        return
+    if workers <= 1 or len(tasks) <= 1:
+        for task in tasks:
+            with worker_environment():
+                result = fn(task)
+            yield task, result
         return
     pool = ProcessPoolExecutor(max_workers=min(workers, len(tasks)), initializer=_init_worker)
     try:
