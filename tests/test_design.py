@@ -70,16 +70,17 @@ def test_free_ends_problem_is_the_fixed_one_and_its_home_is_closures():
                        atol=1e-9)
 
 
-def reoptimum(prob, res, solver, space, start, value, gait=GAIT, schedule=PAPER_PASSIVE):
-    """J* of `prob` for the robot `start` with the one free parameter of `space` at
-    `value`: a warm re-solve from `res` (its motion and multipliers, solved for `start`)
-    that keeps `res`'s singularity margins, as a design round does."""
-    base = prob.prepare(schedule, start, gait, res.x, signs_from_start=True)
+def reoptimum(prob, res, solver, space, start, value):
+    """J* of `prob` (the paper's cycle and schedule) for the robot `start` with the one
+    free parameter of `space` at `value`: a warm re-solve from `res` (its motion and
+    multipliers, solved for `start`) that keeps `res`'s singularity margins, as a design
+    round does."""
+    base = prob.prepare(PAPER_PASSIVE, start, GAIT, res.x, signs_from_start=True)
     here = space.apply(start, np.array([value]))
-    prep = prob.prepare(schedule, here, gait, res.x, signs_from_start=True)
+    prep = prob.prepare(PAPER_PASSIVE, here, GAIT, res.x, signs_from_start=True)
     bounds = (prep.bounds[0], prep.bounds[1], base.bounds[2], base.bounds[3])
     r = solve(prob.transcription, model_for(here), here.limits, prep.p, bounds,
-              np.clip(res.x, bounds[0], bounds[1]), prep.times, schedule, prep.steps,
+              np.clip(res.x, bounds[0], bounds[1]), prep.times, PAPER_PASSIVE, prep.steps,
               prep.cycles, prep.config, solver=solver, multipliers=(res.lam_x, res.lam_g))
     assert r.valid, r.status
     return r.cost
