@@ -181,69 +181,121 @@ def _at_site(point, truss, tol: float = 1e-3) -> bool:
     return on_pole and abs(y - round(y / truss.h) * truss.h) < tol and y > -tol
 
 
-@styled
-def animate_cycle(traj: Trajectory, params, path: Path, frames_per_step: int = 12) -> Path:
-    """An animated GIF of the robot on the truss through the trajectory's steps: the
-    chassis in dark grey, each limb in its colour, holding grippers as filled squares and
-    a moving gripper as a hollow circle (world frame, m)."""
-    from matplotlib.animation import FuncAnimation, PillowWriter
-
+def _robot_frames(traj: Trajectory, params, per_step: int) -> list[tuple]:
+    """(segment, t, vertices 3x2, grippers 2x3, holding per limb) at per_step evenly
+    spaced samples of each step, world frame, m.  A gripper holds if its limb grasps in
+    the step, or, at the step's last sample, if it has reached a grasp site."""
     from climbot.model.dynamics import model_for
     from climbot.model.params import LIMBS
     model = model_for(params)
-    t = params.truss
     frames = []
     for seg in traj.segments:
-        idx = np.linspace(0, len(seg.t) - 1, frames_per_step).round().astype(int)
-        for i in idx:
+        for i in np.linspace(0, len(seg.t) - 1, per_step).round().astype(int):
             q = seg.q[i]
-            verts = np.asarray(model.vertices(q)).T
             g = np.asarray(model.grippers(q))
-            holding = [k in seg.grasping or (i == len(seg.t) - 1 and _at_site(g[:, j], t))
+            holding = [k in seg.grasping or (i == len(seg.t) - 1 and
+                                             _at_site(g[:, j], params.truss))
                        for j, k in enumerate(LIMBS)]
-            frames.append((seg, seg.t[i], verts, g, holding))
+            frames.append((seg, seg.t[i], np.asarray(model.vertices(q)).T, g, holding))
+    return frames
+
+
+def _robot_scene(ax, params, frames, pad: float = 0.08):
+    """The truss behind the robot on axes fitted to every frame; returns draw(frame),
+    which poses the chassis (grey), the limbs (their colours) and the grippers (filled
+    squares holding, hollow circles moving), and the artists it moves."""
+    from climbot.model.params import LIMBS
     pts = np.vstack([np.vstack([v, g.T]) for _, _, v, g, _ in frames])
-    pad = 0.08
-    x0, x1 = min(pts[:, 0].min(), 0.0) - pad, max(pts[:, 0].max(), t.W) + pad
+    x0, x1 = min(pts[:, 0].min(), 0.0) - pad, max(pts[:, 0].max(), params.truss.W) + pad
     y0, y1 = pts[:, 1].min() - pad, pts[:, 1].max() + pad
-    fig, ax = figure(figsize=(4.8, 1.5 + 4.2 * (y1 - y0) / (x1 - x0)))
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
     ax.grid(False)
     _draw_truss(ax, params, y0, y1)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
     chassis = plt.Polygon(frames[0][2], closed=True, facecolor="0.85",
                           edgecolor=CHASSIS_COLOUR, lw=2, zorder=2)
     ax.add_patch(chassis)
     limbs = [ax.plot([], [], lw=4, color=LIMB_COLOURS[k], solid_capstyle="round",
                      zorder=3)[0] for k in LIMBS]
     grips = [ax.plot([], [], ms=8, color=LIMB_COLOURS[k], zorder=4)[0] for k in LIMBS]
-    label = ax.set_title("")
+
+    def draw(frame):
+        _, _, verts, g, holding = frame
+        chassis.set_xy(verts)
+        for k, (line, grip) in enumerate(zip(limbs, grips)):
+            colour = LIMB_COLOURS[LIMBS[k]]
+            line.set_data([verts[k][0], g[0, k]], [verts[k][1], g[1, k]])
+            grip.set_data([g[0, k]], [g[1, k]])
+            grip.set_marker("s" if holding[k] else "o")
+            grip.set_markerfacecolor(colour if holding[k] else "white")
+            grip.set_markeredgecolor("black" if holding[k] else colour)
+        return chassis, *limbs, *grips
+    return draw, (x1 - x0, y1 - y0)
+
+
+def _robot_legend(fig, ncols: int = 3) -> None:
+    from climbot.model.params import LIMBS
     legend = [Line2D([], [], color=LIMB_COLOURS[k], lw=4, label=f"limb {k}") for k in LIMBS]
     legend += [Line2D([], [], ls="", marker="s", color="0.3", label="gripper holding"),
                Line2D([], [], ls="", marker="o", mfc="none", color="0.3",
                       label="gripper moving")]
-    fig.legend(handles=legend, loc="outside lower center", ncols=3, fontsize=7)
+    fig.legend(handles=legend, loc="outside lower center", ncols=ncols, fontsize=7)
 
-    def draw(n):
-        seg, time, verts, g, holding = frames[n]
-        chassis.set_xy(verts)
-        for k, (line, grip) in enumerate(zip(limbs, grips)):
-            line.set_data([verts[k][0], g[0, k]], [verts[k][1], g[1, k]])
-            grip.set_data([g[0, k]], [g[1, k]])
-            grip.set_marker("s" if holding[k] else "o")
-            grip.set_markerfacecolor(LIMB_COLOURS[LIMBS[k]] if holding[k] else "white")
-            grip.set_markeredgecolor("black" if holding[k] else LIMB_COLOURS[LIMBS[k]])
-        label.set_text(f"step {seg.step}: {', '.join(seg.grasping)} hold, passive "
-                       f"{seg.passive or 'none'}; t = {time:.2f} s")
-        return chassis, *limbs, *grips, label
 
-    anim = FuncAnimation(fig, draw, frames=len(frames), blit=False)
+def _frame_text(frame) -> str:
+    seg, time = frame[0], frame[1]
+    return (f"step {seg.step}: {', '.join(seg.grasping)} hold, passive "
+            f"{seg.passive or 'none'}; t = {time:.2f} s")
+
+
+@styled
+def animate_cycle(traj: Trajectory, params, path: Path, frames_per_step: int = 12) -> Path:
+    """An animated GIF of the robot on the truss through the trajectory's steps: the
+    chassis in dark grey, each limb in its colour, holding grippers as filled squares and
+    a moving gripper as a hollow circle (world frame, m)."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    frames = _robot_frames(traj, params, frames_per_step)
+    fig = plt.figure(layout="constrained")
+    ax = fig.add_subplot()
+    draw, (w, h) = _robot_scene(ax, params, frames)
+    fig.set_size_inches(4.8, 1.5 + 4.2 * h / w)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    label = ax.set_title("")
+    _robot_legend(fig)
+
+    def update(n):
+        label.set_text(_frame_text(frames[n]))
+        return *draw(frames[n]), label
+
+    anim = FuncAnimation(fig, update, frames=len(frames), blit=False)
     anim.save(path, writer=PillowWriter(fps=10))
     plt.close(fig)
     return Path(path)
+
+
+@styled
+def plot_filmstrip(traj: Trajectory, params, path: Path, text: str = "") -> Path:
+    """The robot at the start and at the end of each step, side by side (world frame,
+    m): a still of `animate_cycle`'s drawing, for a page that cannot play a GIF."""
+    ends = _robot_frames(traj, params, 2)
+    frames = ends[:1] + ends[1::2]
+    fig, axes = figure(1, len(frames), sharey=True)
+    for k, (ax, frame) in enumerate(zip(np.atleast_1d(axes), frames)):
+        draw, (w, h) = _robot_scene(ax, params, frames)
+        draw(frame)
+        seg = frame[0]
+        ax.set_title(("start" if k == 0 else f"end of step {seg.step}")
+                     + f", t = {frame[1]:.2f} s\n{', '.join(seg.grasping)} hold, passive "
+                     f"{seg.passive or 'none'}", fontsize=7)
+        ax.set_xlabel("x (m)")
+        if k == 0:
+            ax.set_ylabel("y (m)")
+    fig.set_size_inches(2.2 * len(frames), 2.2 * h / w + 1.6)
+    _robot_legend(fig, ncols=5)
+    title(fig, text or "The robot at the start and at the end of each step")
+    return save(fig, path)
 
 
 @styled
