@@ -57,8 +57,9 @@ def check_figure(fig) -> None:
     axes = _data_axes(fig)
     assert axes, "a figure with no data"
     assert fig.get_suptitle() or all(ax.get_title() for ax in axes)
-    for ax in axes:
-        assert ax.get_ylabel(), ax
+    for ax in axes:  # a panel sharing its neighbour's y axis, tick labels hidden, needs none
+        shown = any(t.get_visible() and t.get_text() for t in ax.yaxis.get_ticklabels())
+        assert ax.get_ylabel() or not shown, ax
         assert ax.get_title() or len(axes) == 1, ax
     columns = {}
     for ax in axes:
@@ -293,3 +294,18 @@ def test_the_animation_colours_each_limb_apart_from_the_chassis(cycle, tmp_path,
     # step 3's last sample: b has grasped 1:0.1, so all three hold
     assert last["holding"] == [True, True, True]
     assert first["ylim"][1] < 1.0
+
+
+def test_the_filmstrip_shows_each_step_end_with_the_grasp_made(cycle, tmp_path):
+    plots.plot_filmstrip(cycle, Params(), tmp_path / "strip.png")
+    fig = DRAWN[-1]
+    check_figure(fig)
+    axes = _data_axes(fig)
+    assert len(axes) == len(cycle.segments) + 1
+    assert [ax.get_title().split(",")[0] for ax in axes] == ["start"] + [
+        f"end of step {s.step}" for s in cycle.segments]
+    # at the end of step 1 gripper c has grasped 1:0.4: a filled square in c's colour
+    c = [line for line in axes[1].lines if line.get_marker() == "s"
+         and line.get_markerfacecolor() != "white"]
+    assert len(c) == 3
+    assert_picture(tmp_path / "strip.png")
