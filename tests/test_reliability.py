@@ -384,7 +384,8 @@ def test_a_control_period_that_would_not_fit_is_refused(flown, capsys, tmp_path)
 
 def test_a_first_step_that_diverges_leaves_only_a_summary(flown, capsys, tmp_path):
     """A payload of 1e9 kg: the loop diverges at once; the run says so, exit 1, and its
-    folder holds a summary.json saying nothing was flown (no traceback, no stale file)."""
+    folder holds a summary.json saying nothing was flown and its page saying so (no
+    traceback, no stale file)."""
     out = tmp_path / "o"
     out.mkdir()
     (out / "trajectory.csv").write_text("an earlier run's")
@@ -395,4 +396,6 @@ def test_a_first_step_that_diverges_leaves_only_a_summary(flown, capsys, tmp_pat
     assert "nothing was flown" in text.out
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "diverged" and summary["flown"] is False
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["report.html", "summary.json"]
+    page = (out / "report.html").read_text()
+    assert "FAILED" in page and "diverged" in page

@@ -39,8 +39,15 @@ def cycle(tmp_path_factory) -> Trajectory:
     from ocp.problem import OCPOptions
     out = tmp_path_factory.mktemp("cycle")
     optimise(PARAMS, paper_gait(PARAMS), OCPOptions(N=20), out, schedule=SCHEDULE,
-             progress=False, pictures=())
+             progress=False, pictures=("efforts.png",))
     return out / "trajectory.csv"
+
+
+def test_the_cycles_page_opens_in_a_browser(cycle):
+    """The main job's report.html, as `optimise` wrote it: its efforts figure shown, its
+    reports' tables whole, its verdicts those of its summary."""
+    from conftest import check_in_browser
+    assert check_in_browser(cycle.parent) == 1
 
 
 def _fast(**kw) -> TrackOptions:

@@ -64,4 +64,6 @@ def run(args) -> int:
         failed += not rep.passed
     if len(paths) > 1:
         print(f"verify: {len(paths) - failed} of {len(paths)} files passed")
+    from climbot.io.report_page import refresh_verified
+    refresh_verified(Path(args.target), paths)  # report.html: the verdicts just written
     return 1 if failed else 0

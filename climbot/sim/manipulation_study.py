@@ -115,6 +115,8 @@ def run_study(params: Params, scenario: ManipulationSetup, out: Path,
     summary["paper_claims"] = claims(summary)
     atomic_write_json(out / "summary.json", summary)
     plot_manipulation(results, out)
+    from climbot.io.report_page import write_report_page
+    write_report_page(out)
     return summary
 
 
