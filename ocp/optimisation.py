@@ -85,17 +85,27 @@ class OptimiseResult:
             atomic_write_text(out / "comparison.md",
                               comparison_markdown(rows, self.summary, list(self.steps)))
             atomic_write_text(out / "comparison.csv", comparison_csv(rows))
+        # the baselines are the paper's plan on this truss: drawn only beside a gait with
+        # the paper's steps (a planned climb has no baseline)
+        shown = variants if is_paper_cycle(self.gait, passive=False) else ()
         picked = {f"{v} baseline": _only(baselines[v], [((k - 1) % len(base_gait.steps)) + 1
                                                        for k in self.steps])
-                  for v in variants}
+                  for v in shown}
         picked[f"optimised ({schedule_label(self.schedule)})"] = self.trajectory
         if "efforts.png" in self.pictures:
             from climbot.io.plots import plot_efforts
-            plot_efforts(picked, out / "efforts.png", "Efforts: baselines against the "
-                                                      "optimised motion (zero where passive)")
+            what = (f"step {self.steps[0]}" if len(self.steps) == 1 else
+                    f"{len(self.steps)} steps")
+            plot_efforts(picked, out / "efforts.png",
+                         f"Efforts over {what}: " + ("the paper's baselines against the "
+                                                     "optimised motion" if shown else
+                                                     "the optimised motion")
+                         + f", J = {self.J:.4f} (zero where passive)")
         if "cycle.gif" in self.pictures:
             from climbot.io.plots import animate_cycle
             animate_cycle(self.trajectory, self.params, out / "cycle.gif")
+        from climbot.io.report_page import write_report_page
+        write_report_page(out)
 
 
 def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int | None = None,

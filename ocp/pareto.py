@@ -63,6 +63,15 @@ def check_front(x: str, y: str, points: int, large: bool = False) -> None:
     check_count("pareto points", points, "points", points, large)
 
 
+def _at_bounds(traj, step_time) -> dict:
+    """How many of a motion's steps last the shortest or the longest duration allowed
+    (within 1e-6 s): where an end of the front is held by the step-time bound."""
+    durations = [float(seg.t[-1] - seg.t[0]) for seg in traj.segments]
+    return {"steps": len(durations),
+            "steps_at_shortest": sum(abs(d - step_time[0]) < 1e-6 for d in durations),
+            "steps_at_longest": sum(abs(d - step_time[1]) < 1e-6 for d in durations)}
+
+
 def dominated(point: dict, front: list[dict], x: str, y: str) -> bool:
     """Some front point is no worse in both measures and better in one."""
     return any(p[x] <= point[x] + 1e-9 and p[y] <= point[y] + 1e-9
@@ -85,6 +94,8 @@ class ParetoResult:
         monotone: y never rises as x grows along the valid points.
         references: name -> measures of motions marked, with whether the front
             dominates them.
+        step_time: the shortest and longest step duration allowed, s (each end's record
+            counts its steps at either bound).
     """
 
     x: str
@@ -94,6 +105,7 @@ class ParetoResult:
     ends: dict
     monotone: bool
     references: dict
+    step_time: tuple = (0.1, 4.0)
 
     @property
     def valid_points(self) -> int:
@@ -111,7 +123,7 @@ class ParetoResult:
         return {"x": x, "y": y, "units": {x: UNITS[x], y: UNITS[y]},
                 "schedule": list(self.schedule), "points": self.points, "ends": self.ends,
                 "monotone": self.monotone, "references": self.references,
-                "valid_points": self.valid_points}
+                "valid_points": self.valid_points, "step_time": list(self.step_time)}
 
     def write(self, out: Path) -> None:
         """pareto.json, pareto.csv and pareto.png (the points' own files are written as
@@ -127,6 +139,8 @@ class ParetoResult:
         atomic_write_text(out / "pareto.csv", "\n".join(lines) + "\n")
         from climbot.io.plots import plot_pareto
         plot_pareto(summary, out / "pareto.png")
+        from climbot.io.report_page import write_report_page
+        write_report_page(out)
 
 
 def _check_point(record: dict, arrays) -> None:
@@ -202,35 +216,44 @@ class _Front:
         """Each eps of linspace(lo, hi, points) from the smallest up, warm-started from
         the last; a finished point is loaded from out/points/<tag><k>/ with its decision
         vector, so the next point starts where it would have in an uninterrupted run."""
-        from climbot.io.reports import run_summary, write_run
-        x, y, rows = self.x, self.y, []
-        for k, eps in enumerate(float(v) for v in np.linspace(lo, hi, points)):
-            folder = out / "points" / f"{tag}{k:02d}"
-            key = _key(self.params, self.gait, self.opts, x, y, eps, self.schedule)
-            store = RecordStore(folder, "pareto point", self.say)
-            hit = store.load(key, _check_point, name="point")
-            if hit is not None and hit[0].get("valid"):
-                rows.append(hit[0])
-                x0 = hit[1]["x"]
-                self.say(f"[{k + 1}/{points}] {x} <= {eps:.6g}: loaded")
-                continue
-            res, meas = self.solve(Objective(y, **{**self.loose, f"max_{x}": eps}), x0)
-            rec = {"k": k, "eps": eps, "key": key, "status": res.status, "valid": res.valid,
-                   "iterations": res.iterations, "solve_time_s": res.solve_time,
-                   **{f"nlp_{n}": v for n, v in (res.measures or {}).items()},
-                   **(meas or {})}
-            if res.valid:
-                x0 = res.x
-                write_run(folder, res.trajectory, run_summary(
-                    res.trajectory, self.params, "pareto",
-                    {"pareto": {"x": x, "y": y, "eps": eps},
-                     "schedule": list(self.schedule)}))
-            store.save(key, rec, {"x": res.x} if res.valid else None, name="point")
-            rows.append(rec)
-            self.say(f"[{k + 1}/{points}] {x} <= {eps:.6g}: {res.status}"
-                     + (f", {y} {meas[y]:.6g}, {x} {meas[x]:.6g}" if meas else "")
-                     + f"; {time.perf_counter() - t0:.0f} s")
+        rows: list = []
+        with self.say.task(f"pareto points{' (traced again)' if tag else ''}", points, 1,
+                           "point") as task:
+            for k, eps in enumerate(float(v) for v in np.linspace(lo, hi, points)):
+                x0 = self._point(k, eps, tag, x0, out, rows, task, points)
         return rows
+
+    def _point(self, k: int, eps: float, tag: str, x0, out: Path, rows: list,
+               task, points: int):
+        """Point k of a trace (loaded, or solved from x0 and stored); appended to rows;
+        the next point's start."""
+        from climbot.io.reports import run_summary, write_run
+        x, y = self.x, self.y
+        folder = out / "points" / f"{tag}{k:02d}"
+        key = _key(self.params, self.gait, self.opts, x, y, eps, self.schedule)
+        store = RecordStore(folder, "pareto point", self.say)
+        hit = store.load(key, _check_point, name="point")
+        if hit is not None and hit[0].get("valid"):
+            rows.append(hit[0])
+            task.set_total(task.total - 1)  # the ETA counts the solves only
+            self.say(f"[{k + 1}/{points}] {x} <= {eps:.6g}: loaded")
+            return hit[1]["x"]
+        res, meas = self.solve(Objective(y, **{**self.loose, f"max_{x}": eps}), x0)
+        rec = {"k": k, "eps": eps, "key": key, "status": res.status, "valid": res.valid,
+               "iterations": res.iterations, "solve_time_s": res.solve_time,
+               **{f"nlp_{n}": v for n, v in (res.measures or {}).items()},
+               **(meas or {})}
+        if res.valid:
+            x0 = res.x
+            write_run(folder, res.trajectory, run_summary(
+                res.trajectory, self.params, "pareto",
+                {"pareto": {"x": x, "y": y, "eps": eps},
+                 "schedule": list(self.schedule)}))
+        store.save(key, rec, {"x": res.x} if res.valid else None, name="point")
+        rows.append(rec)
+        task.advance(f"{x} <= {eps:.6g}: {res.status}"
+                     + (f", {y} {meas[y]:.6g}, {x} {meas[x]:.6g}" if meas else ""))
+        return x0
 
 
 def pareto_front(params: Params, gait: Gait, opts: OCPOptions, x: str, y: str, points: int,
@@ -257,7 +280,7 @@ def pareto_front(params: Params, gait: Gait, opts: OCPOptions, x: str, y: str, p
     check_front(x, y, points, large)
     out = Path(out)
     (out / "points").mkdir(parents=True, exist_ok=True)
-    say = Progress(progress, elapsed=False)
+    say = Progress(progress)
     t0 = time.perf_counter()
     front = _Front(params, gait, opts, x, y, step_time, say)
     front.choose_schedule(schedule, out, workers)
@@ -277,7 +300,9 @@ def pareto_front(params: Params, gait: Gait, opts: OCPOptions, x: str, y: str, p
     valid = sorted((r for r in rows if r["valid"]), key=lambda r: r[x])
     result = ParetoResult(
         x=x, y=y, schedule=front.schedule, points=rows,
-        ends={f"min_{y}": m_y, f"min_{x}": m_x},
+        ends={f"min_{y}": {**m_y, **_at_bounds(res_y.trajectory, step_time)},
+              f"min_{x}": {**m_x, **_at_bounds(res_x.trajectory, step_time)}},
+        step_time=tuple(step_time),
         monotone=all(b[y] <= a[y] + 1e-6 for a, b in zip(valid, valid[1:])),
         references={name: {**m, "dominated": dominated(m, valid, x, y)}
                     for name, m in (references or {}).items()})

@@ -45,6 +45,7 @@ from climbot.gait.schedules import actuators_of
 from climbot.gait.stance import (HOME, PlanRules, Reach, Stance, Transition, blocking_site,
                                  check_unusable, highest, transitions)
 from climbot.gait.steps import Gait, Site, Step, build_gait
+from climbot.io.markdown import markdown_table
 from climbot.model.closure import UnreachableError
 from climbot.model.collision import inside_polygon
 from climbot.model.params import Params, params_to_dict
@@ -292,6 +293,7 @@ class _EdgeCosts:
         self.costs: dict = {}
         self.solved = self.hits = 0
         self.failed: list = []
+        self.catalogue = None  # the progress Task of the transitions solved
 
     def of(self, t) -> dict:
         """The record of transition t's relative form (cost_edges first)."""
@@ -309,6 +311,9 @@ class _EdgeCosts:
             if record is not None:
                 self.costs[rel] = record
                 self.hits += 1
+                if not record["valid"]:  # failed in an earlier run: dropped all the same
+                    self.failed.append({"transition": record["transition"],
+                                        "status": record["status"]})
             elif rel not in todo:
                 todo[rel] = {"params": self.params, "opts": self.opts, "label": str(rel),
                              "key": key, "gaits": [transition_gait(self.params, self.reach,
@@ -325,7 +330,17 @@ class _EdgeCosts:
             if not record["valid"]:
                 self.failed.append({"transition": record["transition"],
                                     "status": record["status"]})
+            if self.catalogue is not None:
+                self.catalogue.advance(line=False)
         return True
+
+    def uncached(self, graph: dict) -> int:
+        """How many of the graph's relative transitions have no cost in the cache: the
+        most the search can have to solve (it stops at the first stance at the height)."""
+        rels = {t.relative()[0] for edges in graph.values() for t in edges}
+        return sum(self.cache.get(transition_key(self.params, self.opts, rel,
+                                                 self.popts.duration)) is None
+                   for rel in rels)
 
 
 def search_graph(params: Params, opts: OCPOptions, popts: PlanOptions,
@@ -346,6 +361,38 @@ def search_graph(params: Params, opts: OCPOptions, popts: PlanOptions,
         f"{', '.join(map(str, sorted(popts.unusable))) or 'none'}, {workers} worker(s)): "
         f"{len(graph)} stances reachable, {sum(map(len, graph.values()))} transitions")
     edges = _EdgeCosts(params, opts, popts, cache, reach, workers)
+    to_solve = edges.uncached(graph)
+    say(f"graph search: at most {len(graph)} stances to expand (the reachable graph) and "
+        f"{to_solve} transition OCPs to solve (the graph's transitions not in the cache; "
+        f"the search stops at the first stance at the height, so usually fewer)")
+    stances = say.task("graph search", len(graph), 1, "stance", bound=True)
+    # its rate is the mean since the search began: the transitions come in batches, one
+    # per expanded stance and each on a new pool, and a window of recent completions
+    # inside a batch would miss the gaps between them
+    edges.catalogue = say.task("transition catalogue", to_solve, workers, "transition",
+                               window=1 << 20, bound=True)
+    try:
+        stance, done = _dijkstra(graph, edges, popts, stances, say)
+    finally:
+        stances.close()
+        edges.catalogue.close()
+    path, costs_on = _path_to(done["back"], stance)
+    if edges.failed:
+        first = ", ".join(f"{f['transition']} ({f['status']})" for f in edges.failed[:3])
+        say(f"graph search: {len(edges.failed)} transition(s) failed, their edges dropped "
+            f"(all listed in plan.md): {first}{', ...' if len(edges.failed) > 3 else ''}")
+    return GraphPlan(path, costs_on, done["dist"][stance], stance, len(done["stances"]),
+                     len(graph), edges.solved, edges.hits, edges.failed,
+                     time.perf_counter() - t0)
+
+
+def _dijkstra(graph: dict, edges: "_EdgeCosts", popts: PlanOptions, stances, say):
+    """(the goal stance, {"dist", "back", "stances"}): Dijkstra from home to the first
+    stance popped at the height (module doc); `stances` counts the expansions.
+
+    Raises:
+        NoPlan: every path to the height has a transition whose OCP failed.
+    """
     dist = {HOME: 0.0}
     back: dict = {}
     heap = [(0.0, str(HOME), HOME)]
@@ -357,9 +404,14 @@ def search_graph(params: Params, opts: OCPOptions, popts: PlanOptions,
         done.add(stance)
         if stance.reaches(popts.to_height):
             break
+        stances.advance(line=False)
         if edges.cost_edges(graph[stance]):
-            say(f"expanded {len(done)} stances (at J {g:.4f}: {stance}); "
-                f"{edges.solved} transitions solved, {edges.hits} from the cache")
+            cat = edges.catalogue
+            say(f"graph search: expanded {len(done)} of at most {len(graph)} stances "
+                f"(frontier {len(heap)}; at J {g:.4f}: {stance}); transitions "
+                f"{cat.done} of at most {cat.total} solved, {cat.counts()} (if all were "
+                f"needed), {edges.hits} from the cache, "
+                f"{len(edges.failed)} failed")
         for t in graph[stance]:
             rec = edges.of(t)
             if not rec["valid"]:
@@ -378,9 +430,7 @@ def search_graph(params: Params, opts: OCPOptions, popts: PlanOptions,
                      f"the highest stance reached is ({top}); "
                      f"{len(edges.failed)} transitions failed ({why or 'none'}; see the "
                      f"transition cache)")
-    path, costs_on = _path_to(back, stance)
-    return GraphPlan(path, costs_on, dist[stance], stance, len(done), len(graph),
-                     edges.solved, edges.hits, edges.failed, time.perf_counter() - t0)
+    return stance, {"dist": dist, "back": back, "stances": done}
 
 
 def _path_to(back: dict, stance) -> tuple[list, list]:
@@ -457,6 +507,8 @@ class PlanResult:
         if "climb.gif" in self.pictures:
             from climbot.io.plots import animate_cycle
             animate_cycle(traj, self.params, out / "climb.gif")
+        from climbot.io.report_page import write_report_page
+        write_report_page(out)
 
 
 def plan_climb(params: Params, opts: OCPOptions, popts: PlanOptions, out: Path,
@@ -492,7 +544,7 @@ def plan_climb(params: Params, opts: OCPOptions, popts: PlanOptions, out: Path,
                       "unusable": sorted(str(s) for s in popts.unusable),
                       "rules": asdict(popts.rules)}}
     optimised = optimise(params, gait, opts, out, workers=workers, policy=policy,
-                         progress=progress,
+                         progress=say.child("sequence: "),
                          pictures=tuple(p for p in pictures if p == "efforts.png"),
                          extra=extra)
     result = PlanResult(graph_plan, optimised, popts, params, gait, tuple(pictures))
@@ -503,20 +555,21 @@ def plan_climb(params: Params, opts: OCPOptions, popts: PlanOptions, out: Path,
 def plan_markdown(summary: dict, graph_plan: GraphPlan, popts: PlanOptions) -> str:
     """plan.md: the chosen sequence as a table, with the search's figures."""
     steps = {s["step"]: s for s in summary["steps"]}
-    rows = ["| step | moving limb | from | to | grasping | passive | J | edge J (ends free, "
-            "all active) | duration (s) |", "|---|---|---|---|---|---|---|---|---|"]
+    rows = []
     for st, t, edge in zip(summary["gait"]["steps"], graph_plan.transitions, graph_plan.costs):
         s = steps[st["step"]]
-        rows.append(f"| {st['step']} | {t.limb} | {st['release'] or 'free'} | {st['target']} | "
-                    f"{st['grasping']} | {s['passive'] or 'none'} | {s['J']:.4f} | {edge:.4f} | "
-                    f"{st['duration']:g} |")
+        rows.append([st["step"], t.limb, st["release"] or "free", st["target"], st["grasping"],
+                     s["passive"] or "none", f"{s['J']:.4f}", f"{edge:.4f}",
+                     f"{st['duration']:g}"])
+    table = markdown_table(["step", "moving limb", "from", "to", "grasping", "passive", "J",
+                            "edge J (ends free, all active)", "duration (s)"], rows)
     p = summary["plan"]
     best = summary["best"]
     lines = [
         f"# Climb to {popts.to_height:g} m", "",
         f"Goal stance: {p['goal']}. Unusable sites: "
         f"{', '.join(p['unusable']) or 'none'}.", "",
-        *rows, "",
+        table, "",
         f"Sequence J = {summary['cycle']['J']:.6f} (one OCP, free switch poses, passive "
         f"joints searched: {summary['search']['policy']}, {summary['search']['solves']} "
         f"solves; IPOPT {best['status']}).",
@@ -526,6 +579,11 @@ def plan_markdown(summary: dict, graph_plan: GraphPlan, popts: PlanOptions) -> s
         f"Graph search: {p['stances_in_graph']} stances reachable, {p['states_expanded']} "
         f"expanded, {p['transitions_solved']} transitions solved, {p['cache_hits']} from the "
         f"cache, {len(p['transitions_failed'])} failed; {p['search_time_s']:.1f} s.", ""]
+    if p["transitions_failed"]:
+        lines += ["Failed transitions (their OCPs gave no valid solution, so their edges were "
+                  "dropped):", "",
+                  *(f"- {f['transition']}: {f['status']}" for f in p["transitions_failed"]),
+                  ""]
     return "\n".join(lines)
 
 

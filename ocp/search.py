@@ -205,8 +205,10 @@ class Search:
                  f"{record['iterations']} iterations, {record['solve_time_s']:.2f} s")
         return record
 
-    def solve_batch(self, schedules: list[tuple], want_x: bool = False) -> list[dict]:
-        """Records of `schedules` (loaded, or solved warm from the relaxation)."""
+    def solve_batch(self, schedules: list[tuple], want_x: bool = False,
+                    phase: str = "candidates") -> list[dict]:
+        """Records of `schedules` (loaded, or solved warm from the relaxation); `phase`
+        names the batch in the progress."""
         todo = []
         for s in schedules:
             if s in self.results:
@@ -222,23 +224,14 @@ class Search:
                      f"{self.folder}")
         x0 = None if self.x_relax is None else self.x_relax.tolist()
         tasks = [self._task(s, x0, want_x) for s in todo]
-        done, solving = 0, 0.0
-
-        def report(record):
-            nonlocal done, solving
-            done += 1
-            self.solved += 1
-            solving += record["solve_time_s"]  # solves only: a build is paid once
-            eta = solving / done * (len(tasks) - done) / min(self.workers, len(tasks))
-            flag = "" if record["valid"] else "  (not valid)"
-            self.say(f"[{done}/{len(tasks)}] {record['label']}: {record['status']}, "
-                     f"J = {record['J']:.5f}, {record['iterations']} it, "
-                     f"{record['solve_time_s']:.2f} s{flag}; ETA {eta:.0f} s")
-
-        for task, (record, payload) in run_parallel(_solve_one, tasks, self.workers):
-            self._store(tuple(task["schedule"]), record, _traj_from(payload))
-            self.last_x = payload["x"]
-            report(record)
+        with self.say.task(phase, len(tasks), self.workers, "candidate") as bar:
+            for task, (record, payload) in run_parallel(_solve_one, tasks, self.workers):
+                self._store(tuple(task["schedule"]), record, _traj_from(payload))
+                self.last_x = payload["x"]
+                self.solved += 1
+                flag = "  (not valid)" if not record["valid"] else ""
+                bar.advance(f"{record['label']}: {record['status']}, J = {record['J']:.5f}, "
+                            f"{record['iterations']} it, {record['solve_time_s']:.2f} s{flag}")
         return [self.results[s][0] for s in schedules]
 
     def best(self, schedules=None):
@@ -355,7 +348,7 @@ def _enumerate(search: Search, design_space: str) -> list[tuple]:
     order = [s for s in itertools.product(*per_step) if any(s)]
     need_x = any(search._cached(s) is None for s in order)
     search.solve_relaxation(need_x)
-    search.solve_batch(order)
+    search.solve_batch(order, phase=f"candidates (all {len(order)} schedules)")
     if design_space == "extended":
         order.append(tuple("" for _ in steps))
     return order
@@ -377,9 +370,11 @@ def _local_search(search: Search, design_space: str, policy: str) -> list[tuple]
         search.say(f"the relaxation failed ({search.relaxation['status']}): starting "
                    f"from the reference schedule {schedule_label(incumbent)}")
     order = [incumbent]
-    search.solve_batch([incumbent])
+    search.solve_batch([incumbent], phase="candidates (the starting schedule)")
+    rounds = 0
     while policy == "neighbourhood":
-        moved = _flip_round(search, per_step, incumbent, order)
+        rounds += 1
+        moved = _flip_round(search, per_step, incumbent, order, rounds)
         if moved is None:
             break
         incumbent = moved
@@ -389,8 +384,8 @@ def _local_search(search: Search, design_space: str, policy: str) -> list[tuple]
     return order
 
 
-def _flip_round(search: Search, per_step: list, incumbent: tuple, order: list
-                ) -> tuple | None:
+def _flip_round(search: Search, per_step: list, incumbent: tuple, order: list,
+                number: int = 1) -> tuple | None:
     """Solve every one-step flip of the incumbent not yet taken (appending to order), and
     their merge when several steps gain; the new incumbent, or None where none gains."""
     flips = [incumbent[:k] + (c,) + incumbent[k + 1:]
@@ -401,19 +396,23 @@ def _flip_round(search: Search, per_step: list, incumbent: tuple, order: list
         return None
     order += flips
     here = search.results[incumbent][0]
-    better = [f for f, r in zip(flips, search.solve_batch(flips))
+    better = [f for f, r in zip(flips, search.solve_batch(
+        flips, phase=f"candidates (search round {number}: one-step flips)"))
               if r["valid"] and (not here["valid"] or r["J"] < here["J"])]
     if len(better) > 1:  # the improving flips are in different steps: try them all
         merged = tuple(next((f[k] for f in better if f[k] != incumbent[k]), c)
                        for k, c in enumerate(incumbent))
         if merged not in order:
             order.append(merged)
-            search.solve_batch([merged])
+            search.solve_batch([merged], phase=f"candidates (search round {number}: "
+                                               f"the improving flips merged)")
     rec, _ = search.best(order)
     if rec is None or tuple(rec["schedule"]) == incumbent:
         return None
     incumbent = tuple(rec["schedule"])
-    search.say(f"moved to {schedule_label(incumbent)}, J = {rec['J']:.5f}")
+    search.say(f"search round {number}: moved to {schedule_label(incumbent)}, the least J "
+               f"solved so far, {rec['J']:.5f} (a candidate's NLP optimum; the result is the "
+               f"least whose limbs also keep apart between the samples)")
     return incumbent
 
 

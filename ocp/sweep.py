@@ -134,8 +134,10 @@ class SweepOptions:
 
     Attributes:
         ocp: the OCP options passed through (N, design space, ...).
-        schedules: "search" (the 32 schedules and the relaxation, as `optimise`)
-            or "paper" (the paper's schedule only: one solve per point).
+        schedules: "search" (the neighbourhood search of `optimise`, `ocp.search`: the
+            relaxation, its rounding and one-step flips while they gain: 7 to 15
+            solves per point on the paper's cycle) or "paper" (the paper's schedule
+            only: one solve per point).
         point_time_limit: wall seconds per point; solves stop there (IPOPT's
             max_wall_time), and the point is recorded as "timeout".
         track: fly this trajectory at every point instead of optimising (None).
@@ -397,7 +399,9 @@ class SweepResult:
         out = Path(out)
         columns = TRACK_COLUMNS if self.tracking else RESULT_COLUMNS
         atomic_write_text(out / "sweep.csv", sweep_csv(self.records, list(self.axes), columns))
+        from climbot.io.report_page import write_report_page
         if not pictures:
+            write_report_page(out)
             return
         if self.tracking:
             from climbot.io.plots import plot_track_sweep
@@ -405,6 +409,7 @@ class SweepResult:
         else:
             from climbot.io.plots import plot_sweep
             plot_sweep(self.records, list(self.axes), out, schedule_label(PAPER_PASSIVE))
+        write_report_page(out)
 
 
 def check_grid(axes: dict, large: bool = False) -> int:
@@ -446,7 +451,7 @@ def run_sweep(base: Scenario, axes: dict, opts: SweepOptions, out: Path, workers
     """
     out = Path(out)
     grid, points = grid_points(base, axes, opts, large)
-    say = Progress(progress, elapsed=False)
+    say = Progress(progress)
     names = list(axes)
     keys = [point_key(p, opts, {k: v for k, v in g.items() if k in TRACK_AXES})
             for p, g in zip(points, grid)]
@@ -470,18 +475,20 @@ def run_sweep(base: Scenario, axes: dict, opts: SweepOptions, out: Path, workers
                 "scenario": points[i], "values": grid[i], "sweep": opts, "key": keys[i],
                 "out": str(out), "warm_from": None if n is None else keys[n]})
     todo = [t for w in todo_waves for t in w]
-    t_start = time.perf_counter()
     if len(todo) < len(points):
         say(f"sweep: {len(points) - len(todo)} of {len(points)} points loaded from {out}")
+    task = say.task("sweep points", len(todo), 1 if scheduler else workers, "point")
 
     def arrived(record, done):
         records[record["key"]] = record
         store.save(record["key"], record)
         atomic_write_text(out / "sweep.csv", sweep_csv([records[k] for k in keys
                                                         if k in records], names, columns))
-        say.bar(done, len(todo), f"{_point_line(record, names, opts)}", t_start)
+        task.advance(_point_line(record, names, opts),  # a Dask point's start is unknown
+                     duration=None if scheduler else record.get("solve_time_s"))
 
-    _solve_waves(todo_waves, arrived, base, opts, workers, scheduler, client, say)
+    with task:
+        _solve_waves(todo_waves, arrived, base, opts, workers, scheduler, client, task)
     result = SweepResult([records[k] for k in keys], dict(axes), opts.track is not None)
     result.write(out, pictures)
     return result
@@ -586,9 +593,12 @@ def _retried(client, run: str, starts: dict, say) -> None:
 
 
 def _solve_waves(todo_waves: list, arrived, base: Scenario, opts: SweepOptions,
-                 workers: int, scheduler, client, say) -> None:
+                 workers: int, scheduler, client, task) -> None:
     """Solve the tasks wave by wave, on Dask, serially or on the pool; `arrived(record,
-    done)` takes each record as it comes."""
+    done)` takes each record as it comes; the progress `task` begins once the solving
+    starts (after the shared build, which its ETA leaves out), and its lines say which
+    Dask points were retried."""
+    say = task.say
     done = 0
     todo = [t for w in todo_waves for t in w]
     if scheduler:
@@ -604,12 +614,10 @@ def _solve_waves(todo_waves: list, arrived, base: Scenario, opts: SweepOptions,
                     _retried(client, run, starts, say)
                     arrived(_dask_record(fut, futures[fut]), done)
         return
-    if workers <= 1 or len(todo) <= 1:  # in order, in this process: nothing to build first
-        for _, record in run_parallel(solve_point, todo, 1):
-            done += 1
-            arrived(record, done)
+    if not todo:
         return
-    try:  # built before the fork, so every worker inherits it
+    try:  # built first (before the fork, so every worker inherits it; cached in this
+        # process for a serial run), so that the ETA counts the solves only
         if opts.track is not None:
             from climbot.sim.track import prepare
             prepare(opts.track.trajectory, opts.track.model, opts.track.options)
@@ -619,6 +627,12 @@ def _solve_waves(todo_waves: list, arrived, base: Scenario, opts: SweepOptions,
                          base.params.collision)
     except ScenarioError:
         pass  # the base point itself may be unreachable; its record will say so
+    task.begin()
+    if workers <= 1 or len(todo) <= 1:  # in order, in this process
+        for _, record in run_parallel(solve_point, todo, 1):
+            done += 1
+            arrived(record, done)
+        return
     for wave in todo_waves:
         for _, record in run_parallel(solve_point, wave, workers):
             done += 1

@@ -108,6 +108,25 @@ def assert_picture(path, min_px: int = 300) -> None:
     assert drawn > 0.01 and coloured >= 100, (path, drawn, coloured)
 
 
+def assert_tables(folder, at_least: int = 1) -> int:
+    """Every markdown table of every `*.md` under `folder` has, in each row, as many cells
+    as its header (a `|` inside a cell that is not escaped adds one), and a rule row of
+    as many; at least `at_least` tables in all.  Returns how many there were."""
+    from pathlib import Path
+
+    from climbot.io.markdown import table_columns, tables
+    count = 0
+    for path in sorted(Path(folder).rglob("*.md")):
+        for table in tables(path.read_text()):
+            width = table_columns(table[0])
+            assert set(table[1].strip().strip("|").split("|")) == {"---"}, (path, table[1])
+            for line in table:
+                assert table_columns(line) == width, (path, table[0], line)
+            count += 1
+    assert count >= at_least, (folder, count)
+    return count
+
+
 def rk4_misses(seg, params, substeps=40):
     """Per interval of a collocated segment: the largest |q| and |q̇| miss at the next
     node, and the held grippers' largest drift from the next node's (m), by fixed-step
@@ -140,3 +159,237 @@ def rk4_misses(seg, params, substeps=40):
         out.append((np.abs(x[:9] - end).max(), np.abs(x[9:] - seg.qd[2 * i + 2]).max(),
                     np.linalg.norm(drift, axis=0).max()))
     return np.array(out)
+
+
+# -- report.html: the page's own checks, and headless Chromium -------------------------
+
+CHROMIUM = "/usr/bin/chromium"
+"""Debian's Chromium (`apt-get install chromium`; .ci/run installs it)."""
+
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                 "--no-first-run", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync"]
+
+
+def _parse_page(text: str) -> dict:
+    """The parts of a report.html the checks read: every src and href, every table as
+    rows of cell counts, and the verdict rows {what: (verdict, state)}."""
+    from html.parser import HTMLParser
+
+    class Page(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.refs, self.tables, self.verdicts, self.overall = [], [], {}, None
+            self.row, self.cell, self.state, self.tags = None, None, None, []
+            self.verdict_table = None
+
+        def handle_starttag(self, tag, attrs):
+            attrs = dict(attrs)
+            self.tags.append(tag)
+            for name in ("src", "href"):
+                if name in attrs:
+                    self.refs.append((tag, name, attrs[name]))
+            if tag == "table":
+                self.tables.append([])
+            elif tag == "tr":
+                self.row = []
+                self.tables[-1].append(self.row)
+            elif tag in ("td", "th"):
+                self.cell = ""
+            elif tag == "span" and self.cell is not None:
+                self.state = attrs.get("class")
+            elif tag == "p" and "overall" in attrs.get("class", ""):
+                self.overall = attrs["class"].split()[-1]
+            elif tag == "div" and attrs.get("class") == "verdicts":
+                self.verdict_table = len(self.tables)  # the next table
+
+        def handle_endtag(self, tag):
+            if tag in ("td", "th") and self.row is not None:
+                self.row.append((self.cell, self.state))
+                self.cell, self.state = None, None
+
+        def handle_data(self, data):
+            if self.cell is not None:
+                self.cell += data
+
+    parser = Page()
+    parser.feed(text)
+    rows = [] if parser.verdict_table is None else parser.tables[parser.verdict_table][1:]
+    parser.verdicts = {row[0][0]: (row[1][0], row[1][1]) for row in rows}
+    return {"refs": parser.refs, "tables": [[len(r) for r in t] for t in parser.tables],
+            "verdicts": parser.verdicts, "overall": parser.overall, "tags": parser.tags}
+
+
+SUCCESS = ("ok", "climbed", "Solve_Succeeded")
+"""The statuses a page may show as a success: a run's, a sweep point's, IPOPT's."""
+
+
+def assert_verdicts_match(page, parsed: dict) -> None:
+    """The verdicts of report.html `page` (parsed) are those of the files beside it: the
+    summary's status (and reason), the best solve's IPOPT status and climbot's checks, a
+    flight's climb, verify.json's verdict, a sweep's count of points per status in
+    sweep.csv, a design's status, a Pareto front's valid points; the page says FAILED
+    exactly when one of them failed."""
+    import csv
+    import json
+    folder = page.parent
+    verdicts, failed = parsed["verdicts"], []
+
+    def expect(what, good, starts=None):
+        text, state = verdicts[what]
+        assert state == ("pass" if good else "fail"), (page, what, text, state)
+        assert starts is None or text.startswith(starts), (page, what, text, starts)
+        failed.extend([] if good else [what])
+
+    if (folder / "summary.json").is_file():
+        summary = json.loads((folder / "summary.json").read_text())
+        if "status" in summary:
+            expect("status", summary["status"] in SUCCESS, summary["status"])
+            assert summary.get("reason", "") in verdicts["status"][0]
+        if "status" in summary.get("best", {}):
+            best = summary["best"]  # IPOPT's own success flag, where recorded
+            expect("solver status", best.get("success", best["status"] in SUCCESS),
+                   best["status"])
+            expect("climbot's checks of the solve", summary["best"]["valid"])
+        if "climbed" in summary:
+            expect("flown", summary["climbed"], "yes")
+        if "capsules_overlap" in summary.get("clearance", {}):
+            overlap = summary["clearance"]["capsules_overlap"]
+            if summary["params"]["collision"]["enabled"]:
+                expect("limbs apart", not overlap)
+            else:  # the run let them overlap: said, not a failure
+                assert verdicts["limbs apart"][1] == ("warn" if overlap else "pass")
+        if "actuators" in summary.get("actuators", {}):
+            expect("actuators within their limits", not any(
+                a["over_limit"] for a in summary["actuators"]["actuators"].values()))
+    verified, trajectory = folder / "verify.json", folder / "trajectory.csv"
+    if verified.is_file() and trajectory.is_file() and (
+            verified.stat().st_mtime_ns < trajectory.stat().st_mtime_ns):
+        assert verdicts["verify (MuJoCo replay)"][1] == "warn"  # of an earlier trajectory
+    elif verified.is_file():
+        passed = json.loads(verified.read_text())["passed"]
+        expect("verify (MuJoCo replay)", passed, "passed" if passed else "FAILED")
+    if (folder / "sweep.csv").is_file() and not (folder / "summary.json").is_file():
+        rows = list(csv.DictReader((folder / "sweep.csv").open()))
+        text, state = verdicts["points"]
+        good = sum(r["status"] in SUCCESS for r in rows)
+        assert text.startswith(f"{good} of {len(rows)} "), (page, text)
+        for status in {r["status"] for r in rows}:
+            assert f"{sum(r['status'] == status for r in rows)} {status}" in text
+        assert state == ("pass" if good == len(rows) else "warn" if good else "fail")
+        failed.extend([] if good else ["points"])
+    if (folder / "design.json").is_file():
+        design = json.loads((folder / "design.json").read_text())
+        expect("design status", design["status"] == "ok", design["status"])
+        if "reproduced" in design:
+            expect("design reproduced by its fixed-design solve", design["reproduced"])
+    if (folder / "pareto.json").is_file():
+        front = json.loads((folder / "pareto.json").read_text())
+        expect("valid points", all(p["valid"] for p in front["points"]))
+    assert (parsed["overall"] == "fail") == bool(failed), (page, parsed["overall"], failed)
+
+
+def check_report_page(page) -> dict:
+    """`page` (a report.html) is self-contained and whole: no src or href leaves the
+    folder (no scheme, no absolute path) but the images' data: URIs, each of which
+    decodes to a valid PNG or GIF of its own type; every link names a file or folder
+    that exists; every table's rows have as many cells as its header; it has no <script>
+    and no external style; the markdown reports it renders have consistent tables
+    (`assert_tables`); and its verdicts are the files' (`assert_verdicts_match`).  Returns
+    the parsed page (`_parse_page`)."""
+    import base64
+    import io
+    from pathlib import Path
+    from urllib.parse import unquote
+
+    from PIL import Image
+    page = Path(page)
+    parsed = _parse_page(page.read_text())
+    for tag, _, value in parsed["refs"]:
+        if tag == "img":
+            head, _, data = value.partition(",")
+            assert head in ("data:image/png;base64", "data:image/gif;base64"), (page, head)
+            img = Image.open(io.BytesIO(base64.b64decode(data, validate=True)))
+            img.verify()
+            assert img.format == head[len("data:image/"):-len(";base64")].upper()
+            continue
+        assert ":" not in value and not value.startswith(("/", "\\")), (page, tag, value)
+        assert (page.parent / unquote(value)).exists(), (page, value)
+    assert not {"script", "link", "iframe", "object"} & set(parsed["tags"]), page
+    for table in parsed["tables"]:
+        assert len(set(table)) == 1, (page, table)
+    if list(page.parent.glob("*.md")):
+        assert_tables(page.parent)
+    assert_verdicts_match(page, parsed)
+    return parsed
+
+
+def check_in_browser(folder) -> int:
+    """Open every report.html at or below `folder` in headless Chromium (Playwright,
+    Debian's /usr/bin/chromium): after `check_report_page`, the page loads with no console
+    error and no page error, requests nothing but itself, every image is complete with a
+    natural width, and its screenshot (the top SHOT_HEIGHT px) is not blank
+    (`assert_picture`).  Skips when Chromium or Playwright is missing, and fails instead
+    when CI is set.  Returns how many pages it opened."""
+    import tempfile
+    from pathlib import Path
+    pages = sorted(Path(folder).rglob("report.html"))
+    assert pages, f"no report.html in {folder}"
+    for page in pages:
+        check_report_page(page)
+    missing = None
+    if not Path(CHROMIUM).is_file():
+        missing = f"{CHROMIUM} is not installed (apt-get install chromium)"
+    else:
+        try:
+            import playwright.sync_api  # noqa: F401
+        except ImportError:
+            missing = "the playwright package is missing (pip install '.[test]')"
+    if missing:
+        if os.environ.get("CI"):
+            pytest.fail(f"CI needs the browser check: {missing}")
+        pytest.skip(missing)
+    from playwright.sync_api import sync_playwright
+    # one browser per call, closed before it returns: no process outlives the check
+    with sync_playwright() as pw, tempfile.TemporaryDirectory() as shots:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            for k, page in enumerate(pages):
+                _open_in(browser, page, Path(shots) / f"{k}.png")
+        finally:
+            browser.close()
+    return len(pages)
+
+
+SHOT_HEIGHT = 2400
+"""The screenshot's height at most, px: the verdicts, numbers and first figures (a
+whole page of figures is many times this, and slow to decode)."""
+
+
+def _open_in(browser, path, shot) -> None:
+    url = path.resolve().as_uri()
+    tab = browser.new_page(viewport={"width": 1200, "height": 900})
+    errors, elsewhere = [], []
+    tab.on("console", lambda msg: errors.append(msg.text) if msg.type == "error" else None)
+    tab.on("pageerror", lambda exc: errors.append(str(exc)))
+
+    def only_the_page(route):
+        if route.request.url == url:
+            route.continue_()
+        else:
+            elsewhere.append(route.request.url)
+            route.abort()
+
+    tab.route("**/*", only_the_page)
+    tab.goto(url, wait_until="load")
+    images = tab.evaluate("Array.from(document.images, i => [i.alt, i.complete, "
+                          "i.naturalWidth])")
+    broken = [alt for alt, complete, width in images if not (complete and width > 0)]
+    height = min(SHOT_HEIGHT, tab.evaluate("document.documentElement.scrollHeight"))
+    tab.screenshot(path=str(shot), full_page=True,
+                   clip={"x": 0, "y": 0, "width": 1200, "height": height})
+    tab.close()
+    assert not broken, (path, broken)
+    assert not errors, (path, errors)
+    assert not elsewhere, (path, elsewhere)
+    assert_picture(shot)

@@ -15,7 +15,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from conftest import assert_picture
+from conftest import assert_picture, assert_tables
 from climbot.gait.schedules import PAPER_PASSIVE
 from climbot.gait.steps import paper_gait
 from climbot.model.density import follow_lengths, robot_values
@@ -155,6 +155,8 @@ def test_design_run_is_reproduced_verified_resumed_and_unbeaten(tmp_path, capsys
     summary = json.loads((tmp_path / "design.json").read_text())
     assert summary["status"] == "ok"
     assert_picture(tmp_path / "design.png")
+    from conftest import check_in_browser  # the design's page and each case's, indexed
+    assert check_in_browser(tmp_path) == 1 + len(list(tmp_path.rglob("summary.json")))
     case = summary["cases"][0]
     assert summary["reproduced"] and summary["difference"] <= 1e-6
     assert case["reproduced"] and case["home_difference_m"] < 1e-9
@@ -166,6 +168,7 @@ def test_design_run_is_reproduced_verified_resumed_and_unbeaten(tmp_path, capsys
     report = verify_file(traj, plot=False)  # the dynamics: the collision model is off here
     assert report.max_relative < report.tol and report.samples > 0, report
     assert case["written"] and "`design/W=0.4/`: the design's motion" in stdout
+    assert assert_tables(tmp_path) >= 4  # design.md's two; the cases' actuators.md
     # a design solve's arrays cut by a kill: set aside, solved again, the same design.
     # The last round's solve is cut; a rerun loads the rounds before it (with a single
     # round there are none, and a plain rerun first shows the loading)

@@ -8,7 +8,7 @@ from importlib.util import find_spec
 import numpy as np
 import pytest
 
-from conftest import assert_picture
+from conftest import assert_picture, assert_tables
 from climbot.cli import main
 from climbot.io.files import BASE_COLUMNS, TrajectoryFileError, read_trajectory, write_trajectory
 from climbot.model.params import Params
@@ -39,6 +39,8 @@ def test_baseline_writes_every_promised_file(baseline_dir):
     with open(baseline_dir / "trajectory.csv") as fh:
         header = next(csv.reader(fh))
     assert header == BASE_COLUMNS
+    assert assert_tables(baseline_dir) == 2  # table2.md, actuators.md
+    assert (baseline_dir / "actuators.md").read_text().startswith("# Actuators: baseline\n")
 
 
 def test_csv_round_trip_is_exact(tmp_path):
@@ -133,6 +135,9 @@ def test_optimise_one_step_writes_its_files_and_passes_verify(tmp_path, capsys):
     capsys.readouterr()
     assert main(["verify", str(out / "trajectory.csv")]) == 0
     assert "PASS" in capsys.readouterr().out
+    from conftest import check_report_page  # verify refreshed the page with its verdict
+    assert check_report_page(out / "report.html")["verdicts"]["verify (MuJoCo replay)"][1] \
+        == "pass"
 
 
 def test_optimise_refuses_a_passive_joint_of_the_moving_limb(tmp_path, capsys):
@@ -151,6 +156,12 @@ def test_a_one_step_run_draws_no_pictures_unless_asked(tmp_path):
                  "--out", str(tmp_path)]) == 0
     assert not list(tmp_path.glob("*.png")) and not list(tmp_path.glob("*.gif"))
     assert json.loads((tmp_path / "summary.json").read_text())["pictures"] == []
+    # comparison.md (its quantities hold |F_a|-like bars) and actuators.md, titled by
+    # what was solved
+    assert assert_tables(tmp_path) == 2
+    assert r"\|" in (tmp_path / "comparison.md").read_text()
+    assert (tmp_path / "actuators.md").read_text().startswith(
+        "# Actuators: step 3 (optimise)\n")
 
 
 def test_two_optimise_runs_write_identical_files(tmp_path):

@@ -10,7 +10,7 @@ import io
 import numpy as np
 import pytest
 
-from conftest import assert_picture
+from conftest import assert_picture, assert_tables
 from climbot.gait.steps import paper_gait
 from climbot.model.measures import run_measures
 from climbot.model.params import Drives, Params
@@ -132,6 +132,13 @@ def test_a_time_effort_front_is_monotone_and_dominates_the_baseline(tmp_path,
     assert summary["references"]["baseline step"]["dominated"]
     assert_picture(tmp_path / "pareto.png")
     assert len((tmp_path / "pareto.csv").read_text().splitlines()) == 9
+    assert assert_tables(tmp_path / "points") == 8  # each point's actuators.md
+    # each end counts its steps at the step-time bounds, as pareto.png names them: one
+    # step, at the 0.1 s bound exactly when its time is 0.1 s
+    for end in summary["ends"].values():
+        assert end["steps"] == 1
+        assert end["steps_at_shortest"] == int(abs(end["time"] - 0.1) < 1e-6), end
+        assert end["steps_at_longest"] == int(abs(end["time"] - 4.0) < 1e-6), end
     # a rerun loads every finished point instead of solving it again; a point cut by a
     # kill is set aside and solved again, from the point before it, to the same motion,
     # and the points after it are loaded again (one rerun shows both)

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import assert_picture, rk4_misses
+from conftest import assert_picture, assert_tables, rk4_misses
 from climbot.gait.stance import (HOME, PlanRules, Reach, Stance, Transition, blocking_site,
                                  parse_sites, transitions)
 from climbot.gait.steps import Site
@@ -235,6 +235,8 @@ def test_a_plan_past_an_unusable_site_holds_no_unusable_site_and_verifies(tmp_pa
     summary = plan_climb(PARAMS, FAST, PlanOptions(0.2, unusable, rules=RULES), tmp_path,
                          cache, workers=2, policy="rounding", progress=False,
                          pictures=("truss.png",)).summary
+    from conftest import check_in_browser  # its report.html, before verify writes beside it
+    assert check_in_browser(tmp_path) == 1
     steps = summary["gait"]["steps"]
     held = {site for st in steps for site in [*st["holds"].values(), st["target"]]}
     assert "1:0.1" not in held and "1:0.2" in held
@@ -264,6 +266,8 @@ def test_a_plan_past_an_unusable_site_holds_no_unusable_site_and_verifies(tmp_pa
         assert est["qd_miss"] == pytest.approx(replay[:, 1].max(), rel=1e-3, abs=1e-8)
         assert est["grasp_drift_m"] < 1e-8 and replay[:, 2].max() < 1e-6
     assert (tmp_path / "plan.md").read_text().count("\n| ") == len(steps) + 1
+    assert assert_tables(tmp_path) == 2  # plan.md, actuators.md
+    assert (tmp_path / "actuators.md").read_text().startswith("# Actuators: plan to 0.2 m")
     assert_picture(tmp_path / "truss.png")
     data = json.loads((tmp_path / "summary.json").read_text())
     assert {"states_expanded", "transitions_solved", "cache_hits"} <= set(data["plan"])

@@ -4,6 +4,7 @@ import json
 
 import pytest
 
+from conftest import assert_tables
 from climbot.cli import main
 from climbot.io.files import read_trajectory
 from climbot.model.trajectory import trajectory_effort
@@ -46,12 +47,22 @@ def test_an_unreachable_point_is_a_failure_with_its_reason(swept):
     assert (out / "points" / ok["key"] / "trajectory.csv").is_file()
 
 
+def test_the_index_and_each_points_page_open_in_a_browser(swept):
+    """As the sweep wrote them (before the tests below verify or rerun it): the index
+    and the page of each point that solved, each verdict that of its files."""
+    from conftest import check_in_browser
+    out, records = swept
+    pages = check_in_browser(out)
+    assert pages == 1 + sum(r["status"] == "ok" for r in records)
+
+
 def test_a_points_files_pass_verify_with_its_limbs_apart(swept):
     pytest.importorskip("mujoco")
     from climbot.sim.verify import verify_file
     out, records = swept
     report = verify_file(out / "points" / records[0]["key"] / "trajectory.csv", plot=False)
     assert report.passed and not report.clearance["capsules_overlap"]
+    assert_tables(out / "points")  # each point's actuators.md
 
 
 def test_an_interrupted_sweep_resumes_and_ends_with_the_same_csv(swept, capsys):
@@ -61,7 +72,8 @@ def test_an_interrupted_sweep_resumes_and_ends_with_the_same_csv(swept, capsys):
     stream = __import__("io").StringIO()
     again = run_sweep(BASE, AXES, FAST, out, progress=stream).records
     assert "1 of 2 points loaded" in stream.getvalue()
-    assert stream.getvalue().count("] 1/1 ") == 1  # only the missing point was solved
+    assert stream.getvalue().count("] [1/1] ") == 1  # only the missing point was solved
+    assert "sweep points 100 %" in stream.getvalue() and "[2/" not in stream.getvalue()
     import csv
     import io
     strip = lambda text: [{k: v for k, v in row.items() if k != "solve_time_s"}  # noqa: E731
@@ -74,6 +86,8 @@ def test_the_command_fails_only_when_every_point_failed(tmp_path, capsys):
     assert main(["sweep", "--W", "0.7,0.8", "--out", str(tmp_path), "--schedules", "paper"]) == 1
     err_out = capsys.readouterr().out
     assert "0 of 2 points solved" in err_out and "unreachable" in err_out
+    from conftest import check_in_browser  # the index says FAILED: no point solved
+    assert check_in_browser(tmp_path) == 1
 
 
 def test_continuation_waves_go_outward_from_the_centre():

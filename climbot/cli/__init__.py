@@ -8,14 +8,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-from climbot.cli import (baseline, config, design, manipulate, model, optimise, pareto, plan, sweep,
-                         track, verify)
+from climbot.cli import (baseline, config, design, manipulate, model, optimise, pareto, plan,
+                         report, sweep, track, verify)
 from climbot.runtime import interrupts
 from climbot.runtime.errors import InputError
-from climbot.runtime.progress import configure_logging
+from climbot.runtime.progress import bar_wanted, configure_logging, enable_bar
 
 COMMANDS = (config, model, baseline, optimise, plan, track, pareto, design, manipulate, sweep,
-            verify)
+            verify, report)
 """The command modules, in the order of `climbot --help`."""
 
 
@@ -94,7 +94,15 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     args.__dict__.pop("_given", None)
     configure_logging(args.verbosity)
+    enable_bar(bar_wanted(args.__dict__.pop("progress", False), args.verbosity))
     interrupts.install()
+    try:
+        return _run(args, parser)
+    finally:
+        enable_bar(False)
+
+
+def _run(args, parser) -> int:
     try:
         code = args.run(args)
     except InputError as exc:  # only the project's own: anything else is a bug, with traceback

@@ -41,6 +41,10 @@ def _verbosity_parent() -> argparse.ArgumentParser:
                        default=0, help="print warnings only, no progress lines")
     group.add_argument("-v", "--verbose", dest="verbosity", action="store_const", const=1,
                        default=0, help="print debug lines as well as the progress")
+    parent.add_argument("--progress", action="store_true",
+                        help="draw the live progress bar (phase, count, rate, ETA) even when "
+                             "stderr is not a terminal; on a terminal it is drawn anyway, "
+                             "and --quiet hides it")
     return parent
 
 
@@ -249,8 +253,42 @@ def print_steps(summary: dict) -> None:
     for s in summary["steps"]:
         print(f"{s['step']:4d} {s['grasping']:5s} {s['passive'] or '-':8s}{s['J']:8.3f}"
               f"{s['work']:10.3f}  " + "".join(f"{s['peak_abs'][n]:8.2f}" for n in EFFORTS))
+    from climbot.io.reports import solved_kind
     c = summary["cycle"]
-    print(f"cycle J = {c['J']:.4f}, work = {c['work']:.3f} J")
+    print(f"{solved_kind(summary)} J = {c['J']:.4f}, work = {c['work']:.3f} J")
+
+
+GAP_SLACK = 1e-4
+"""m: a smallest distance this close to its required gap, or below it, is "at the gap".
+The OCP keeps the gap at the collocation points, to IPOPT's tolerance; the distance is
+measured between them too (`climbot.model.collision.clearances`), where it can dip a
+little below."""
+
+
+def _gap_text(what: str, smallest, required: float, enabled: bool) -> str:
+    if smallest is None:
+        return ""
+    if not enabled:
+        return f"smallest {what} distance {smallest:.4f} m (collisions off: no gap kept)"
+    if smallest >= required + GAP_SLACK:
+        return f"smallest {what} distance {smallest:.4f} m (gap kept: {required:.3f} m)"
+    below = required - smallest
+    return (f"smallest {what} distance {smallest:.5f} m: at the gap of {required:.3f} m, "
+            f"which the OCP keeps at the collocation points"
+            + (f" (between them {below * 1e3:.2f} mm below it)" if below > 0 else ""))
+
+
+def clearance_lines(clear: dict, enabled: bool) -> list[str]:
+    """The clearance of a motion in words: limb to limb, and limb to obstacle when there
+    are obstacles, each against its gap; with whether the capsules overlap."""
+    lines = [_gap_text("limb-limb", clear["min_limb_limb_m"], clear["required_limb_limb_m"],
+                       enabled),
+             _gap_text("limb-obstacle", clear.get("min_limb_obstacle_m"),
+                       clear.get("required_limb_obstacle_m", 0.0), enabled)]
+    lines = [line for line in lines if line]
+    if clear.get("capsules_overlap"):
+        lines.append("the limbs' capsules overlap between the samples")
+    return lines
 
 
 def print_measures(summary: dict, objective) -> None:

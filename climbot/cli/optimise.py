@@ -5,10 +5,11 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from climbot.cli.common import (check_boundaries, check_workers, collisions_arg, command,
-                                design_space_arg, info, n_arg, objective_args, objective_of,
-                                ocp_options, out_arg, policy_arg, print_measures, print_steps,
-                                scenario_of, schedule_of, truss_args, truss_text, workers_arg)
+from climbot.cli.common import (check_boundaries, check_workers, clearance_lines,
+                                collisions_arg, command, design_space_arg, info, n_arg,
+                                objective_args, objective_of, ocp_options, out_arg, policy_arg,
+                                print_measures, print_steps, scenario_of, schedule_of,
+                                truss_args, truss_text, workers_arg)
 from climbot.gait.schedules import PAPER_PASSIVE
 from climbot.io.files import writable_folder
 from climbot.runtime.errors import InputError
@@ -85,11 +86,11 @@ def run(args) -> int:
     except NoValidSolution as exc:
         print(f"climbot optimise: {exc}", file=sys.stderr)
         return 1
-    _report(result.summary, opts.objective, args.out)
+    _report(result.summary, opts.objective, args.out, params.collision.enabled)
     return 0
 
 
-def _report(summary: dict, objective, out: str) -> None:
+def _report(summary: dict, objective, out: str, collisions: bool = True) -> None:
     print_steps(summary)
     print_measures(summary, objective)
     best = summary["best"]
@@ -100,9 +101,8 @@ def _report(summary: dict, objective, out: str) -> None:
     print(f"search: {srch['policy']}, {srch['solves']} solves, {srch['loaded']} loaded, of "
           f"{srch['schedules_in_space']} schedules; gap to the relaxation "
           + ("n/a" if summary["relaxation_gap"] is None else f"{summary['relaxation_gap']:.5f}"))
-    clear = summary["clearance"]
-    print(f"smallest limb-limb distance {clear['min_limb_limb_m']:.4f} m (required "
-          f"{clear['required_limb_limb_m']:.3f} m with collisions on)")
+    for line in clearance_lines(summary["clearance"], collisions):
+        print(line)
     comparison = Path(out) / "comparison.md"
     if comparison.is_file():
         for line in comparison.read_text().splitlines()[2:4]:

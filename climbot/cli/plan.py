@@ -5,9 +5,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from climbot.cli.common import (check_workers, collisions_arg, command, large_arg, n_arg,
-                                ocp_options, out_arg, policy_arg, print_steps, scenario_of,
-                                truss_args, workers_arg)
+from climbot.cli.common import (check_workers, clearance_lines, collisions_arg, command,
+                                large_arg, n_arg, ocp_options, out_arg, policy_arg, print_steps,
+                                scenario_of, truss_args, workers_arg)
 from climbot.io.files import writable_folder
 
 
@@ -73,6 +73,13 @@ def run(args) -> int:
           f"{summary['cycle']['J']:.6f}, edge costs (lower bound) {plan['cost_lower_bound']:.6f}")
     print(f"search: {plan['states_expanded']} stances expanded of {plan['stances_in_graph']}, "
           f"{plan['transitions_solved']} transitions solved, {plan['cache_hits']} cache hits")
+    failed = plan["transitions_failed"]
+    if failed:
+        print(f"{len(failed)} transition(s) failed, their edges dropped (plan.md lists "
+              f"them all): " + ", ".join(f"{f['transition']} ({f['status']})" for f in failed[:3])
+              + (", ..." if len(failed) > 3 else ""))
+    for line in clearance_lines(summary["clearance"], params.collision.enabled):
+        print(line)
     print(f"wrote trajectory.csv, summary.json, plan.md"
           f"{''.join(', ' + p for p in pictures)} to {args.out}")
     return 0

@@ -38,7 +38,11 @@ def add_parser(sub) -> None:
     design_space_arg(p, "paper or extended")
     collisions_arg(p)
     p.add_argument("--schedules", default="search",
-                   help="search (32 schedules + relaxation per point) or paper (one solve)")
+                   help="search (per point, the neighbourhood search of optimise: the "
+                        "all-active relaxation, its rounding, then one-step flips while they "
+                        "gain: 7 to 15 solves per point on the paper's cycle, not all 32 "
+                        "schedules) or "
+                        "paper (the paper's schedule: one solve)")
     p.add_argument("--point-time-limit", type=float, default=1800.0,
                    help="wall seconds per point (default 1800)")
     p.add_argument("--track", default=None, metavar="TRAJECTORY",

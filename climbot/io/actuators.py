@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from climbot.io.markdown import markdown_table
 from climbot.model.kinematics import EFFORT_COORDINATE, EFFORTS
 from climbot.model.params import Limits
 from climbot.model.trajectory import Trajectory, integral
@@ -73,23 +74,29 @@ def actuator_report(traj: Trajectory, limits: Limits) -> dict:
             "actuators": per}
 
 
+def _actuator_rows(report: dict) -> list:
+    rows = []
+    for name, a in report["actuators"].items():
+        e, v = UNITS[name]
+        rows.append((name, f"{a['peak']:.2f} {e}", f"{a['rms']:.2f} {e}",
+                     f"{a['peak_speed']:.3f} {v}", f"{a['peak_power_W']:.2f} W",
+                     f"{a['mean_power_W']:.2f} W", f"{a['time_above_rating_s']:.3f} s",
+                     f"{a['rating']:g} {e}", f"{a['limit']:g} {e}",
+                     f"{a['smallest_limit']:.2f} {e}", f"{a['smallest_rating']:.2f} {e}",
+                     "**OVER ITS LIMIT**" if a["over_limit"] else ""))
+    return rows
+
+
 def actuators_markdown(report: dict, title: str = "") -> str:
     """actuators.md: one row per actuator, the over-limit ones flagged."""
     lines = [f"# Actuators{': ' + title if title else ''}", "",
              f"Over {report['duration_s']:.3f} s of motion, from the trajectory's samples. "
              "The smallest limit that would do is the peak; the smallest continuous rating, "
              "the RMS.", "",
-             "| actuator | peak | RMS | peak speed | peak power | mean power | time above "
-             "rating | rating | limit | smallest limit | smallest rating | |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for name, a in report["actuators"].items():
-        e, v = UNITS[name]
-        flag = "**OVER ITS LIMIT**" if a["over_limit"] else ""
-        lines.append(f"| {name} | {a['peak']:.2f} {e} | {a['rms']:.2f} {e} | "
-                     f"{a['peak_speed']:.3f} {v} | {a['peak_power_W']:.2f} W | "
-                     f"{a['mean_power_W']:.2f} W | {a['time_above_rating_s']:.3f} s | "
-                     f"{a['rating']:g} {e} | {a['limit']:g} {e} | {a['smallest_limit']:.2f} {e} "
-                     f"| {a['smallest_rating']:.2f} {e} | {flag} |")
+             markdown_table(
+                 ("actuator", "peak", "RMS", "peak speed", "peak power", "mean power",
+                  "time above rating", "rating", "limit", "smallest limit", "smallest rating",
+                  ""), _actuator_rows(report))]
     over = [n for n, a in report["actuators"].items() if a["over_limit"]]
     lines += ["", f"Over their limits: {', '.join(over)}." if over else
               "Every actuator stays within its limit."]

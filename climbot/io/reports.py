@@ -11,6 +11,7 @@ import numpy as np
 
 from climbot.gait.schedules import PAPER_PASSIVE
 from climbot.io.files import step_summaries, write_trajectory
+from climbot.io.markdown import markdown_table
 from climbot.model.kinematics import EFFORTS
 from climbot.model.params import Params, params_to_dict
 from climbot.model.trajectory import Trajectory, trajectory_effort
@@ -61,17 +62,44 @@ def write_run(out: Path, traj: Trajectory, summary: dict) -> None:
     report = actuator_report(traj, limits or Params().limits)
     summary["actuators"] = report
     write_trajectory(out / "trajectory.csv", traj)
-    atomic_write_text(out / "actuators.md", actuators_markdown(report, summary.get(
-        "command", "")))
+    atomic_write_text(out / "actuators.md", actuators_markdown(report, solved_label(summary)))
     atomic_write_json(out / "summary.json", summary)
+
+
+def solved_kind(summary: dict) -> str:
+    """What a run's summary is of, in a word or two: "plan", "step 3", "cycle",
+    "2 cycles", or the command ("baseline", "track", "design", ...)."""
+    command = summary.get("command", "")
+    if "plan" in summary:
+        return "plan"
+    if command in ("optimise", "sweep", "pareto", "design"):
+        steps = summary.get("steps_optimised") or [s["step"] for s in summary.get("steps", [])]
+        in_gait = len(summary.get("gait", {}).get("steps", steps))
+        if len(steps) == 1 and in_gait > 1:
+            return f"step {steps[0]}"
+        cycles = summary.get("cycles", 1) or 1
+        return "cycle" if cycles == 1 else f"{cycles} cycles"
+    return command
+
+
+def solved_label(summary: dict) -> str:
+    """The title of a run's reports: what was solved, and by which command ("plan",
+    "step 2 (optimise)", "cycle (design, case wide)", "baseline")."""
+    command = summary.get("command", "")
+    kind = solved_kind(summary)
+    if kind == "plan":
+        to = summary["plan"].get("to_height")
+        return f"plan to {to:g} m ({len(summary.get('steps', []))} steps)" if to else "plan"
+    if kind == command:
+        return command
+    case = summary.get("case")
+    return f"{kind} ({command}{', case ' + case if case else ''})"
 
 
 def table2_markdown(summary: dict, label: str) -> str:
     """Table II beside our peaks (signed value of largest magnitude), per step and joint."""
     steps = summary["steps"]
-    head = "| joint | " + " | ".join(f"step {s['step']} paper | step {s['step']} {label}"
-                                     for s in steps) + " |"
-    rule = "|---|" + "---|---|" * len(steps)
+    head = ["joint"] + [f"step {s['step']} {who}" for s in steps for who in ("paper", label)]
     rows = []
     for name in EFFORTS:
         cells = []
@@ -80,10 +108,10 @@ def table2_markdown(summary: dict, label: str) -> str:
             ours = s["peak_signed"][name]
             mark = " (passive)" if s["passive"] == name else ""
             cells += [f"{paper:g}", f"{ours:.2f}{mark}"]
-        rows.append(f"| {name} | " + " | ".join(cells) + " |")
-    passive = "| passive | " + " | ".join(
-        f"{PAPER_PASSIVE[s['step'] - 1]} | {s['passive']}" for s in steps) + " |"
-    return "\n".join([head, rule, *rows, passive]) + "\n"
+        rows.append([name, *cells])
+    rows.append(["passive"] + [v for s in steps
+                               for v in (PAPER_PASSIVE[s["step"] - 1], s["passive"])])
+    return markdown_table(head, rows) + "\n"
 
 
 def baseline_notes(summary: dict, params: Params) -> str:
@@ -174,6 +202,8 @@ def write_baseline_report(out: Path, traj: Trajectory, params: Params, summary: 
                 f"Joint motions, {label} baseline (cf. the paper's Fig. 10)")
     plot_efforts({label: traj}, out / "efforts.png",
                  f"Actuator efforts, {label} baseline (cf. the paper's Fig. 11)")
+    from climbot.io.report_page import write_report_page
+    write_report_page(out)
 
 
 COMPARISON_COLUMNS = ("paper Table II", "literal baseline", "consistent baseline", "optimised")
@@ -250,12 +280,8 @@ def comparison_markdown(rows: list[dict], summary: dict, steps) -> str:
     lines += ["", "Peak efforts are in N (F) and N·m (tau). J and work are "
               "trapezoidal integrals over each file's own samples, computed the same way for "
               "every column. Table II gives peaks only.", "",
-              "| step | quantity | " + " | ".join(COMPARISON_COLUMNS) + " |",
-              "|---|---|" + "---|" * len(COMPARISON_COLUMNS)]
-    for r in rows:
-        cells = []
-        for c in COMPARISON_COLUMNS:
-            v = r[c]
-            cells.append("" if v is None else (f"{v:.3f}" if isinstance(v, float) else str(v)))
-        lines.append(f"| {r['step']} | {r['quantity']} | " + " | ".join(cells) + " |")
+              markdown_table(["step", "quantity", *COMPARISON_COLUMNS], [
+                  [r["step"], r["quantity"], *(
+                      None if r[c] is None else f"{r[c]:.3f}" if isinstance(r[c], float)
+                      else r[c] for c in COMPARISON_COLUMNS)] for r in rows])]
     return "\n".join(lines) + "\n"

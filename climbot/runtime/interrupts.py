@@ -25,7 +25,7 @@ import casadi as ca
 
 from climbot.runtime.errors import Interrupted
 
-_state = {"requested": False, "solving": 0}
+_state = {"requested": False, "solving": 0, "heartbeat": None}
 
 
 def _handler(signum, frame):
@@ -52,13 +52,18 @@ def check() -> None:
 
 
 @contextlib.contextmanager
-def solving():
-    """Mark a solver call: an interrupt inside it stops IPOPT instead of raising."""
+def solving(heartbeat=None):
+    """Mark a solver call: an interrupt inside it stops IPOPT instead of raising.
+
+    `heartbeat(objective)`, if given, is called at every IPOPT iteration of the solves
+    whose callback is a `StopCallback` (a long solve's progress)."""
     _state["solving"] += 1
+    outer, _state["heartbeat"] = _state["heartbeat"], heartbeat or _state["heartbeat"]
     try:
         yield
     finally:
         _state["solving"] -= 1
+        _state["heartbeat"] = outer
     check()
 
 
@@ -87,6 +92,9 @@ class StopCallback(ca.Callback):
         return ca.Sparsity.dense(self._sizes.get(ca.nlpsol_out(i), 0), 1)
 
     def eval(self, arg):
+        beat = _state["heartbeat"]
+        if beat is not None and not _state["requested"]:
+            beat(float(arg[ca.nlpsol_out().index("f")]))
         return [1 if _state["requested"] else 0]  # nonzero: stop
 
 

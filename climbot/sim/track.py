@@ -362,7 +362,8 @@ class TrackResult:
         reason: why the run stopped early ("" when ok).
         wall_time: seconds in the plant loop (the builds excluded).
         simulated: seconds of climb flown.
-        series: per-period arrays for the plots (t, gripper error, u, u_max).
+        series: per-period arrays for the plots (t, gripper error, u, u_max) and the
+            planned trajectory flown ("planned").
     """
 
     options: TrackOptions
@@ -425,8 +426,10 @@ class TrackResult:
         return summary
 
     def write(self, out: Path) -> dict:
-        """trajectory.csv, summary.json and tracking.png into `out` (atomic writes)."""
+        """trajectory.csv, summary.json, tracking.png and report.html into `out` (atomic
+        writes)."""
         from climbot.io.plots import plot_tracking
+        from climbot.io.report_page import write_report_page
         from climbot.io.reports import write_run
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -435,9 +438,11 @@ class TrackResult:
             for name in ("trajectory.csv", "actuators.md", "tracking.png"):
                 (out / name).unlink(missing_ok=True)
             atomic_write_json(out / "summary.json", summary)
+            write_report_page(out)
             return summary
         write_run(out, self.trajectory, summary)
         plot_tracking(self, out / "tracking.png")
+        write_report_page(out)
         return summary
 
 
@@ -638,7 +643,7 @@ def track(traj: Trajectory, model: Params, plant: Params, opts: TrackOptions,
     check_periods(traj, opts)
     flight = _Flight(traj, model, plant, opts)
     segments, records, series = [], [], {"t": [], "grip_err": [], "u": [],
-                                         "u_max": flight.u_max,
+                                         "u_max": flight.u_max, "planned": traj,
                                          "steps_planned": len(traj.segments)}
     status, reason = "ok", ""
     for n_step, seg in enumerate(traj.segments):

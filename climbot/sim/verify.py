@@ -210,6 +210,13 @@ def coverage_gap(traj, summary: dict | None) -> str | None:
     return None
 
 
+SELF_CHECK = ("This file was flown on the MuJoCo plant (climbot track --plant-engine mujoco): "
+              "its accelerations are MuJoCo's own, so this replay compares MuJoCo with "
+              "itself. Its difference is round-off: it checks that the file is whole and "
+              "consistent, not climbot's model.")
+"""What verify.png says of a file whose accelerations MuJoCo computed."""
+
+
 def verify_file(path: Path, tol: float = 1e-6, plot: bool = True) -> VerifyReport:
     """Replay one trajectory CSV in MuJoCo; write verify.png and verify.json beside it."""
     from climbot.sim.mujoco_twin import MujocoReplica
@@ -246,9 +253,12 @@ def verify_file(path: Path, tol: float = 1e-6, plot: bool = True) -> VerifyRepor
         "method": "MuJoCo rigid-pin KKT from mj_fullM, qfrc_bias, efc_J, mj_jacDot"})
     if plot:
         verdict = "PASS" if report.passed else "FAIL"
+        flown = (summary or {}).get("command") == "track" and \
+            (summary or {}).get("engine") == "mujoco"
         plot_verification(np.array(t_all), ours_a, theirs_a, path.with_name("verify.png"),
                           f"{path.parent.name}/{path.name}: {verdict}, max relative "
-                          f"difference {max_rel:.2e} (tol {tol:g})")
+                          f"difference {max_rel:.2e} (tol {tol:g})", tol,
+                          SELF_CHECK if flown else "", report.passed)
     return report
 
 

@@ -202,17 +202,20 @@ class DesignProblem:
         self._fixed = {}
         self.build_time = time.perf_counter() - t0
 
-    def solve(self, starts: list, design0, stored: dict | None = None) -> DesignResult:
+    def solve(self, starts: list, design0, stored: dict | None = None, heartbeat=None
+              ) -> DesignResult:
         """Solve from each case's decision vector `starts[i]` and the design `design0`
         (m).  The singularity margins are the robot's at `design0`; each margin
         determinant keeps the sign it has along its start.
 
         `stored` (a finished solve's "X", "lam_x", "lam_g" and raw IPOPT "stats") skips
         IPOPT: the result is evaluated at its X (a restarted IPOPT would re-centre and
-        might leave that optimum for a neighbour)."""
+        might leave that optimum for a neighbour).  `heartbeat(iteration, objective)` is
+        called at each IPOPT iteration (the design's progress)."""
         space = self.space
         (lbx, ubx, lbg, ubg, X0), P, preps = self._bounds(starts, np.asarray(design0, float))
-        X, lam_x, lam_g, stats, solve_time = self._run(X0, P, (lbx, ubx, lbg, ubg), stored)
+        X, lam_x, lam_g, stats, solve_time = self._run(X0, P, (lbx, ubx, lbg, ubg), stored,
+                                                       heartbeat)
         G = np.asarray(self.constraints(X, P)).ravel()
         objective = float(np.asarray(self.objective(X, P)).ravel()[0])
         viol = float(max(np.max(np.maximum(lbg - G, 0.0), initial=0.0),
@@ -282,7 +285,7 @@ class DesignProblem:
             ubg.append(np.zeros(self.n_cases))
         return tuple(np.concatenate(v) for v in (lbx, ubx, lbg, ubg, x0)), P, preps
 
-    def _run(self, X0, P, bounds: tuple, stored: dict | None):
+    def _run(self, X0, P, bounds: tuple, stored: dict | None, heartbeat=None):
         """(X, lam_x, lam_g, raw statistics, solve seconds): IPOPT's, or a stored solve's."""
         lbx, ubx, lbg, ubg = bounds
         if stored is not None:
@@ -291,7 +294,9 @@ class DesignProblem:
                 raise ValueError("the stored solve is of another problem")
             return X, lam_x, lam_g, stored["stats"], float(stored["solve_time"])
         t0 = time.perf_counter()
-        with interrupts.solving():
+        count = iter(range(1 << 62))
+        beat = None if heartbeat is None else (lambda f: heartbeat(next(count), f))
+        with interrupts.solving(beat):
             sol = self.solver(x0=X0, p=P, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         solve_time = time.perf_counter() - t0
         raw = self.solver.stats()

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 
 from climbot.gait.schedules import schedule_label
+from climbot.io.markdown import markdown_table
+from ocp.design.space import what_binds
 
 
 def design_markdown(summary: dict) -> str:
@@ -13,27 +15,29 @@ def design_markdown(summary: dict) -> str:
     what = "J" if what == "effort" else f"{what['minimise']} objective"
     lines = [f"# Co-design ({summary['over']} J over {len(summary['cases'])} case(s), "
              f"masses {summary['masses']}, stroke rule "
-             f"{'on' if summary['stroke_rule'] else 'off'})", "",
-             f"| parameter | start | design | bounds | d({summary['over']} {what})/dθ (1/m) | "
-             f"per case |", "|---|---|---|---|---|---|"]
+             f"{'on' if summary['stroke_rule'] else 'off'})", ""]
+    rows = []
     for name, (lo, hi) in zip(summary["free"], summary["bounds"]):
-        side = summary["at_bound"][name]
-        lines.append(f"| {name} | {summary['start_design'][name]:.5f} | "
-                     f"{summary['design'][name]:.5f} | [{lo:g}, {hi:g}] | "
-                     f"{summary['gradient'][name]:+.3e}{f' (at {side} bound)' if side else ''}"
-                     f"{'' if summary['gradient_ok'][name] else ' NOT AT AN OPTIMUM'} | "
-                     + ", ".join(f"{c['gradient'].get(name, math.nan):+.2e}"
-                                 for c in summary["cases"]) + " |")
-    lines += ["", f"| case | schedule | {what}, starting robot | in the design | re-solved, "
-              "design fixed | ratio | search at the design | IPOPT restarted |",
-              "|---|---|---|---|---|---|---|---|"]
-    for c in summary["cases"]:
-        lines.append(
-            f"| {c['case']} | {schedule_label(c['schedule'])} "
-            f"| {c['start_J']:.6f} | {c['design_J']:.6f} | {c['resolve_J']:.6f} "
-            f"({c['resolve_status']}, {c['resolve_iterations']} it) | {c['ratio']:.4f} | "
-            f"{schedule_label(c['research_schedule'] or [])} "
-            f"{c['research_J']:.6f} | {c['restart_J']:.6f} |")
+        held = what_binds(name, summary["at_bound"][name], summary["design"][name], lo, hi,
+                          summary["stroke_rule"])
+        rows.append([name, f"{summary['start_design'][name]:.5f}",
+                     f"{summary['design'][name]:.5f}", f"[{lo:g}, {hi:g}]",
+                     held or "nothing (inside)",
+                     f"{summary['gradient'][name]:+.3e}"
+                     f"{'' if summary['gradient_ok'][name] else ' NOT AT AN OPTIMUM'}",
+                     ", ".join(f"{c['gradient'].get(name, math.nan):+.2e}"
+                               for c in summary["cases"])])
+    lines.append(markdown_table(["parameter", "start", "design", "bounds", "held by",
+                                 f"d({summary['over']} {what})/dθ (1/m)", "per case"], rows))
+    rows = [[c["case"], schedule_label(c["schedule"]), f"{c['start_J']:.6f}",
+             f"{c['design_J']:.6f}",
+             f"{c['resolve_J']:.6f} ({c['resolve_status']}, {c['resolve_iterations']} it)",
+             f"{c['ratio']:.4f}",
+             f"{schedule_label(c['research_schedule'] or [])} {c['research_J']:.6f}",
+             f"{c['restart_J']:.6f}"] for c in summary["cases"]]
+    lines += ["", markdown_table(["case", "schedule", f"{what}, starting robot",
+                                  "in the design", "re-solved, design fixed", "ratio",
+                                  "search at the design", "IPOPT restarted"], rows)]
     r = summary["rounds"][-1]
     lines += ["", f"{summary['over']} {what}: {summary['start_objective']:.6f} (starting robot) → "
               f"{summary['objective']:.6f} (design), {summary['objective_resolved']:.6f} "

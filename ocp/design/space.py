@@ -115,6 +115,14 @@ class DesignSpace:
                          else "")
         return out
 
+    def binds(self, params: Params) -> dict:
+        """Per free parameter, what holds it where it is (`what_binds`): "" (nothing),
+        its bound, or the stroke rule."""
+        side = self.at_bound(params)
+        return {name: what_binds(name, side[name], value, lo, hi, self.stroke_rule)
+                for name, value, lo, hi in zip(self.free, self.values(params), self.lower,
+                                               self.upper)}
+
     def apply(self, reference: Params, values) -> Params:
         """`reference` with the free parameters set to `values` (the rule applied)."""
         values = dict(zip(self.free, (float(v) for v in values)))
@@ -138,3 +146,17 @@ def value_of(params: Params, name: str) -> float:
     return float(getattr(getattr(params, section), key))
 
 
+def what_binds(name: str, side: str, value: float, lo: float, hi: float,
+               stroke_rule: bool) -> str:
+    """What holds the free parameter `name` at `value`, given `side` ("lower", "upper"
+    or "" from `DesignSpace.at_bound`) and its bounds [lo, hi]: "" (nothing), "its upper
+    bound 0.2 m", "its lower bound 0.05 m", or "the stroke rule d_max <= L1" (a d_max
+    at L1 below its own bound, or an L1 at d_max above its own)."""
+    if not side:
+        return ""
+    bound = hi if side == "upper" else lo
+    if abs(value - bound) <= 1e-6 * (hi - lo):
+        return f"its {side} bound {bound:g} m"
+    if stroke_rule and name in ("limits.d_max", "robot.L1"):
+        return "the stroke rule d_max <= L1"
+    return f"its {side} bound {bound:g} m"

@@ -84,6 +84,8 @@ class CoDesignResult:
             from climbot.io.plots import plot_design
             plot_design(self.summary, list(self.start_params), self.solve.params,
                         out / "design.png")
+        from climbot.io.report_page import write_report_page
+        write_report_page(out)
 
 
 def run_design(cases: list[tuple[str, Params, Gait]], space: DesignSpace, opts: OCPOptions,
@@ -113,8 +115,36 @@ def run_design(cases: list[tuple[str, Params, Gait]], space: DesignSpace, opts: 
     for _, params, _ in cases:
         space.check_inside(params)
     start_cases, starts, start_J = _starts(cases, opts, out, schedule, workers, say)
-    rounds, design0, problem, current = [], space.values(cases[0][1]), None, start_cases
+    task = say.task(f"design rounds (at most {MAX_ROUNDS})", None, 1, "round")
+    with task:
+        result, rounds, checks, current = _rounds(space, opts, out, over, schedule, workers,
+                                                  task, starts, start_cases)
+    summary = _summary(result, rounds, current, start_J, checks, space, opts, over,
+                       say.seconds())
+    co = CoDesignResult(status=summary["status"], design=dict(result.design),
+                        objective=result.objective, summary=summary, solve=result,
+                        start_params=tuple(c.params for c in start_cases), pictures=pictures)
+    co.write(out)
+    return co
+
+
+def _rounds(space: DesignSpace, opts: OCPOptions, out: Path, over: str, schedule,
+            workers: int, task, starts, start_cases):
+    """The design solves and their checks, at most MAX_ROUNDS rounds (module doc): (the
+    last design solve, the rounds' records, the last checks, the cases last used); the
+    lines go to `task`'s Progress.
+
+    Raises:
+        DesignFailed: a design solve did not converge.
+
+    Long because: the rounds of `run_design`, split out of it, take its settings one by
+    one.
+    """
+    say = task.say
+    rounds, problem, current = [], None, start_cases
+    design0 = space.values(start_cases[0].params)
     for round_no in range(1, MAX_ROUNDS + 1):
+        task.note(f"round {round_no}")
         if problem is None or [c.schedule for c in current] != [c.schedule for c in
                                                                 problem.cases]:
             say(f"building the design NLP ({len(current)} case(s), {len(space.free)} free: "
@@ -122,7 +152,8 @@ def run_design(cases: list[tuple[str, Params, Gait]], space: DesignSpace, opts: 
             problem = DesignProblem(current, space, opts, over)
             say(f"built in {problem.build_time:.1f} s: {problem.nx} variables, "
                 f"{problem.ng} constraints")
-        result = _solve_or_load(problem, starts, design0, out / "solves", say)
+        result = _solve_or_load(problem, starts, design0, out / "solves",
+                                say.child(f"round {round_no}: "), task)
         rec = {"round": round_no, "schedules": [list(c.schedule) for c in current],
                **result.stats()}
         rounds.append(rec)
@@ -135,11 +166,13 @@ def run_design(cases: list[tuple[str, Params, Gait]], space: DesignSpace, opts: 
         say("design: " + ", ".join(f"{k} = {v:.5f} m" for k, v in result.design.items())
             + f"; {over} J = {result.objective:.6f} ({result.iterations} iterations, "
               f"{result.solve_time:.1f} s)")
-        checks = _check(problem, result, out, workers, say, schedule)
+        checks = _check(problem, result, out, workers, say.child(f"round {round_no}: "),
+                        schedule, task)
         rec["checks"] = [{k: v for k, v in ch.items() if not k.endswith("_x")}
                          for ch in checks]
         atomic_write_json(out / "design.json", {"status": "running", "rounds": rounds})
         rec["assessment"] = assess(result, checks, space, over)
+        task.advance(f"design round {round_no}: {rec['assessment']['status']}")
         if rec["assessment"]["status"] in ("ok", "crossing", "gradient") or \
                 round_no == MAX_ROUNDS:
             break
@@ -148,13 +181,7 @@ def run_design(cases: list[tuple[str, Params, Gait]], space: DesignSpace, opts: 
     for ch in checks:
         ch.pop("other_x", None)
         ch.pop("resolve_x", None)
-    summary = _summary(result, rounds, current, start_J, checks, space, opts, over,
-                       say.seconds())
-    co = CoDesignResult(status=summary["status"], design=dict(result.design),
-                        objective=result.objective, summary=summary, solve=result,
-                        start_params=tuple(c.params for c in start_cases), pictures=pictures)
-    co.write(out)
-    return co
+    return result, rounds, checks, current
 
 
 def _starts(cases, opts: OCPOptions, out: Path, schedule, workers: int, say):
@@ -180,11 +207,26 @@ def _starts(cases, opts: OCPOptions, out: Path, schedule, workers: int, say):
         if not res.valid:
             raise DesignFailed(f"{name}: the starting robot's schedule {schedule_label(sched)}"
                                f" did not solve again ({res.status})")
+        chosen = start.summary["best"]  # the search's best whose limbs keep apart
         start_cases.append(Case(name, params, gait, sched))
         starts.append(res.x)
-        start_J.append(start.search.best["J"])
-        say(f"{name}: J = {start.search.best['J']:.6f} with {schedule_label(sched)}")
+        start_J.append(chosen["J"])
+        say(f"{name}: the starting robot's optimum: J = {chosen['J']:.6f} with "
+            f"{schedule_label(sched)}, the schedule the design keeps"
+            + _set_aside(start.summary) + f"; solved again from the relaxation as the "
+            f"design's start: J = {res.cost:.6f}")
     return start_cases, starts, start_J
+
+
+def _set_aside(summary: dict) -> str:
+    """Why the starting optimum is not the search's least J, when it is not: the
+    candidates of less J whose limbs cross between the samples (`optimise`)."""
+    rejected = summary.get("rejected_crossing") or []
+    if not rejected:
+        return ""
+    return (" (the search's least J, " + ", ".join(f"{r['J']:.6f} of {r['label']}"
+                                                   for r in rejected[:2])
+            + ", was set aside: its limbs cross between the samples)")
 
 
 def _next_starts(result: DesignResult, checks: list, current: list, say):
@@ -216,7 +258,26 @@ def _check_solve(record: dict, arrays) -> None:
         raise ValueError("no solver statistics")
 
 
-def _solve_or_load(problem: DesignProblem, starts, design0, folder: Path, say
+HEARTBEAT_S = 15.0
+"""Seconds between the progress lines of a design solve that is still iterating."""
+
+
+def _heartbeat(say, task, every: float = HEARTBEAT_S):
+    """An IPOPT iteration callback's progress: the iteration and objective on the bar at
+    each iteration, and a line every `every` seconds."""
+    last = [say.clock()]
+
+    def beat(iteration: int, objective: float) -> None:
+        task.note(f"design solve: iteration {iteration}, objective {objective:.6g}")
+        now = say.clock()
+        if now - last[0] >= every:
+            last[0] = now
+            say(f"design solve: iteration {iteration}, objective {objective:.6g} (the "
+                f"NLP's, scaled as solved)")
+    return beat
+
+
+def _solve_or_load(problem: DesignProblem, starts, design0, folder: Path, say, task=None
                    ) -> DesignResult:
     """A finished design solve from `folder` if one of these inputs is there, else solve
     and store it (one that an interrupt or a time limit cut short is never loaded)."""
@@ -233,8 +294,10 @@ def _solve_or_load(problem: DesignProblem, starts, design0, folder: Path, say
             return result
         except ValueError as exc:
             store.discard(key, f"does not fit this problem ({exc})")
-    say("solving the design ...")
-    result = problem.solve(starts, design0)
+    say(f"solving the design ({problem.nx} variables; a line every {HEARTBEAT_S:g} s while "
+        f"IPOPT iterates) ...")
+    result = problem.solve(starts, design0,
+                           heartbeat=None if task is None else _heartbeat(say, task))
     store.save(key, {"status": result.status, "stats": result.raw_stats,
                      "solve_time": result.solve_time},
                {"X": result.X, "lam_x": result.lam_x, "lam_g": result.lam_g})
@@ -242,7 +305,7 @@ def _solve_or_load(problem: DesignProblem, starts, design0, folder: Path, say
 
 
 def _check(problem: DesignProblem, result: DesignResult, out: Path, workers: int, say,
-           fixed: tuple | None = None) -> list[dict]:
+           fixed: tuple | None = None, task=None) -> list[dict]:
     """Per case: the fixed-design solve (written to design/<case>/), its home poses
     against `climbot.model.closure.home_pose`, its gradients, and the schedule search at the
     design (with a `fixed` schedule: that schedule solved afresh for the design)."""
@@ -252,6 +315,10 @@ def _check(problem: DesignProblem, result: DesignResult, out: Path, workers: int
         here = result.params[i]
         span = (0, len(c.gait.steps) - 1)
         prob = problem.problems[i]
+        say(f"{c.name}: checking the design: the fixed-design solve, the schedule search "
+            f"at the design, IPOPT restarted ...")
+        if task is not None:
+            task.note(f"checking {c.name}")
         res = problem.solve_fixed(i, result)
         grads = sensitivities(res, prob, space, c.params, here) if res.valid else {}
         home = _home_difference(prob, res.x, here, c.gait)
@@ -262,7 +329,8 @@ def _check(problem: DesignProblem, result: DesignResult, out: Path, workers: int
         if written:
             _write_case(out / "design" / c.name, res, here, c, clear)
         found = run_search(here, c.gait, opts, span, out / "design" / c.name / "research",
-                           workers, fixed=fixed, progress=None)
+                           workers, fixed=fixed,
+                           progress=say.child(f"{c.name}, search at the design: "))
         best = found.best
         std = gait_problem(c.gait, *span, opts, here.collision)
         others = []  # (J, schedule, x, where from): motions of this robot that may be better
@@ -276,6 +344,7 @@ def _check(problem: DesignProblem, result: DesignResult, out: Path, workers: int
             others.append((restart.cost, c.schedule, restart.x, "restart"))
         other = min(others, key=lambda o: o[0]) if others else (math.inf, None, None, "")
         at_bound = space.at_bound(here)
+        held = space.binds(here)
         diff = abs(res.cost - result.J[i])
         checks.append({
             "case": c.name, "resolve_status": res.status, "resolve_valid": res.valid,
@@ -294,7 +363,7 @@ def _check(problem: DesignProblem, result: DesignResult, out: Path, workers: int
         say(f"{c.name}: fixed-design J = {res.cost:.8f} (design {result.J[i]:.8f}, "
             f"|diff| {diff:.1e}, {res.iterations} it; home poses within {home:.1e} m); "
             "dJ/dθ " + ", ".join(
-                f"{n} {g:+.3e}/m{' (at ' + at_bound[n] + ' bound)' if at_bound[n] else ''}"
+                f"{n} {g:+.3e}/m{' (held by ' + held[n] + ')' if held[n] else ''}"
                 for n, g in grads.items())
             + f"; search at the design: {schedule_label(best['schedule']) if best else '-'} "
               f"J = {best['J'] if best else math.nan:.6f}")
