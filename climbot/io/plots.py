@@ -134,15 +134,16 @@ def plot_verification(t: np.ndarray, ours: np.ndarray, theirs: np.ndarray, path:
     if tol:
         ax.axhline(tol, color=LIMIT_COLOUR, ls="--", lw=1, label=f"tolerance {tol:g}")
     if self_check:
-        ax.text(0.5, 0.5, self_check, transform=ax.transAxes, ha="center", va="center",
-                fontsize=9, wrap=True,
+        import textwrap
+        ax.text(0.5, 0.5, textwrap.fill(self_check, 110), transform=ax.transAxes,
+                ha="center", va="center", fontsize=8,
                 bbox={"boxstyle": "round", "facecolor": "#FFF4CC", "edgecolor": "0.6"})
     ax.set_title("the largest relative difference at each sample")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("relative difference")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0))
     handles, labels = axd["x"].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside upper center", ncols=2)
+    more, names = ax.get_legend_handles_labels()
+    fig.legend(handles + more, labels + names, loc="outside lower center", ncols=4)
     title(fig, text, "verify failed", ok)
     return save(fig, path, dpi=100)
 
