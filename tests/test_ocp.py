@@ -430,7 +430,8 @@ def test_verify_fails_a_file_whose_limbs_cross(tmp_path, capsys):
         write_run(tmp_path / name, res.trajectory, run_summary(res.trajectory, params, "test"))
     assert main(["verify", str(tmp_path / "free")]) == 1
     out = capsys.readouterr().out
-    assert "FAIL" in out and "(capsules overlap)" in out and "distance 0.0000 m" in out
+    assert "FAIL" in out and "capsules overlap" in out and "distance 0.0000 m" in out
+    assert "BELOW the gap" in out
     assert main(["verify", str(tmp_path / "kept")]) == 0
 
 

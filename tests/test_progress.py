@@ -197,6 +197,10 @@ def test_the_clearance_reads_against_its_gap_and_names_the_obstacle_gap():
     apart = clearance_lines({"min_limb_limb_m": 0.1832, "required_limb_limb_m": 0.05,
                              "min_limb_obstacle_m": None, "capsules_overlap": False}, True)
     assert apart == ["smallest limb-limb distance 0.1832 m (gap kept: 0.050 m)"]
+    crossed = clearance_lines({"min_limb_limb_m": 0.0, "required_limb_limb_m": 0.05,
+                               "min_limb_obstacle_m": None, "capsules_overlap": True}, True)
+    assert crossed == ["smallest limb-limb distance 0.0000 m: 50.0 mm BELOW the gap of "
+                       "0.050 m", "the limbs' capsules overlap between the samples"]
 
 
 def test_a_bound_is_named_by_what_holds_it():

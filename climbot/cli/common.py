@@ -265,6 +265,11 @@ measured between them too (`climbot.model.collision.clearances`), where it can d
 little below."""
 
 
+GAP_DIP = 1e-3
+"""m: how far below its gap a distance may dip between the collocation points and still be
+read as "at the gap"; below that it is reported as below it."""
+
+
 def _gap_text(what: str, smallest, required: float, enabled: bool) -> str:
     if smallest is None:
         return ""
@@ -273,6 +278,9 @@ def _gap_text(what: str, smallest, required: float, enabled: bool) -> str:
     if smallest >= required + GAP_SLACK:
         return f"smallest {what} distance {smallest:.4f} m (gap kept: {required:.3f} m)"
     below = required - smallest
+    if below > GAP_DIP:
+        return (f"smallest {what} distance {smallest:.4f} m: {below * 1e3:.1f} mm BELOW the "
+                f"gap of {required:.3f} m")
     return (f"smallest {what} distance {smallest:.5f} m: at the gap of {required:.3f} m, "
             f"which the OCP keeps at the collocation points"
             + (f" (between them {below * 1e3:.2f} mm below it)" if below > 0 else ""))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from climbot.cli.common import command
+from climbot.cli.common import clearance_lines, command
 from climbot.runtime.errors import InputError
 
 
@@ -20,9 +20,8 @@ def add_parser(sub) -> None:
 def _print_report(path, rep) -> None:
     verdict = "PASS" if rep.passed else "FAIL"
     print(f"{verdict} {path}: {rep.samples} samples, max relative difference "
-          f"{rep.max_relative:.2e} (tol {rep.tol:g}); smallest limb-limb distance "
-          f"{rep.clearance['min_limb_limb_m']:.4f} m"
-          + (" (capsules overlap)" if rep.clearance["capsules_overlap"] else "")
+          f"{rep.max_relative:.2e} (tol {rep.tol:g}); "
+          + "; ".join(clearance_lines(rep.clearance, enabled=True))
           + (f"; {rep.coverage_gap}" if rep.coverage_gap else ""))
     print("  per joint max |Δq̈|: " + ", ".join(f"{k} {v:.1e}"
                                                 for k, v in rep.per_joint.items()))

@@ -623,8 +623,10 @@ def plot_pareto(summary: dict, path: Path) -> Path:
             continue
         note = _end_note(end, summary.get("step_time"))
         ax.plot(end[x], end[y], "*", ms=13, color=SERIES[1], mec="black", zorder=4)
+        right = end[x] > 0.5 * (min(fx + [end[x]]) + max(fx + [end[x]]))
         ax.annotate(name.replace("_", " ") + (f"\n{note}" if note else ""), (end[x], end[y]),
-                    textcoords="offset points", xytext=(8, 6), fontsize=7)
+                    textcoords="offset points", xytext=(-8 if right else 8, 8), fontsize=7,
+                    ha="right" if right else "left")
     xs = fx + [e[x] for e in ends.values() if e]
     ys = fy + [e[y] for e in ends.values() if e]
     x0, x1, y0, y1 = min(xs), max(xs), min(ys), max(ys)
@@ -633,14 +635,16 @@ def plot_pareto(summary: dict, path: Path) -> Path:
     markers = "s^vD"
     for i, (name, m) in enumerate(summary["references"].items()):
         label = f"{name}{' (dominated)' if m['dominated'] else ''}"
-        px, py = min(max(m[x], box[0]), box[1]), min(max(m[y], box[2]), box[3])
+        inner = (box[0] + 0.04 * dx, box[1] - 0.04 * dx, box[2] + 0.04 * dy, box[3] - 0.04 * dy)
+        px = m[x] if box[0] <= m[x] <= box[1] else min(max(m[x], inner[0]), inner[1])
+        py = m[y] if box[2] <= m[y] <= box[3] else min(max(m[y], inner[2]), inner[3])
         if (px, py) == (m[x], m[y]):
             ax.plot(m[x], m[y], markers[i % 4], ms=9, color=SERIES[2 + i % 3], label=label)
         else:
             ax.plot(px, py, markers[i % 4], ms=9, color=SERIES[2 + i % 3], mfc="none",
                     label=f"{label}: off scale at {x} {m[x]:.3g}, {y} {m[y]:.3g}")
-            ax.annotate("", (px + 0.06 * dx * np.sign(m[x] - px),
-                             py + 0.06 * dy * np.sign(m[y] - py)), (px, py),
+            ax.annotate("", (px + 0.035 * dx * np.sign(m[x] - px),
+                             py + 0.035 * dy * np.sign(m[y] - py)), (px, py),
                         arrowprops={"arrowstyle": "->", "color": SERIES[2 + i % 3]})
     ax.set_xlim(box[0], box[1])
     ax.set_ylim(box[2], box[3])
