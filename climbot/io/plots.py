@@ -681,8 +681,9 @@ def plot_design(summary: dict, start_params: list, design_params: list, path: Pa
     ax.legend(loc="upper right")
     truss = start_params[0].truss
     ax2.grid(False)
-    for x in (0.0, truss.W):
-        ax2.plot([x, x], [-0.05, 0.5], color=TRUSS_COLOUR, lw=4, zorder=0)
+    poles = [ax2.plot([x, x], [-0.05, 0.5], color=TRUSS_COLOUR, lw=4, zorder=0)[0]
+             for x in (0.0, truss.W)]
+    top = 0.5
     for params, colour, name in ((start_params[0], "0.55", "starting robot"),
                                  (design_params[0], SERIES[2], "design")):
         model = model_for(params)
@@ -698,13 +699,16 @@ def plot_design(summary: dict, start_params: list, design_params: list, path: Pa
             reach[jack_index(limb)] = params.limits.d_max
         far = np.asarray(model.grippers(reach))
         ax2.plot([grips[0, 2], far[0, 2]], [grips[1, 2], far[1, 2]], "--", color=colour, lw=1)
+        top = max(top, float(far[1].max()) + 0.05)
+    for pole in poles:
+        pole.set_ydata([-0.05, top])
     ax2.set_aspect("equal")
     ax2.set_xlabel("x (m)")
     ax2.set_ylabel("y (m)")
     ax2.set_title("at home: " + ", ".join(f"{k.split('.')[1]} {v:.4f} m" for k, v in
                                           summary["design"].items()))
-    ax2.legend(loc="lower center", title="dashed: gripper c at full stroke",
-               title_fontsize=7)
+    ax2.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncols=2,
+               title="dashed: gripper c at full stroke", title_fontsize=7)
     status = str(summary.get("status", "converged"))
     ok = status in ("converged", "ok")
     title(fig, f"Co-design over {len(cases)} case(s)", f"status {status}"
