@@ -187,7 +187,7 @@ def test_the_column_count_sees_an_unescaped_pipe():
 
 
 def test_the_clearance_reads_against_its_gap_and_names_the_obstacle_gap():
-    from climbot.cli.common import clearance_lines
+    from climbot.io.clearance import clearance_lines
     lines = clearance_lines({"min_limb_limb_m": 0.04994, "required_limb_limb_m": 0.05,
                              "min_limb_obstacle_m": 0.0412, "required_limb_obstacle_m": 0.03,
                              "capsules_overlap": False}, True)

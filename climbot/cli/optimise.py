@@ -5,12 +5,13 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from climbot.cli.common import (check_boundaries, check_workers, clearance_lines,
+from climbot.cli.common import (check_boundaries, check_workers,
                                 collisions_arg, command, design_space_arg, info, n_arg,
                                 objective_args, objective_of, ocp_options, out_arg, policy_arg,
                                 print_measures, print_steps, scenario_of, schedule_of,
                                 truss_args, truss_text, workers_arg)
 from climbot.gait.schedules import PAPER_PASSIVE
+from climbot.io.clearance import clearance_lines
 from climbot.io.files import writable_folder
 from climbot.runtime.errors import InputError
 

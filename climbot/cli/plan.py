@@ -5,9 +5,10 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from climbot.cli.common import (check_workers, clearance_lines, collisions_arg, command,
+from climbot.cli.common import (check_workers, collisions_arg, command,
                                 large_arg, n_arg, ocp_options, out_arg, policy_arg, print_steps,
                                 scenario_of, truss_args, workers_arg)
+from climbot.io.clearance import clearance_lines
 from climbot.io.files import writable_folder
 
 

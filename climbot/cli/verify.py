@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from climbot.cli.common import clearance_lines, command
+from climbot.cli.common import command
+from climbot.io.clearance import clearance_lines
 from climbot.runtime.errors import InputError
 
 

@@ -227,13 +227,13 @@ def _run_verdicts(data: dict) -> list[tuple[str, str, str]]:
                         "passed" if best["valid"] else "failed", _state(bool(best["valid"]))))
     clearance = data.get("clearance")
     if isinstance(clearance, dict) and "capsules_overlap" in clearance:
-        gap = clearance.get("min_limb_limb_m")
+        from climbot.io.clearance import clearance_lines
         kept = ((data.get("params") or {}).get("collision") or {}).get("enabled", True)
         overlap = clearance["capsules_overlap"]
-        out.append(("limbs apart", ("capsules overlap" if overlap else "yes")
-                    + (f" (smallest limb-limb distance {gap:.4f} m)"
-                       if isinstance(gap, (int, float)) else "")
-                    + ("" if kept else "; the collision model is off"),
+        words = clearance_lines(clearance, kept) if "required_limb_limb_m" in clearance \
+            else []
+        out.append(("limbs apart", ("no" if overlap else "yes")
+                    + (f": {'; '.join(words)}" if words else ""),
                     _state(not overlap) if kept else "warn" if overlap else "pass"))
     acts = (data.get("actuators") or {}).get("actuators")
     if isinstance(acts, dict):
