@@ -259,6 +259,8 @@ def assert_verdicts_match(page, parsed: dict) -> None:
                 expect("limbs apart", not overlap)
             else:  # the run let them overlap: said, not a failure
                 assert verdicts["limbs apart"][1] == ("warn" if overlap else "pass")
+        if summary.get("resolution", {}).get("steps"):  # integrated from sample to sample
+            expect("motion resolved between the samples", summary["resolution"]["resolved"])
         if "actuators" in summary.get("actuators", {}):
             expect("actuators within their limits", not any(
                 a["over_limit"] for a in summary["actuators"]["actuators"].values()))

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from climbot.cli.common import command
 from climbot.io.clearance import clearance_lines
+from climbot.model.resolution import resolution_line
 from climbot.runtime.errors import InputError
 
 
@@ -27,19 +28,6 @@ def _print_report(path, rep) -> None:
     print("  per joint max |Δq̈|: " + ", ".join(f"{k} {v:.1e}"
                                                 for k, v in rep.per_joint.items()))
     print("  " + resolution_line(rep.resolution))
-
-
-def resolution_line(res: dict) -> str:
-    """One line of a resolution record (climbot.model.resolution)."""
-    if not res["steps"]:
-        return "between samples: no step is sampled on a collocation grid (no estimate)"
-    worst = max(res["steps"], key=lambda s: s["q_miss"])
-    over = sum(s["intervals_over_tolerance"] for s in res["steps"])
-    total = sum(s["intervals"] for s in res["steps"])
-    return (f"between samples: largest miss {res['q_miss']:.1e} in q (step {worst['step']}, "
-            f"interval {worst['worst_interval'] + 1} of {worst['intervals']}), "
-            f"{res['qd_miss']:.1e} in q̇, grasps {res['grasp_drift_m']:.0e} m; {over} of "
-            f"{total} intervals over {res['tolerance']:g}")
 
 
 def run(args) -> int:

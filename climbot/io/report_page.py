@@ -240,6 +240,12 @@ def _run_verdicts(data: dict) -> list[tuple[str, str, str]]:
         over = sorted(n for n, a in acts.items() if a.get("over_limit"))
         out.append(("actuators within their limits",
                     "yes" if not over else "no: " + ", ".join(over), _state(not over)))
+    res = data.get("resolution")
+    if isinstance(res, dict) and res.get("steps"):
+        from climbot.model.resolution import resolution_line
+        out.append(("motion resolved between the samples",
+                    ("yes" if res["resolved"] else "NO") + ": " + resolution_line(res),
+                    _state(bool(res["resolved"]))))
     return out
 
 
@@ -555,7 +561,10 @@ def page_html(folder: Path, runs: list[Path], up: str | None = None,
     command, data = _record(folder)
     checks = verdicts(folder)
     failed = [what for what, _, state in checks if state == "fail"]
+    warned = [what for what, _, state in checks if state == "warn"]
     overall = (f'<p class="overall fail">FAILED: {_esc(", ".join(failed))}</p>' if failed else
+               f'<p class="overall warn">PASSED, with warnings: {_esc(", ".join(warned))}</p>'
+               if warned else
                '<p class="overall pass">PASSED: every verdict below holds</p>' if checks else
                '<p class="overall">No verdict: the record holds no status</p>')
     rows = [[_esc(what), f'<span class="{state}">{_esc(text)}</span>']

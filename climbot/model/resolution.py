@@ -123,3 +123,16 @@ def resolution(traj: Trajectory, params: Params, tolerance: float = TOLERANCE) -
             "qd_miss": max((s.qd_miss for s in found), default=None),
             "grasp_drift_m": max((s.grasp_drift for s in found), default=None),
             "resolved": bool(found) and all(s.over == 0 for s in found)}
+
+
+def resolution_line(res: dict) -> str:
+    """One line of a resolution record (climbot.model.resolution)."""
+    if not res["steps"]:
+        return "between samples: no step is sampled on a collocation grid (no estimate)"
+    worst = max(res["steps"], key=lambda s: s["q_miss"])
+    over = sum(s["intervals_over_tolerance"] for s in res["steps"])
+    total = sum(s["intervals"] for s in res["steps"])
+    return (f"between samples: largest miss {res['q_miss']:.1e} in q (step {worst['step']}, "
+            f"interval {worst['worst_interval'] + 1} of {worst['intervals']}), "
+            f"{res['qd_miss']:.1e} in q̇, grasps {res['grasp_drift_m']:.0e} m; {over} of "
+            f"{total} intervals over {res['tolerance']:g}")
