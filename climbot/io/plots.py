@@ -21,18 +21,29 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
 from climbot.io.style import (CHASSIS_COLOUR, LIMB_COLOURS, LIMIT_COLOUR,  # noqa: E402
-                              MEASURE_LABELS, OBSTACLE_COLOUR, SERIES, TRUSS_COLOUR,
+                              MEASURE_NAMES, OBSTACLE_COLOUR, SERIES, TRUSS_COLOUR,
                               axis_label, figure, limb_title, mark_steps, save, styled,
                               title)
-from climbot.model.kinematics import COORDINATES, EFFORTS  # noqa: E402
+from climbot.model.kinematics import COORDINATES, EFFORT_COORDINATE, EFFORTS  # noqa: E402
+from climbot.model.measures import UNITS  # noqa: E402
 from climbot.model.trajectory import Trajectory  # noqa: E402
 
 JOINTS = ("d_a", "d_b", "d_c", "phi_a", "phi_b", "phi_c")
 EFFORT_UNITS = {"F_a": "N", "F_b": "N", "F_c": "N", "tau_d": "N·m", "tau_e": "N·m",
                 "tau_f": "N·m"}
-EFFORT_NAMES = {"F_a": "F_a, jack a", "F_b": "F_b, jack b", "F_c": "F_c, jack c",
-                "tau_d": "tau_d, motor a", "tau_e": "tau_e, motor b",
-                "tau_f": "tau_f, motor c"}
+
+
+def _limb(name: str) -> str | None:
+    """The limb a joint (d_a, phi_b, ...) or an effort (F_c, tau_d, ...) belongs to
+    (docs/model.md: each effort acts on one coordinate, `EFFORT_COORDINATE`)."""
+    if name in EFFORT_COORDINATE:
+        name = COORDINATES[EFFORT_COORDINATE[name]]
+    return name[-1] if name.startswith(("d_", "phi_")) else None
+
+
+EFFORT_NAMES = {e: f"{e}, {'jack' if COORDINATES[EFFORT_COORDINATE[e]][0] == 'd' else 'motor'}"
+                   f" {_limb(e)}" for e in EFFORTS}
+"""Panel titles of the efforts: `F_a, jack a`, `tau_d, motor a`, ..."""
 ACCEL_UNITS = {c: "rad/s²" if c.startswith(("psi", "phi")) else "m/s²" for c in COORDINATES}
 
 
@@ -70,7 +81,7 @@ def _six_panels(trajs: dict[str, Trajectory], path: Path, text: str, names, valu
     steps = list(trajs.values())[-1].segments
     for k, (ax, name) in enumerate(zip(axes.flat, names)):
         mark_steps(ax, steps, label=k < 3)
-        limb_title(ax, name, label_of(name), pad=14 if k < 3 else 6)
+        limb_title(ax, _limb(name), label_of(name), pad=14 if k < 3 else 6)
         ax.set_ylabel(units(name))
     for ax in axes[1]:
         ax.set_xlabel("t (s)")
@@ -119,8 +130,7 @@ def plot_verification(t: np.ndarray, ours: np.ndarray, theirs: np.ndarray, path:
         ax.plot(t, ours[:, i], lw=1.8, color=SERIES[0], label="file")
         ax.plot(t, theirs[:, i], "--", lw=1.0, color=SERIES[1],
                 label="MuJoCo (rigid pins)")
-        limb = name[-1] if name.startswith(("d_", "phi_")) else None
-        ax.set_title(f"{name} acceleration", color=LIMB_COLOURS.get(limb, "black"))
+        limb_title(ax, _limb(name), f"{name} acceleration")
         ax.set_ylabel(ACCEL_UNITS[name])
     for name in ("phi_a", "phi_b", "phi_c"):
         axd[name].set_xlabel("t (s)")
@@ -444,7 +454,8 @@ def plot_sweep(records: list[dict], axes: list[str], out: Path, paper_schedule: 
 
         def kind(r):
             return kinds[2] if not r["schedule"] else kinds[int(r["schedule"] != paper_schedule)]
-        return [("effort J = ∫Σ(u/u_rating)² dt (s)", grid(lambda r: r["J"]), "viridis", None),
+        return [(f"{MEASURE_NAMES['effort']} ({UNITS['effort']})", grid(lambda r: r["J"]),
+                 "viridis", None),
                 ("peak |F_a| (N)", grid(lambda r: r["peak_F_a"]), "magma", None),
                 ("peak |tau_f| (N·m)", grid(lambda r: r["peak_tau_f"]), "magma", None),
                 ("solver status", grid(lambda r: statuses.index(r["status"])), None, statuses),
@@ -559,12 +570,12 @@ def plot_tracking(result, path: Path) -> Path:
     pt, pu = _stack(planned, "u") if planned is not None else (np.zeros(0), np.zeros((0, 6)))
     for j, name in enumerate(EFFORTS):
         ax = axd[name]
-        ax.plot(t, u[:, j], lw=0.9, color=LIMB_COLOURS["abcabc"[j]], label="applied")
+        ax.plot(t, u[:, j], lw=0.9, color=LIMB_COLOURS[_limb(name)], label="applied")
         if planned is not None:
             ax.plot(pt, pu[:, j], "--", lw=1.0, color="black", label="planned")
         mark_steps(ax, steps, label=False)
         _fit(ax, [u[:, j], pu[:, j]], float(s["u_max"][j]), EFFORT_UNITS[name])
-        limb_title(ax, name, EFFORT_NAMES[name])
+        limb_title(ax, _limb(name), EFFORT_NAMES[name])
         ax.set_ylabel(EFFORT_UNITS[name])
         if j >= 3:
             ax.set_xlabel("t (s)")
@@ -648,8 +659,8 @@ def plot_pareto(summary: dict, path: Path) -> Path:
                         arrowprops={"arrowstyle": "->", "color": SERIES[2 + i % 3]})
     ax.set_xlim(box[0], box[1])
     ax.set_ylim(box[2], box[3])
-    ax.set_xlabel(MEASURE_LABELS.get(x, f"{x} ({summary['units'][x]})"))
-    ax.set_ylabel(MEASURE_LABELS.get(y, f"{y} ({summary['units'][y]})"))
+    ax.set_xlabel(f"{MEASURE_NAMES.get(x, x)} ({summary['units'][x]})")
+    ax.set_ylabel(f"{MEASURE_NAMES.get(y, y)} ({summary['units'][y]})")
     ok = summary.get("valid_points", len(pts)) == len(summary["points"])
     ax.legend(loc="best")
     title(fig, f"min {y} subject to {x} ≤ ε, schedule {'-'.join(summary['schedule'])}",

@@ -28,10 +28,6 @@ OBSTACLE_COLOUR = "#999999"
 SERIES = ("#000000", "#E69F00", "#56B4E9", "#CC79A7", "#F0E442")
 """Colours of overlaid series that are not limbs (an optimum, baselines, controllers)."""
 
-EFFORT_LIMB = {"F_a": "a", "F_b": "b", "F_c": "c", "tau_d": "a", "tau_e": "b", "tau_f": "c"}
-"""The limb each effort drives (docs/model.md: F_k on d_k, tau_d/e/f on phi_a/b/c)."""
-JOINT_LIMB = {"d_a": "a", "d_b": "b", "d_c": "c", "phi_a": "a", "phi_b": "b", "phi_c": "c"}
-
 RC = {"font.size": 9, "axes.titlesize": 9, "axes.labelsize": 9, "legend.fontsize": 8,
       "xtick.labelsize": 8, "ytick.labelsize": 8, "figure.titlesize": 11,
       "axes.grid": True, "grid.alpha": 0.3, "axes.spines.top": False,
@@ -74,10 +70,9 @@ def mark_steps(ax, segments, label: bool = True) -> None:
                 ha="center", va="bottom", fontsize=7, color="0.35", clip_on=False)
 
 
-def limb_title(ax, name: str, text: str, pad: float = 6.0) -> None:
-    """A panel title in the colour of the limb its joint or effort belongs to (pad, in
-    points, above the axes: room for `mark_steps`'s numbers)."""
-    limb = EFFORT_LIMB.get(name) or JOINT_LIMB.get(name)
+def limb_title(ax, limb: str | None, text: str, pad: float = 6.0) -> None:
+    """A panel title in the colour of `limb` (black for none; pad, in points, above the
+    axes: room for `mark_steps`'s numbers)."""
     ax.set_title(text, color=LIMB_COLOURS.get(limb, "black"), pad=pad)
 
 PARAMETER_UNITS = {
@@ -90,11 +85,9 @@ PARAMETER_UNITS = {
 }
 """The unit of a scenario key's last part (docs/scenarios.md), for axis labels."""
 
-MEASURE_LABELS = {"effort": "effort J = ∫Σ(u/u_rating)² dt (s)",
-                  "energy": "electrical energy (J)",
-                  "peak": "peak effort (fraction of the rating)",
-                  "time": "cycle time (s)"}
-"""Axis labels of the four measures (`climbot.model.measures`)."""
+MEASURE_NAMES = {"effort": "effort J = ∫Σ(u/u_rating)² dt", "energy": "electrical energy",
+                 "peak": "peak effort", "time": "cycle time"}
+"""Axis names of the four measures (`climbot.model.measures`, which gives their units)."""
 
 
 def axis_label(key: str) -> str:
