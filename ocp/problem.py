@@ -69,6 +69,8 @@ class OCPOptions:
         ipopt: extra IPOPT options, as (name, value) pairs.
         objective: an `ocp.objectives.Objective` (energy, peak or time, bounds on the
             measures), or None for the model page's effort J in a problem without the measures.
+        mesh: intervals per step of the problem's span, where they differ from N (a mesh
+            refined where the motion is not resolved: `ocp.refine`); () is N everywhere.
     """
 
     N: int = ScenarioOptions.N
@@ -78,6 +80,7 @@ class OCPOptions:
     ipopt: tuple = ()
     form: str = "separated"
     objective: Objective | None = None
+    mesh: tuple = ()
 
     @classmethod
     def of(cls, options: ScenarioOptions, base: "OCPOptions | None" = None,
@@ -105,6 +108,10 @@ class OCPOptions:
                              f"{', '.join(BACKENDS)}")
         if self.form not in FORMS:
             raise InputError(f"form = {self.form!r} is invalid: use one of {', '.join(FORMS)}")
+        if not all(isinstance(n, int) and not isinstance(n, bool) and 2 <= n <= MAX_N
+                   for n in self.mesh):
+            raise InputError(f"mesh = {self.mesh!r} is invalid: give integers from 2 to "
+                             f"{MAX_N} intervals per step")
 
 
 def approach_angle(params: Params, gait: Gait, k: int = 0) -> float:
@@ -176,7 +183,7 @@ class GaitProblem:
         self.structure = CollisionStructure.of(collision)
         phases, n_slots = phase_structure(gait, first, last, free_start)
         self.signature = _signature(gait, first, last, free_start, free_ends)
-        n_state = len(phases) * 2 * opts.N + 1
+        n_state = 2 * (sum(opts.mesh) if opts.mesh else len(phases) * opts.N) + 1
         fixed = [] if free_start or free_ends else [0]
         if gait.steps[last].target is None:
             if free_start:
@@ -188,7 +195,9 @@ class GaitProblem:
         # gcc takes many minutes over the NLP with the measures (N = 10: over 5 min, where
         # the plain cycle's takes one at N = 40), so "auto" interprets it
         backend = "sx" if measures and opts.backend == "auto" else opts.backend
-        self.transcription = Transcription(phases, opts.N, n_slots, tuple(fixed),
+        if opts.mesh and len(opts.mesh) != len(phases):
+            raise ValueError(f"mesh = {opts.mesh!r}: give one entry per step ({len(phases)})")
+        self.transcription = Transcription(phases, opts.mesh or opts.N, n_slots, tuple(fixed),
                                            self.structure, dict(opts.ipopt), backend,
                                            opts.form, measures=measures)
         self.fixed = tuple(fixed)
@@ -260,8 +269,8 @@ class GaitProblem:
         start[c0:c0 + 2 * n_c] = 0.0
         for name, row in tr.measure_rows.items():
             lbg[row], ubg[row] = -np.inf, objective.bound(name)
-        npp = 2 * tr.N + 1
         for k in range(len(steps)):  # the drawn power's slacks
+            npp = 2 * tr.Ns[k] + 1
             rows = slice(tr.power_rows[k], tr.power_rows[k] + 6 * npp)
             cols = slice(tr.blocks.offsets[f"S{k}"], tr.blocks.offsets[f"S{k}"] + 6 * npp)
             if params.drives.regeneration or not objective.energy_active:
@@ -336,7 +345,7 @@ class GaitProblem:
         tr = self.transcription
         model = model_for(params)
         configs = boundary_configurations(params, gait)
-        guess = baseline_guess(params, gait, self.first, self.last, passive, self.opts.N)
+        guess = baseline_guess(params, gait, self.first, self.last, passive, tr.Ns)
         end_angle = {0: approach_angle(params, gait)} if tr.phases[0].end_angle else {}
         bounds = bounds_for(tr, params.limits, tuple(passive), self._fixed_q(configs),
                             end_angle, self.margins(params, configs),
@@ -352,9 +361,10 @@ class GaitProblem:
             for i, value in HOME_COORDINATES.items():
                 bounds[0][sl.start + i] = bounds[1][sl.start + i] = value
         start = np.clip(start, bounds[0], bounds[1])
-        times = collocation_times(self.opts.N, [st.duration for st in steps],
+        times = collocation_times(tr.Ns, [st.duration for st in steps],
                                   gait.start_times()[self.first])
         config = {"steps": [st.index for st in steps], "N": self.opts.N,
+                  **({"mesh": list(tr.Ns)} if self.opts.mesh else {}),
                   "singularity_margin": self.opts.singularity_margin,
                   "collisions": params.collision.enabled, "nlp_size": list(tr.nlp_size)}
         if objective is not None:
@@ -435,16 +445,18 @@ _PROBLEMS: dict = {}
 
 
 def baseline_guess(params: Params, gait: Gait, first: int, last: int, passive: tuple,
-                   N: int) -> Guess:
+                   N) -> Guess:
     """The consistent baseline of steps first..last sampled at the 2N+1 collocation points
-    per step, with efforts and reactions from inverse dynamics for each step's passive
-    choice (shared out over all six where that choice is singular along the baseline)."""
+    per step (N one number, or one per step), with efforts and reactions from inverse
+    dynamics for each step's passive choice (shared out over all six where that choice is
+    singular along the baseline)."""
     model = model_for(params)
     configs = boundary_configurations(params, gait)
-    samples = 2 * N + 1
-    zeros = np.zeros((3, samples))
+    Ns = (N,) * (last - first + 1) if isinstance(N, int) else tuple(N)
     g = Guess([], [], [], [], [])
-    for k, name in zip(range(first, last + 1), passive):
+    for k, name, n in zip(range(first, last + 1), passive, Ns):
+        samples = 2 * n + 1
+        zeros = np.zeros((3, samples))
         st = gait.steps[k]
         ind = model.independent_indices(st.passive)
         seg = joint_quintic_segment(params, st, st.anchors(params.truss), configs[k],

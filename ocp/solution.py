@@ -115,7 +115,12 @@ def bounds_for(tr: Transcription, limits: Limits, passive: tuple, fixed_q: dict,
     """
     lbx, ubx, lbg, ubg = tr.lbx.copy(), tr.ubx.copy(), tr.lbg.copy(), tr.ubg.copy()
     tr.bound_joints((lbx, ubx, lbg, ubg), *joint_bounds(limits))
+    tr.bound_speeds((lbx, ubx, lbg, ubg), limits.speed_limits())
     w_max = np.array(limits.effort_limits()) / np.array(limits.ratings())
+    rate = np.array(limits.rate_limits()) / np.array(limits.ratings())
+    for pv, n in zip(tr.vars, tr.Ns):  # the efforts' rates between the samples (ratings/s)
+        rows = slice(pv.rate_rows, pv.rate_rows + 12 * n)
+        lbg[rows], ubg[rows] = -np.tile(np.r_[rate, rate], n), np.tile(np.r_[rate, rate], n)
     for pv in tr.vars:
         for sl in pv.w_sl:
             lbx[sl], ubx[sl] = -w_max, w_max
@@ -210,7 +215,7 @@ def solve(tr: Transcription, model: RobotModel, limits: Limits, p: np.ndarray, b
                      np.max(np.maximum(x - ubx, 0.0), initial=0.0)))
     measures = None
     if tr.measures:  # the durations are decided: the samples' times follow them
-        times = collocation_times(tr.N, tr.durations(x), float(times[0][0]))
+        times = collocation_times(tr.Ns, tr.durations(x), float(times[0][0]))
         measures = dict(zip(MEASURES, np.asarray(tr.measures_function(x, p)).ravel()
                             .tolist()))
     traj, dyn_res = extract(tr, model, limits, x, p, times, passive, steps, cycles)
@@ -253,11 +258,13 @@ def extract(tr: Transcription, model: RobotModel, limits: Limits, x: np.ndarray,
     return Trajectory(tuple(segments)), worst
 
 
-def collocation_times(N: int, durations: list[float], t0: float = 0.0) -> list[np.ndarray]:
-    """Sample times (2N+1 per phase: nodes and midpoints) of consecutive phases."""
+def collocation_times(N, durations: list[float], t0: float = 0.0) -> list[np.ndarray]:
+    """Sample times (2N+1 per phase: nodes and midpoints) of consecutive phases; N one
+    number for every phase or one per phase."""
     out, start = [], t0
-    for T in durations:
-        out.append(start + np.linspace(0.0, T, 2 * N + 1))
+    Ns = (N,) * len(durations) if isinstance(N, int) else tuple(N)
+    for T, n in zip(durations, Ns):
+        out.append(start + np.linspace(0.0, T, 2 * n + 1))
         start += T
     return out
 

@@ -212,6 +212,41 @@ class PhaseVars:
     w_sl: list = field(default_factory=list)
     margin_rows: list = field(default_factory=list)  # per point: [(motor, g index), ...]
     angle_row: int | None = None
+    rate_rows: int = 0   # first row of the efforts' rates at the intervals' ends (12 N rows)
+    speed_rows: int = 0  # first row of the joints' speed control points (12 N rows)
+    sample_speed_rows: int | None = None  # the reduced form's joint speeds (6 (2N+1) rows)
+
+    def limit_rows(self, n: int) -> list[slice]:
+        """The g-rows of the speed and rate limits of a phase of n intervals."""
+        out = [slice(self.rate_rows, self.rate_rows + 12 * n),
+               slice(self.speed_rows, self.speed_rows + 12 * n)]
+        if self.sample_speed_rows is not None:
+            out.append(slice(self.sample_speed_rows, self.sample_speed_rows + 6 * (2 * n + 1)))
+        return out
+
+
+JOINTS = [3, 4, 5, 6, 7, 8]
+"""The actuated coordinates' indices in q (the jacks', then the motors')."""
+
+
+def effort_rates(w):
+    """Per interval, the slope (per unit of the interval's length) of the quadratic through
+    the efforts at its node, midpoint and node, at both ends: (12, N) from w (6, 2N+1).
+    A quadratic's slope is linear, so its largest |slope| over the interval is at an end:
+    bounding these bounds the rate everywhere between the samples."""
+    w0, wm, w1 = w[:, 0:-1:2], w[:, 1::2], w[:, 2::2]
+    return ca.vertcat(-3 * w0 + 4 * wm - w1, w0 - 4 * wm + 3 * w1)
+
+
+def speed_control_points(v):
+    """Per interval, the inner Bézier control points of the velocity's quadratic (through
+    its node, midpoint and node: the derivative of Hermite-Simpson's cubic) on the
+    interval's two halves: (2 rows, N) from v (rows, 2N+1).  A quadratic lies in the
+    convex hull of its control points, so bounding these and the samples bounds the
+    speed everywhere between the samples; the bound is conservative by at most |p''|/32
+    (p'' the quadratic's second derivative per unit interval squared)."""
+    v0, vm, v1 = v[:, 0:-1:2], v[:, 1::2], v[:, 2::2]
+    return ca.vertcat(0.25 * v0 + vm - 0.25 * v1, -0.25 * v0 + vm + 0.25 * v1)
 
 
 @lru_cache(maxsize=None)
@@ -386,7 +421,8 @@ class Transcription:
 
     Args:
         phases: the phases in order.
-        N: intervals per phase (>= 2).
+        N: intervals per phase (>= 2): one number for every phase, or one per phase (a
+            refined mesh: `ocp.refine`).
         n_slots: how many grasp-site positions p holds.
         fixed: state-point indices (nodes) whose configuration is fixed at solve
             time (their position-level constraints are skipped: they hold by the data).
@@ -427,18 +463,21 @@ class Transcription:
         """Long because: each argument is one independent choice of the NLP's shape (the
         class doc lists them); the options objects upstream (`ocp.problem.OCPOptions`)
         bundle them for callers."""
-        if not (isinstance(N, int) and N >= 2):
-            raise ValueError(f"N = {N!r} is invalid: use an integer >= 2 intervals per step")
+        Ns = (N,) * len(tuple(phases)) if isinstance(N, int) else tuple(N)
+        if len(Ns) != len(tuple(phases)) or not all(isinstance(n, int) and n >= 2 for n in Ns):
+            raise ValueError(f"N = {N!r} is invalid: use an integer >= 2 intervals per step, "
+                             f"or one per phase")
         backend = resolve_backend(backend)
         if form not in FORMS:
             raise ValueError(f"form = {form!r} is invalid: use one of {', '.join(FORMS)}")
         self.backend, self.form = backend, form
         sym = ca.SX if backend == "sx" else ca.MX
         t0 = time.perf_counter()
-        self.phases, self.N, self.collision = tuple(phases), N, collision
+        self.phases, self.Ns, self.collision = tuple(phases), Ns, collision
+        self.node0 = tuple(int(sum(Ns[:k])) for k in range(len(Ns) + 1))  # first node per phase
         self.model = symbolic_model()
         P = len(self.phases)
-        S = P * 2 * N + 1
+        S = 2 * self.node0[-1] + 1
         self.n_state = S
         self.fixed = tuple(sorted(set(i % S for i in fixed)))
         if any(s % 2 for s in self.fixed):
@@ -466,7 +505,7 @@ class Transcription:
         self.vars = []
         objective, energy_exact, q_state, values = self._phases(blk, part)
         # every state point's configuration, in time order (switch points once)
-        Q = ca.horzcat(*[qk[:, :2 * N] for qk in q_state], q_state[-1][:, 2 * N])
+        Q = ca.horzcat(*[qk[:, :2 * n] for qk, n in zip(q_state, Ns)], q_state[-1][:, -1])
         self._pin_rows(Q, part, n_slots)
         if collision.n_lines:  # separating lines at every state point
             sep = separation_function(collision).map(S)(
@@ -493,22 +532,22 @@ class Transcription:
     def _blocks(self, P: int, S: int) -> "_Blocks":
         """The decision vector's blocks: per form the states, accelerations, efforts and
         reactions, the separating lines, and with the measures T, Z, C and S."""
-        N, npp = self.N, 2 * self.N + 1
+        Ns = self.Ns
         blocks = _Blocks()
         if self.form != "reduced":
             blocks.add("Q", NQ, S)
             blocks.add("V", NQ, S)
             for k in range(P):
-                blocks.add(f"A{k}", NQ, npp)
-                blocks.add(f"W{k}", 6, npp)
-                blocks.add(f"R{k}", 4, npp)
+                blocks.add(f"A{k}", NQ, 2 * Ns[k] + 1)
+                blocks.add(f"W{k}", 6, 2 * Ns[k] + 1)
+                blocks.add(f"R{k}", 4, 2 * Ns[k] + 1)
         else:
-            blocks.add("Q", NQ, P * N + 1)  # configurations at the nodes
+            blocks.add("Q", NQ, self.node0[-1] + 1)  # configurations at the nodes
             for k in range(P):
-                blocks.add(f"D{k}", 4, N)      # dependent coordinates at the midpoints
-                blocks.add(f"V{k}", 5, N + 1)  # independent velocities at the nodes
-                blocks.add(f"A{k}", 5, npp)    # independent accelerations at every point
-                blocks.add(f"W{k}", 6, npp)
+                blocks.add(f"D{k}", 4, Ns[k])      # dependent coordinates at the midpoints
+                blocks.add(f"V{k}", 5, Ns[k] + 1)  # independent velocities at the nodes
+                blocks.add(f"A{k}", 5, 2 * Ns[k] + 1)  # independent accelerations, every point
+                blocks.add(f"W{k}", 6, 2 * Ns[k] + 1)
         blocks.add("L", 2 * self.collision.n_lines, S)
         if self.measures:
             # Every measure is laid out so that no constraint row or column is dense (a
@@ -517,23 +556,23 @@ class Transcription:
             # chained equal; effort and energy are running sums over the nodes, whose
             # last entries the bounds and the objective take.
             blocks.add("T", 1, P)  # step durations, s (fixed by their bounds unless free)
-            blocks.add("Z", 1, P * npp)  # |w| <= z at every point of every phase
-            blocks.add("C", 2, P * N + 1)  # running effort and energy at the nodes
+            blocks.add("Z", 1, 2 * self.node0[-1] + P)  # |w| <= z at every point of every phase
+            blocks.add("C", 2, self.node0[-1] + 1)  # running effort and energy at the nodes
             for k in range(P):     # drawn power >= 0 and >= P per actuator and point, W
-                blocks.add(f"S{k}", 6, npp)
+                blocks.add(f"S{k}", 6, 2 * Ns[k] + 1)
         return blocks
 
     def _phases(self, blk: dict, part: dict):
         """Every phase's rows, in order: (the effort objective, the exact energy, per phase
         its configurations (9 x (2N+1)), per phase its values)."""
-        N, npp = self.N, 2 * self.N + 1
         theta, u_ref = part["theta"], part["u_ref"]
-        simpson = np.ones(npp)
-        simpson[1::2] = 4.0
-        simpson[2:npp - 1:2] = 2.0
         objective, energy_exact = 0, 0  # energy: ∫ Σ max(P, 0) (or ∫ Σ P), for the reports
         q_state, values = [], []
         for k, ph in enumerate(self.phases):
+            N, npp = self.Ns[k], 2 * self.Ns[k] + 1
+            simpson = np.ones(npp)
+            simpson[1::2] = 4.0
+            simpson[2:npp - 1:2] = 2.0
             pv = PhaseVars()
             hstep = (blk["T"][0, k] if self.measures else part["durations"][k]) / N
             if self.form != "reduced":
@@ -545,7 +584,12 @@ class Transcription:
                 values.append(recovered)
             q_state.append(qk)
             pv.w_sl = [self.blocks.col(f"W{k}", j) for j in range(npp)]
-            free = [j for j in range(npp) if k * 2 * N + j not in self.fixed]
+            pv.rate_rows = self._add(effort_rates(blk[f"W{k}"]) / hstep, -np.inf, np.inf)
+            pv.speed_rows = self._add(speed_control_points(values[-1][1][JOINTS, :]), -np.inf,
+                                       np.inf)
+            if self.form == "reduced":  # its velocities are expressions, not variables
+                pv.sample_speed_rows = self._add(values[-1][1][JOINTS, :], -np.inf, np.inf)
+            free = [j for j in range(npp) if 2 * self.node0[k] + j not in self.fixed]
             start = self._add(dets[:, free], -np.inf, np.inf)
             motors = [MOTOR_OF[limb] for limb in ph.pair]
             pv.margin_rows = [[] for _ in range(npp)]
@@ -565,7 +609,7 @@ class Transcription:
     def _phase_measures(self, k: int, phase_values, blk: dict, part: dict, run, hstep,
                         simpson):
         """Phase k's power, peak and running-sum rows; its exact energy (J) back."""
-        N, npp = self.N, 2 * self.N + 1
+        N, npp = self.Ns[k], 2 * self.Ns[k] + 1
         qk_, vk_, ak_, wk_, _ = phase_values
         u = wk_ * ca.repmat(part["u_ref"], 1, npp)
         rates = vk_[[EFFORT_COORDINATE[n] for n in EFFORTS], :]
@@ -574,11 +618,11 @@ class Transcription:
         self.power_rows.append(self._add(power - blk[f"S{k}"], -np.inf, 0.0))
         regen = part["drives"][12]
         exact = regen * power + (1 - regen) * ca.fmax(power, 0)
-        z = blk["Z"][:, k * npp:(k + 1) * npp]
+        z = blk["Z"][:, 2 * self.node0[k] + k:2 * self.node0[k] + k + npp]
         self._add(wk_ - ca.repmat(z, 6, 1), -np.inf, 0.0)
         self._add(-wk_ - ca.repmat(z, 6, 1), -np.inf, 0.0)
         rates_ = ca.vertcat(run, ca.sum1(drawn))  # per point: Σ w², Σ drawn power
-        c = blk["C"][:, k * N:k * N + N + 1]
+        c = blk["C"][:, self.node0[k]:self.node0[k] + N + 1]
         inc = hstep / 6 * (rates_[:, 0:npp - 1:2] + 4 * rates_[:, 1:npp:2]
                            + rates_[:, 2:npp:2])
         self._add(c[:, 1:] - c[:, :N] - inc)
@@ -634,11 +678,11 @@ class Transcription:
 
     def _separated_phase(self, k, ph, blk, hstep, theta, u_ref):
         """Today's separated Hermite-Simpson phase: every quantity at every point."""
-        N, npp = self.N, 2 * self.N + 1
-        cols = slice(k * 2 * N, k * 2 * N + npp)
+        npp, s0 = 2 * self.Ns[k] + 1, 2 * self.node0[k]
+        cols = slice(s0, s0 + npp)
         Qk, Vk = blk["Q"][:, cols], blk["V"][:, cols]
         Ak, Wk, Rk = blk[f"A{k}"], blk[f"W{k}"], blk[f"R{k}"]
-        for s in (k * 2 * N, k * 2 * N + npp - 1):  # at rest at every phase boundary
+        for s in (s0, s0 + npp - 1):  # at rest at every phase boundary
             sl = self.blocks.col("V", s)
             self.lbx[sl] = self.ubx[sl] = 0.0
         fn = point_function(ph.pair, self.form == "lagrangian")
@@ -660,9 +704,9 @@ class Transcription:
         """The reduced phase: independent velocities at the nodes only (the midpoint's from
         the Hermite interpolant), dependent velocities, accelerations and the reactions
         eliminated through the grasps (see the module doc)."""
-        N, npp = self.N, 2 * self.N + 1
+        N, npp = self.Ns[k], 2 * self.Ns[k] + 1
         ind, dep = ph.independent(), ph.dependent()
-        Qn = blk["Q"][:, k * N:k * N + N + 1]
+        Qn = blk["Q"][:, self.node0[k]:self.node0[k] + N + 1]
         Vi, Ai, Wk, Dm = blk[f"V{k}"], blk[f"A{k}"], blk[f"W{k}"], blk[f"D{k}"]
         self._rest_at_ends(f"V{k}", N)
         an, am = Ai[:, 0::2], Ai[:, 1::2]
@@ -696,16 +740,16 @@ class Transcription:
     def _pins(self) -> list[list[tuple[str, int]]]:
         """Grippers pinned at each state point, with their site slots.  At a switch point
         a gripper pinned by both phases keeps the earlier phase's slot (same site)."""
-        n = 2 * self.N
         pins: list[dict] = [dict() for _ in range(self.n_state)]
         for k, ph in enumerate(self.phases):
+            s0, n = 2 * self.node0[k], 2 * self.Ns[k]
             for j in range(n + 1):
                 for limb, slot in ph.sites:
-                    pins[k * n + j].setdefault(limb, slot)
+                    pins[s0 + j].setdefault(limb, slot)
             for limb, slot in ph.end_sites:
-                pins[k * n + n].setdefault(limb, slot)
+                pins[s0 + n].setdefault(limb, slot)
             for limb, slot in ph.start_sites:
-                pins[k * n].setdefault(limb, slot)
+                pins[s0].setdefault(limb, slot)
         return [sorted(d.items()) for d in pins]
 
     # ------------------------------------------------------------- solving
@@ -715,7 +759,7 @@ class Transcription:
 
     def state_points(self, k: int) -> range:
         """State-point indices of phase k (2N+1 of them; ends shared with neighbours)."""
-        return range(k * 2 * self.N, (k + 1) * 2 * self.N + 1)
+        return range(2 * self.node0[k], 2 * self.node0[k + 1] + 1)
 
     def bound_joints(self, bounds, lo: np.ndarray, hi: np.ndarray) -> None:
         """Apply joint bounds lo <= q <= hi (9,) at every state point, in place."""
@@ -726,12 +770,37 @@ class Transcription:
         if self.form == "reduced":
             for k, ph in enumerate(self.phases):
                 dep = ph.dependent()
-                for j in range(self.N):
+                for j in range(self.Ns[k]):
                     sl = self.blocks.col(f"D{k}", j)
                     lbx[sl], ubx[sl] = lo[dep], hi[dep]
             for start, ind, cols in self.joint_rows:
                 lbg[start:start + 5 * cols] = np.tile(lo[ind], cols)
                 ubg[start:start + 5 * cols] = np.tile(hi[ind], cols)
+
+    def bound_speeds(self, bounds, v_max: np.ndarray) -> None:
+        """Apply |q̇| <= v_max (9,) at every state point and to the control points of every
+        interval's velocity (`speed_control_points`), in place: everywhere between the
+        samples.  (The reduced form bounds its independent velocities at the nodes as
+        variables, and every joint's at every point as rows.)"""
+        lbx, ubx, lbg, ubg = bounds
+        if self.form != "reduced":
+            for s in range(self.n_state):
+                sl = self.blocks.col("V", s)
+                lbx[sl], ubx[sl] = np.maximum(lbx[sl], -v_max), np.minimum(ubx[sl], v_max)
+        else:
+            for k, ph in enumerate(self.phases):
+                ind = ph.independent()
+                for j in range(self.Ns[k] + 1):
+                    sl = self.blocks.col(f"V{k}", j)
+                    lbx[sl] = np.maximum(lbx[sl], -v_max[ind])
+                    ubx[sl] = np.minimum(ubx[sl], v_max[ind])
+        for pv, n in zip(self.vars, self.Ns):
+            rows = slice(pv.speed_rows, pv.speed_rows + 12 * n)
+            lbg[rows], ubg[rows] = -np.tile(v_max[JOINTS], 2 * n), np.tile(v_max[JOINTS], 2 * n)
+            if pv.sample_speed_rows is not None:
+                rows = slice(pv.sample_speed_rows, pv.sample_speed_rows + 6 * (2 * n + 1))
+                lbg[rows] = -np.tile(v_max[JOINTS], 2 * n + 1)
+                ubg[rows] = np.tile(v_max[JOINTS], 2 * n + 1)
 
     def pack(self, q: list, v: list, a: list, w: list, r: list) -> np.ndarray:
         """The decision vector of per-phase values at the 2N+1 points ((2N+1, rows) arrays:

@@ -39,7 +39,7 @@ def test_baseline_writes_every_promised_file(baseline_dir):
     with open(baseline_dir / "trajectory.csv") as fh:
         header = next(csv.reader(fh))
     assert header == BASE_COLUMNS
-    assert assert_tables(baseline_dir) == 2  # table2.md, actuators.md
+    assert assert_tables(baseline_dir) == 3  # table2.md, actuators.md's two
     assert (baseline_dir / "actuators.md").read_text().startswith("# Actuators: baseline\n")
 
 
@@ -158,7 +158,7 @@ def test_a_one_step_run_draws_no_pictures_unless_asked(tmp_path):
     assert json.loads((tmp_path / "summary.json").read_text())["pictures"] == []
     # comparison.md (its quantities hold |F_a|-like bars) and actuators.md, titled by
     # what was solved
-    assert assert_tables(tmp_path) == 2
+    assert assert_tables(tmp_path) == 3  # comparison.md, actuators.md's two
     assert r"\|" in (tmp_path / "comparison.md").read_text()
     assert (tmp_path / "actuators.md").read_text().startswith(
         "# Actuators: step 3 (optimise)\n")

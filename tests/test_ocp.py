@@ -209,10 +209,22 @@ def test_the_reduced_form_has_half_the_variables_and_the_same_solution():
         x0[s_red] = a.x[s_sep]
     b = red.solve(("tau_e",), PARAMS, GAIT, x0=x0)
     assert b.valid
-    assert b.cost == pytest.approx(a.cost, rel=1e-7)
-    sa, sb = a.trajectory.segments[0], b.trajectory.segments[0]
-    for name in ("q", "qd", "qdd", "u"):
-        assert np.allclose(getattr(sa, name), getattr(sb, name), atol=1e-5), name
+    # From there the reduced solve may settle in a better local optimum (with the speed
+    # limits binding at N = 10 it does: 0.906 against 0.917); written back in the
+    # separated variables, that one is the separated form's optimum too.
+    assert b.cost <= a.cost * (1 + 1e-7)
+    q, v, acc, w, r = tr.unpack(b.x, red.p(PARAMS, GAIT))[0]
+    x1 = ts.pack([q], [v], [acc], [w], [r])
+    for s_sep, s_red in zip(ts.lines, tr.lines):
+        x1[s_sep] = b.x[s_red]
+    c = sep.solve(("tau_e",), PARAMS, GAIT, x0=x1)
+    assert c.valid
+    assert c.cost == pytest.approx(b.cost, rel=1e-7)
+    sa, sb = c.trajectory.segments[0], b.trajectory.segments[0]
+    for name in ("q", "qd", "qdd", "u"):  # to the solver's tolerance, relative to each
+        scale = np.abs(getattr(sb, name)).max()
+        diff = np.abs(getattr(sa, name) - getattr(sb, name)).max()
+        assert diff <= 1e-5 * max(1.0, scale), (name, diff, scale)
 
 
 def test_the_neighbourhood_starts_from_the_reference_schedule_if_the_relaxation_fails(
@@ -362,7 +374,8 @@ def test_extended_step_search_solves_five_candidates_and_keeps_the_relaxation(tm
     assert all(c["valid"] for c in summary["candidates"])
     best = summary["best"]
     assert best["label"] == "all"
-    assert best["J"] == min(c["J"] for c in summary["candidates"])
+    # the least J solved, or its motion refined between the samples (ocp.refine)
+    assert best.get("refined_from", best["J"]) == min(c["J"] for c in summary["candidates"])
 
 
 def test_one_built_nlp_serves_two_robots_and_each_matches_its_own_physics():
@@ -423,11 +436,15 @@ def test_verify_fails_a_file_whose_limbs_cross(tmp_path, capsys):
     pytest.importorskip("mujoco")
     from climbot.cli import main
     from climbot.io.reports import run_summary, write_run
+    from ocp.refine import refine
     for name, collision in (("free", OFF), ("kept", PARAMS.collision)):
         params = Params(collision=collision)
         res = problem_for((2,), OCPOptions(N=20), collision).solve(("tau_e",), params, GAIT)
         assert res.valid
-        write_run(tmp_path / name, res.trajectory, run_summary(res.trajectory, params, "test"))
+        traj = res.trajectory
+        if name == "kept":  # resolved between its samples: only the clearance may fail
+            traj = refine(params, GAIT, OCPOptions(N=20), (1, 1), ("tau_e",), traj).trajectory
+        write_run(tmp_path / name, traj, run_summary(traj, params, "test"))
     assert main(["verify", str(tmp_path / "free")]) == 1
     out = capsys.readouterr().out
     assert "FAIL" in out and "capsules overlap" in out and "distance 0.0000 m" in out

@@ -53,6 +53,12 @@ PAPER_STEPS = [{"grasping": "ab", "target": "1:0.4"}, {"grasping": "bc", "target
                                     r"finite number > 0"),
     ({"limits": {"d_min": 0.1, "d_max": 0.1}}, r"Limits.d_min = 0.1 must be below "
                                                r"Limits.d_max = 0.1"),
+    ({"limits": {"motor_speed_max": 0.0}}, r"Limits.motor_speed_max = 0.0 is invalid: it must "
+                                           r"be a number > 0 \(inf lifts the limit\)"),
+    ({"limits": {"jack_force_rate_max": -5.0}}, r"Limits.jack_force_rate_max = -5.0 is "
+                                                r"invalid"),
+    ({"limits": {"jack_speed_max": "fast"}}, r"limits.jack_speed_max = 'fast' is invalid: it "
+                                             r"must be a number"),
     ({"truss": {"W": 1.0}}, r"truss.W = 1.0: home pose: .* W = 1.0000 m is unreachable"),
     ({"options": {"N": 1}}, r"options.N = 1 is invalid: use an integer from 2 to 1000"),
     ({"gait": {"steps": [{"grasping": "bc", "target": "0:0.1"}]}},

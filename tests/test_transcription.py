@@ -125,6 +125,12 @@ def expected_rows(model, params, x, sites, measures=None):
         rows.append(_vec(vi[:, nm] - (vi[:, n0] + vi[:, n1]) / 2 - h / 8 * (ai[:, n0] - ai[:, n1])))
         rows.append(_vec(qi[:, n1] - qi[:, n0] - h / 6 * (vi[:, n0] + 4 * vi[:, nm] + vi[:, n1])))
         rows.append(_vec(vi[:, n1] - vi[:, n0] - h / 6 * (ai[:, n0] + 4 * ai[:, nm] + ai[:, n1])))
+        # the efforts' quadratic's slope at both ends of each interval, per second; the
+        # velocity quadratic's Bézier control points on the interval's two halves
+        w0, wm, w1 = W[:, n0], W[:, nm], W[:, n1]
+        rows.append(_vec(np.vstack([-3 * w0 + 4 * wm - w1, w0 - 4 * wm + 3 * w1]) / h))
+        j0, jm, j1 = v[3:, n0], v[3:, nm], v[3:, n1]
+        rows.append(_vec(np.vstack([j0 / 4 + jm - j1 / 4, -j0 / 4 + jm + j1 / 4])))
         rows.append(np.ravel(det))
         effort = (W ** 2).sum(axis=0)
         cost += h / 6 * sum(effort[i] + 4 * effort[i + 1] + effort[i + 2]
@@ -239,10 +245,12 @@ def test_a_motion_that_solves_the_equations_satisfies_every_row_exactly(nlp, rob
     f, g = nlp.nlp_function(x, p)
     g = np.asarray(g).ravel()
     eq = nlp.lbg == nlp.ubg
-    assert eq.sum() > 0.9 * g.size
+    limits = _limit_rows(nlp, g.size)
+    assert eq.sum() > 0.9 * (g.size - limits.sum())
     assert np.max(np.abs(g[eq])) < 1e-9
     assert np.all(nlp.lbg[eq] == 0.0)
-    dets = ~eq  # the margins' determinants: bounded at solve time, free here
+    assert np.all(np.isinf(nlp.lbg[limits]))  # the speeds and rates: bounded at solve time
+    dets = ~eq & ~limits  # the margins' determinants: bounded at solve time, free here
     assert np.all(np.isinf(nlp.lbg[dets])) and np.all(np.isinf(nlp.ubg[dets]))
     assert np.min(np.abs(g[dets])) > 1e-3  # well clear of a singular pose
     # rest where the gripper changes: V is pinned to zero at s = 0, 2N and 4N only
@@ -255,6 +263,15 @@ def test_a_motion_that_solves_the_equations_satisfies_every_row_exactly(nlp, rob
                                enumerate([1] + [4, 2] * (N - 1) + [4, 1]))
                    for h, ph in zip(np.array(DURATIONS) / N, phases))
     assert float(f) == pytest.approx(expected, rel=1e-12)
+
+
+def _limit_rows(tr, size: int) -> np.ndarray:
+    """Which g rows are the speed and rate limits' (`PhaseVars.limit_rows`)."""
+    out = np.zeros(size, bool)
+    for pv, n in zip(tr.vars, tr.Ns):
+        for rows in pv.limit_rows(n):
+            out[rows] = True
+    return out
 
 
 def test_every_variable_enters_a_row_and_no_row_is_redundant(nlp, robot):
@@ -422,6 +439,7 @@ def test_a_limb_that_no_phase_holds_has_no_pin_rows_and_the_others_keep_theirs()
     free = npp - 2
     rows = (9 * npp + 4 * npp + 4 * (npp - 2)  # dynamics, acceleration, velocity
             + 4 * 5 * n                       # four defects on five coordinates
+            + 12 * n + 12 * n                 # effort rates and speed control points
             + 2 * free                        # two margin determinants per free point
             + 2 * 2 * free)                   # b and c pinned at each free point
     assert tr.nlp_size == (2 * 9 * npp + (9 + 6 + 4) * npp, rows)
@@ -455,7 +473,8 @@ def test_the_reduced_form_is_satisfied_by_the_same_exact_motion(robot):
     f, g = tr.nlp_function(tr.pack(*[[ph[i] for ph in phases] for i in range(5)]), p)
     g = np.asarray(g).ravel()
     eq = tr.lbg == tr.ubg
-    assert eq.sum() > 0.5 * g.size and np.max(np.abs(g[eq])) < 1e-9
+    assert eq.sum() > 0.5 * (g.size - _limit_rows(tr, g.size).sum())
+    assert np.max(np.abs(g[eq])) < 1e-9
     f_sep, _ = sep.nlp_function(sep.pack(*[[ph[i] for ph in phases] for i in range(5)]), p)
     assert float(f) == pytest.approx(float(f_sep), rel=1e-12)
     assert tr.nx < 0.6 * sep.nx

@@ -4,7 +4,10 @@ For each actuator (jacks F_a, F_b, F_c in N and m/s; motors tau_d, tau_e, tau_f 
 N·m and rad/s), from a trajectory's samples:
 
   * peak |u| and RMS u over the run (`climbot.model.trajectory.integral` per step);
-  * peak |q̇| of its joint;
+  * peak |q̇| of its joint and peak |du/dt|, between the samples too: on a collocation grid
+    along the interpolants the OCP used (the velocity's quadratic through node, midpoint
+    and node, and the efforts' quadratic), elsewhere by finite differences; against the
+    speed and rate limits (`[limits]`);
   * peak and mean mechanical power u·q̇ (W; mean of the signed power over the run, and
     peak of its magnitude);
   * time with |u| above its rating u_ref (s: the sample intervals where it is, split
@@ -24,7 +27,11 @@ import numpy as np
 from climbot.io.markdown import markdown_table
 from climbot.model.kinematics import EFFORT_COORDINATE, EFFORTS
 from climbot.model.params import Limits
-from climbot.model.trajectory import Trajectory, integral
+from climbot.model.trajectory import Segment, Trajectory, integral, simpson_grid
+
+LIMIT_SLACK = 1e-6
+"""Relative round-off allowed above a speed or rate limit (the OCP holds both between the
+samples: `ocp.transcription.speed_control_points`, `effort_rates`)."""
 
 UNITS = {"F_a": ("N", "m/s"), "F_b": ("N", "m/s"), "F_c": ("N", "m/s"),
          "tau_d": ("N·m", "rad/s"), "tau_e": ("N·m", "rad/s"), "tau_f": ("N·m", "rad/s")}
@@ -45,14 +52,46 @@ def _time_above(t: np.ndarray, y: np.ndarray, level: float) -> float:
     return float(total)
 
 
+def _quadratic_peaks(y0: np.ndarray, ym: np.ndarray, y1: np.ndarray) -> np.ndarray:
+    """Largest |p(s)| over s in [0, 1] of the quadratics through (0, y0), (1/2, ym),
+    (1, y1), elementwise (exact: the ends and the vertex)."""
+    a, b = 2 * (y0 - 2 * ym + y1), -3 * y0 + 4 * ym - y1
+    peak = np.maximum(np.abs(y0), np.abs(y1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(a != 0, -b / (2 * a), -1.0)
+    inside = (s > 0) & (s < 1)
+    vertex = np.abs(y0 + b * s + a * s ** 2)
+    return np.where(inside, np.maximum(peak, vertex), peak)
+
+
+def between_samples(seg: Segment) -> tuple[np.ndarray, np.ndarray]:
+    """(peak |q̇| (9,), peak |du/dt| (6,)) of a step between its samples: on a collocation
+    grid along its interpolants (the rate's quadratic slope is largest at an interval's
+    end), otherwise from the samples (finite differences for the rate)."""
+    if not simpson_grid(seg.t):
+        rates = np.abs(np.diff(seg.u, axis=0) / np.diff(seg.t)[:, None]) if len(seg.t) > 1 \
+            else np.zeros((1, 6))
+        return np.abs(seg.qd).max(axis=0), rates.max(axis=0, initial=0.0)
+    h = seg.t[2] - seg.t[0]
+    v0, vm, v1 = seg.qd[0:-1:2], seg.qd[1::2], seg.qd[2::2]
+    u0, um, u1 = seg.u[0:-1:2], seg.u[1::2], seg.u[2::2]
+    slopes = np.maximum(np.abs(-3 * u0 + 4 * um - u1), np.abs(u0 - 4 * um + 3 * u1)) / h
+    return _quadratic_peaks(v0, vm, v1).max(axis=0), slopes.max(axis=0)
+
+
 def actuator_report(traj: Trajectory, limits: Limits) -> dict:
     """{name: measures} for the six actuators (see the module doc), plus "duration_s"."""
     ratings, maxima = limits.ratings(), limits.effort_limits()
+    speeds, rates = limits.speed_limits(), limits.rate_limits()
+    inter = [between_samples(seg) for seg in traj.segments]
     per = {}
     for j, name in enumerate(EFFORTS):
         peak = rms_sq = 0.0
         speed = p_peak = energy = above = 0.0
         duration = 0.0
+        c = EFFORT_COORDINATE[name]
+        speed_between = max(float(v[c]) for v, _ in inter)
+        rate_between = max(float(r[j]) for _, r in inter)
         for seg in traj.segments:
             u = seg.u[:, j]
             rate = seg.qd[:, EFFORT_COORDINATE[name]]
@@ -69,7 +108,11 @@ def actuator_report(traj: Trajectory, limits: Limits) -> dict:
                      "mean_power_W": energy / duration if duration > 0 else 0.0,
                      "time_above_rating_s": above, "rating": ratings[j], "limit": maxima[j],
                      "smallest_limit": peak, "smallest_rating": rms,
-                     "over_limit": peak > maxima[j] * (1 + 1e-9)}
+                     "over_limit": peak > maxima[j] * (1 + 1e-9),
+                     "peak_speed_between": speed_between, "speed_limit": float(speeds[c]),
+                     "peak_rate": rate_between, "rate_limit": float(rates[j]),
+                     "over_speed": bool(speed_between > speeds[c] * (1 + LIMIT_SLACK)),
+                     "over_rate": bool(rate_between > rates[j] * (1 + LIMIT_SLACK))}
     return {"duration_s": sum(float(s.t[-1] - s.t[0]) for s in traj.segments),
             "actuators": per}
 
@@ -100,4 +143,23 @@ def actuators_markdown(report: dict, title: str = "") -> str:
     over = [n for n, a in report["actuators"].items() if a["over_limit"]]
     lines += ["", f"Over their limits: {', '.join(over)}." if over else
               "Every actuator stays within its limit."]
+    acts = report["actuators"]
+    if "peak_rate" in next(iter(acts.values())):
+        rows = []
+        for name, a in acts.items():
+            e, v = UNITS[name]
+            flags = [w for w, k in (("SPEED", "over_speed"), ("RATE", "over_rate")) if a[k]]
+            rows.append((name, f"{a['peak_speed_between']:.3f} {v}",
+                         f"{a['speed_limit']:g} {v}", f"{a['peak_rate']:.0f} {e}/s",
+                         f"{a['rate_limit']:g} {e}/s",
+                         f"**{' AND '.join(flags)} OVER ITS LIMIT**" if flags else ""))
+        fast = [n for n, a in acts.items() if a["over_speed"] or a["over_rate"]]
+        lines += ["", "## Speeds and effort rates, between the samples", "",
+                  "Along the interpolants the optimiser used (a collocation grid: the "
+                  "velocity's and the efforts' quadratics through each interval's node, "
+                  "midpoint and node), or from the samples (a flown file).", "",
+                  markdown_table(("actuator", "peak speed", "speed limit", "peak rate",
+                                  "rate limit", ""), rows), "",
+                  f"Past their speed or rate limits: {', '.join(fast)}." if fast else
+                  "Every actuator stays within its speed and rate limits."]
     return "\n".join(lines) + "\n"

@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
+import numpy as np
+
 from climbot.runtime.errors import InputError
 
 LIMBS = ("a", "b", "c")
@@ -107,6 +109,17 @@ class Limits:
         motor_rating: reference torque for the effort measure J, N·m.
         jack_force_max: largest |F| a jack can exert, N (the optimiser's bound).
         motor_torque_max: largest |tau| a motor can exert, N·m (the optimiser's bound).
+        jack_speed_max: largest |ḋ| of a jack, m/s.
+        motor_speed_max: largest |φ̇| of a motor relative to the chassis, rad/s.
+        jack_force_rate_max: largest |dF/dt| of a jack, N/s (its force bandwidth).
+        motor_torque_rate_max: largest |dτ/dt| of a motor, N·m/s.
+
+    The speeds and rates are constraints of every OCP, the rates along the efforts'
+    interpolant between the samples (`ocp.transcription`).  Their defaults are those of a
+    geared motor of this torque class (10 rad/s is about 95 rpm at the output) and a
+    ball-screw jack of this force class (0.5 m/s); a rate of the peak effort in 0.1 s.
+    They are order-of-magnitude engineering values, not one product's datasheet:
+    a user sizing real actuators sets their own.  `inf` lifts a limit.
     """
 
     d_min: float = 0.0
@@ -116,6 +129,10 @@ class Limits:
     motor_rating: float = 10.0
     jack_force_max: float = 300.0
     motor_torque_max: float = 30.0
+    jack_speed_max: float = 0.5
+    motor_speed_max: float = 10.0
+    jack_force_rate_max: float = 3000.0
+    motor_torque_rate_max: float = 300.0
 
     def __post_init__(self) -> None:
         _check_nonnegative(self, "d_min")
@@ -132,6 +149,13 @@ class Limits:
             )
         for name in ("jack_rating", "motor_rating", "jack_force_max", "motor_torque_max"):
             _check_positive(self, name)
+        for name in ("jack_speed_max", "motor_speed_max", "jack_force_rate_max",
+                     "motor_torque_rate_max"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool)
+                    and value > 0 and not math.isnan(value)):
+                raise InputError(f"Limits.{name} = {value!r} is invalid: it must be a number "
+                                 f"> 0 (inf lifts the limit)")
 
     def motor_range(self, limb: str) -> tuple[float, float]:
         """(lower, upper) bound of motor angle phi_limb, rad."""
@@ -141,6 +165,17 @@ class Limits:
     def effort_limits(self) -> tuple[float, ...]:
         """Largest |effort| of each of the six actuators (N, N·m)."""
         return (self.jack_force_max,) * 3 + (self.motor_torque_max,) * 3
+
+    def speed_limits(self) -> np.ndarray:
+        """Largest |q̇| (9, in q's order x, y, psi, d_a..d_c, phi_a..phi_c): the jacks' (m/s)
+        and the motors' (rad/s); x, y, psi free."""
+        out = np.full(9, np.inf)
+        out[3:6], out[6:9] = self.jack_speed_max, self.motor_speed_max
+        return out
+
+    def rate_limits(self) -> tuple[float, ...]:
+        """Largest |du/dt| of each of the six efforts (N/s, N·m/s)."""
+        return (self.jack_force_rate_max,) * 3 + (self.motor_torque_rate_max,) * 3
 
     def ratings(self) -> tuple[float, ...]:
         """Rating of each of the six efforts (F_a, F_b, F_c, tau_d, tau_e, tau_f)."""
