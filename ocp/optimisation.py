@@ -9,14 +9,14 @@ from climbot.gait.schedules import PAPER_PASSIVE, schedule_label, schedules_for
 from climbot.gait.steps import Gait, is_paper_cycle
 from climbot.io.reports import (comparison_csv, comparison_markdown, comparison_rows, run_summary,
                                 write_run)
-from climbot.model.collision import clearances
-from climbot.model.dynamics import model_for
 from climbot.model.params import Params
 from climbot.model.trajectory import Trajectory
 from climbot.runtime.errors import InputError, SolveFailed
+from climbot.runtime.progress import Progress
 from climbot.runtime.store import atomic_write_json, atomic_write_text
 from climbot.sim.baseline import BaselineOptions, plan_baseline
 from ocp.problem import OCPOptions
+from ocp.refine import trusted_refined
 from ocp.search import SearchResult, gait_to_dict, run_search
 
 PICTURES = ("efforts.png", "cycle.gif")
@@ -140,8 +140,9 @@ def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int 
     if step is not None and not 1 <= step <= n:
         raise InputError(f"step = {step!r} is invalid: this gait has steps 1..{n}")
     span = (step - 1, step - 1) if step is not None else (0, n - 1)
+    say = Progress(progress)
     found = run_search(params, gait, opts, span, out / "candidates", workers, policy,
-                       fixed=schedule, progress=progress)
+                       fixed=schedule, progress=say)
     steps = tuple(st.index for st in gait.steps[span[0]:span[1] + 1])
     summary_extra = {
         "steps_optimised": list(steps), "cycles": gait.cycles, "gait": gait_to_dict(gait),
@@ -152,7 +153,8 @@ def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int 
                        len(schedules_for(gait, span, opts.design_space))},
         "candidates": found.candidates, "relaxation": found.relaxation,
     }
-    best, traj, clear = _best_clear(found, params, out, summary_extra)
+    best, traj, clear, res = _best_clear(found, params, gait, opts, span, out, summary_extra,
+                                         say)
     chosen = tuple(best["schedule"])
     relax = found.relaxation
     summary = run_summary(traj, params, "optimise", {
@@ -160,7 +162,8 @@ def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int 
         "paper_schedule": ([PAPER_PASSIVE[(k - 1) % 5] for k in steps]
                            if is_paper_cycle(gait) else None),
         "relaxation_gap": (best["J"] - relax["J"] if relax and relax["valid"] else None),
-        "clearance": clear.as_dict(), "pictures": list(pictures), **(extra or {})})
+        "clearance": clear.as_dict(), "resolution": res, "pictures": list(pictures),
+        **(extra or {})})
     per_cycle = {}
     solver = {k: best[k] for k in ("status", "iterations", "solve_time_s", "build_time_s",
                                    "valid")}
@@ -177,13 +180,20 @@ def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int 
     return result
 
 
-def _best_clear(found: SearchResult, params: Params, out: Path, summary_extra: dict):
-    """(record, trajectory, clearances) of the valid candidate of least J whose limbs keep
-    apart between the samples too.
+def _best_clear(found: SearchResult, params: Params, gait: Gait, opts: OCPOptions,
+                span: tuple, out: Path, summary_extra: dict, say):
+    """(record, trajectory, clearances, resolution) of the candidate `ocp.search.trusted`
+    chooses: the valid one of least J whose limbs keep apart between the samples and whose
+    motion its efforts produce between them; the least-J one whose limbs keep apart refined
+    where it is not resolved (`ocp.refine.trusted_refined`; summary.json's "refinement").
+
+    Long because: the search, the problem and the folder are what the choice and its
+    failure need.
 
     Raises:
-        NoValidSolution: none is valid, or every valid one's limbs overlap (the records
-            are written to out/candidates.json first).
+        NoValidSolution: none is valid, or every valid one's limbs overlap or is not
+            resolved between its samples (the records are written to
+            out/candidates.json first).
     """
     cands = found.candidates
     if found.best is None:
@@ -191,21 +201,26 @@ def _best_clear(found: SearchResult, params: Params, out: Path, summary_extra: d
         statuses = ", ".join(f"{c['label']}: {c['status']}" for c in cands)
         raise NoValidSolution(f"no candidate gave a valid solution ({statuses}); "
                               f"records in {out / 'candidates.json'}")
-    model = model_for(params)
-    rejected = []
-    for rec in sorted((c for c in cands if c["valid"]), key=lambda c: c["J"]):
-        traj = found.trajectories[tuple(rec["schedule"])]
-        clear = clearances(model, traj, params.collision)
-        if not (params.collision.enabled and clear.crossing()):
-            summary_extra["rejected_crossing"] = rejected
-            return rec, traj, clear
-        rejected.append({"label": rec["label"], "J": rec["J"], **clear.as_dict()})
-    atomic_write_json(out / "candidates.json", {**summary_extra, "rejected": rejected})
+    pick, refined = trusted_refined(found, params, gait, opts, span, say)
+    if refined is not None:
+        summary_extra["refinement"] = refined.as_dict()
+    summary_extra["rejected_crossing"] = pick.crossing
+    summary_extra["rejected_unresolved"] = pick.unresolved
+    if pick.record is not None:
+        return pick.record, pick.trajectory, pick.clearance, pick.resolution
+    atomic_write_json(out / "candidates.json", summary_extra)
+    where = f"nothing written but {out / 'candidates.json'}"
+    if pick.unresolved:
+        worst = pick.unresolved[0]
+        raise NoValidSolution(
+            f"no valid schedule's efforts produce its motion between the samples (the best "
+            f"that keeps its limbs apart, {worst['label']}: {worst['line']}; refined: "
+            f"{refined.reason}); try a larger N; {where}")
     raise NoValidSolution(f"every valid schedule has overlapping capsules between "
-                          f"collocation points (the best, {rejected[0]['label']}: "
-                          f"smallest limb-limb distance {rejected[0]['min_limb_limb_m']:.4f}"
-                          f" m); try a larger N; nothing written but "
-                          f"{out / 'candidates.json'}")
+                          f"collocation points (the best, {pick.crossing[0]['label']}: "
+                          f"smallest limb-limb distance "
+                          f"{pick.crossing[0]['min_limb_limb_m']:.4f} m); try a larger N; "
+                          f"{where}")
 
 
 def _only(traj, steps):

@@ -289,6 +289,51 @@ class SearchResult:
         return self.best["status"] if self.best is not None else "no valid candidate"
 
 
+@dataclass(frozen=True)
+class Trusted:
+    """The search's result that a command may write: the valid candidate of least J whose
+    limbs keep apart between the samples and whose efforts produce its motion between
+    them (`climbot.model.resolution`).
+
+    Attributes:
+        record, trajectory: that candidate's (None when none qualifies).
+        clearance: its `climbot.model.collision.Clearances` (None when none qualifies).
+        resolution: its resolution record (summary.json's "resolution").
+        crossing, unresolved: the valid candidates of lower J set aside, each a dict of
+            its label, J and what failed.
+    """
+
+    record: dict | None
+    trajectory: Trajectory | None
+    clearance: object
+    resolution: dict | None
+    crossing: list
+    unresolved: list
+
+
+def trusted(found: SearchResult, params: Params) -> Trusted:
+    """The one policy for which candidate a search's caller writes (see `Trusted`)."""
+    from climbot.model.collision import clearances
+    from climbot.model.dynamics import model_for
+    from climbot.model.resolution import resolution, resolution_line
+    model = model_for(params)
+    crossing, unresolved = [], []
+    for rec in sorted((c for c in found.candidates if c["valid"]), key=lambda c: c["J"]):
+        traj = found.trajectories[tuple(rec["schedule"])]
+        clear = clearances(model, traj, params.collision)
+        if params.collision.enabled and clear.crossing():
+            crossing.append({"label": rec["label"], "J": rec["J"], **clear.as_dict()})
+            continue
+        res = resolution(traj, params)
+        if res["steps"] and not res["resolved"]:
+            unresolved.append({"label": rec["label"], "schedule": rec["schedule"],
+                               "J": rec["J"], "q_miss": res["q_miss"],
+                               "line": resolution_line(res)})
+            continue
+        return Trusted(rec, traj, clear, res, crossing, unresolved)
+    return Trusted(None, None, None, None, crossing, unresolved)
+
+
 def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
                folder: Path | None, workers: int = 1, policy: str | None = None,
                fixed: tuple | None = None, progress=True, seed=None) -> SearchResult:

@@ -59,6 +59,7 @@ from climbot.runtime.store import (UNREADABLE, RecordStore, atomic_save_npy, ato
                                    content_key, record_key, set_aside)
 from climbot.scenario import Scenario, ScenarioError, check, scenario_to_dict
 from ocp.problem import OCPOptions, gait_problem
+from ocp.refine import trusted_refined
 from ocp.search import run_search
 
 SCHEDULES = ("search", "paper")
@@ -236,8 +237,21 @@ def solve_point(task: dict) -> dict:
         return {**record, "status": status, "solve_time_s": elapsed,
                 "reason": "no valid solve: " + ", ".join(sorted(set(statuses)))}
     from climbot.io.reports import run_summary, write_run
-    traj = found.best_trajectory
-    summary = run_summary(traj, params, "sweep", {"best": best, "schedule": best["schedule"]})
+    pick, refined = trusted_refined(found, params, gait, opts, (0, len(gait.steps) - 1))
+    if pick.record is None:
+        why = (f"limbs overlap between the samples ({pick.crossing[0]['label']}: smallest "
+               f"limb-limb distance {pick.crossing[0]['min_limb_limb_m']:.4f} m)"
+               if not pick.unresolved else
+               f"not resolved between the samples ({pick.unresolved[0]['label']}: "
+               f"{pick.unresolved[0]['line']}; refined: {refined.reason})")
+        return {**record, "status": "unresolved" if pick.unresolved else "crossing",
+                "solve_time_s": elapsed, "reason": f"no valid schedule to write: {why}"}
+    best, traj = pick.record, pick.trajectory
+    summary = run_summary(traj, params, "sweep", {"best": best, "schedule": best["schedule"],
+                                                  "clearance": pick.clearance.as_dict(),
+                                                  "resolution": pick.resolution,
+                                                  **({"refinement": refined.as_dict()}
+                                                     if refined is not None else {})})
     folder = Path(task["out"]) / "points" / task["key"]
     write_run(folder, traj, summary)
     _save_warm(folder, found.seed_x)
@@ -368,7 +382,9 @@ class SweepResult:
 
     Attributes:
         records: per point its axes' values, status ("ok", "failed", "unreachable",
-            "timeout"; a tracking sweep: "climbed" or the failure) and reason, and the
+            "timeout", "crossing" or "unresolved": no valid schedule whose limbs keep apart
+            and whose efforts produce its motion between the samples; a tracking sweep:
+            "climbed" or the failure) and reason, and the
             point's measures (see RESULT_COLUMNS, TRACK_COLUMNS).
         axes: scenario key -> the values of that axis.
         tracking: whether the points flew a trajectory (`--track`) instead of optimising.

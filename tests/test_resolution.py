@@ -105,3 +105,52 @@ def test_samples_off_a_collocation_grid_have_no_estimate():
     t[3] += 0.3 * (t[4] - t[3])
     assert step_resolution(dataclasses.replace(seg, t=t), PARAMS) is None
     assert resolution(Trajectory((even,)), PARAMS)["resolved"] is False
+
+
+def test_refinement_adds_intervals_where_the_cycle_misses_until_it_is_resolved(cycle):
+    """The N = 10 cycle refined: the steps that missed get more intervals, the others keep
+    10, and the refined motion is resolved by the independent RK4 replay too."""
+    from ocp.refine import refine
+    before = resolution(cycle, PARAMS)
+    ref = refine(PARAMS, GAIT, OCPOptions(N=10), (0, 4), SCHEDULE, cycle)
+    assert ref.resolved, ref.reason
+    assert ref.result is not None and ref.result.valid
+    for step, n, seg in zip(before["steps"], ref.mesh, ref.trajectory.segments):
+        assert (n > 10) is (step["intervals_over_tolerance"] > 0)
+        assert len(seg.t) == 2 * n + 1
+        assert rk4_misses(seg, PARAMS)[:, 0].max() <= TOLERANCE
+    assert ref.resolution["resolved"] and ref.rounds[-1]["intervals_over"] == 0
+    # the same schedule on a finer mesh: its J moves by the discretisation (the coarse
+    # motion's J is 3.3 % below what the motion costs resolved), not more
+    from climbot.model.trajectory import trajectory_effort
+    coarse = trajectory_effort(cycle, PARAMS.limits)["J"]
+    assert ref.result.cost == pytest.approx(coarse, rel=0.05)
+    assert ref.result.cost == pytest.approx(ref.rounds[-1]["J"])
+
+
+def test_the_next_mesh_grows_only_the_steps_over_the_tolerance():
+    from climbot.runtime.caps import MAX_N
+    from ocp.refine import next_mesh
+    res = {"steps": [{"q_miss": 1e-5, "intervals_over_tolerance": 0},
+                     {"q_miss": 8e-4, "intervals_over_tolerance": 3},
+                     {"q_miss": 1.0, "intervals_over_tolerance": 9},
+                     {"q_miss": 1.2e-4, "intervals_over_tolerance": 1}]}
+    assert next_mesh((20, 20, 20, 20), res) == (20, 40, 80, 30)
+    assert next_mesh((20, MAX_N, 20, 20), res)[1] == MAX_N
+
+
+def test_verify_fails_a_file_consistent_at_its_samples_but_not_between_them(tmp_path):
+    """The consistent baseline at 5 samples a step: each sample is its own inverse
+    dynamics, so MuJoCo agrees at every sample, but the efforts' quadratics through them
+    do not make the motion between them.  verify fails it, and says why."""
+    from climbot.io.reports import run_summary, write_run
+    from climbot.sim.verify import verify_file
+    coarse = plan_baseline(PARAMS, BaselineOptions("consistent", samples=5))
+    write_run(tmp_path, coarse, run_summary(coarse, PARAMS, "baseline"))
+    rep = verify_file(tmp_path / "trajectory.csv", plot=False)
+    assert rep.max_relative < 1e-6 and rep.coverage_gap is None
+    assert not rep.resolution["resolved"] and rep.resolution["q_miss"] > 10 * TOLERANCE
+    assert not rep.passed
+    fine = plan_baseline(PARAMS, BaselineOptions("consistent"))
+    write_run(tmp_path / "fine", fine, run_summary(fine, PARAMS, "baseline"))
+    assert verify_file(tmp_path / "fine" / "trajectory.csv", plot=False).passed

@@ -41,14 +41,14 @@ def run_summary(traj: Trajectory, params: Params, command: str, extra: dict | No
     the four measures (`climbot.model.measures`: effort, energy, peak, time) and, for a
     planned motion, how well its samples resolve it (`climbot.model.resolution`)."""
     from climbot.model.measures import run_measures
-    from climbot.model.resolution import resolution
+    from climbot.model.resolution import FLOWN, resolution
     eff = trajectory_effort(traj, params.limits)
     summary = {"command": command, "params": params_to_dict(params), "versions": versions(),
                **(extra or {}), "steps": step_summaries(traj, eff),
                "cycle": {"J": eff["J"], "work": eff["work"], "peak_abs": eff["peak_abs"]},
                "measures": run_measures(traj, params)}
-    if command != "track":  # a flight is sampled at its control rate, not on a grid
-        summary["resolution"] = resolution(traj, params)
+    if command not in FLOWN:  # a flight is sampled at its control rate, not on a grid
+        summary["resolution"] = (extra or {}).get("resolution") or resolution(traj, params)
     return summary
 
 

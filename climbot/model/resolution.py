@@ -29,6 +29,15 @@ from climbot.model.trajectory import Segment, Trajectory, simpson_grid
 
 TOLERANCE = 1e-4
 """The miss (m, rad) per interval above which a step is called unresolved."""
+FLOWN = ("track", "manipulate")
+"""The commands whose files are a plant's own integration at its control rate, not a
+planned motion's samples: the estimate is not made for them."""
+
+
+def planned(summary: dict | None) -> bool:
+    """Whether the run of this summary.json (None: no summary) is a planned motion, whose
+    samples the estimate judges."""
+    return (summary or {}).get("command") not in FLOWN
 
 
 @lru_cache(maxsize=None)
@@ -126,7 +135,9 @@ def resolution(traj: Trajectory, params: Params, tolerance: float = TOLERANCE) -
 
 
 def resolution_line(res: dict) -> str:
-    """One line of a resolution record (climbot.model.resolution)."""
+    """One line of a resolution record (climbot.model.resolution); None: a flown file."""
+    if res is None:
+        return "between samples: a flown file, the plant's own integration (not judged)"
     if not res["steps"]:
         return "between samples: no step is sampled on a collocation grid (no estimate)"
     worst = max(res["steps"], key=lambda s: s["q_miss"])

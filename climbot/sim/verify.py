@@ -23,7 +23,7 @@ from climbot.model.collision import clearances
 from climbot.model.dynamics import model_for
 from climbot.model.kinematics import COORDINATES
 from climbot.model.params import Params, params_from_dict
-from climbot.model.resolution import resolution
+from climbot.model.resolution import planned, resolution
 from climbot.runtime.errors import InputError
 from climbot.runtime.reading import read_json_file
 from climbot.runtime.store import atomic_write_json
@@ -35,14 +35,18 @@ class VerifyReport:
 
     Attributes:
         path: the trajectory file.
-        passed: max relative difference below tol.
+        passed: max relative difference below tol, no limbs overlapping, the samples
+            covering the summary's steps, and, for a motion sampled on a collocation grid,
+            every interval resolved (its efforts, flown from a node, reach the next node
+            within `climbot.model.resolution.TOLERANCE`).
         max_relative: max |q̈_file − q̈_MuJoCo| / max |q̈_file| over all samples.
         per_joint: coordinate name -> max |difference| (m/s² or rad/s²).
         samples: number of samples replayed.
         tol: the tolerance used.
         clearance: climbot.model.collision.Clearances.as_dict() of the file.
         coverage_gap: why the samples do not cover summary.json's steps (None if they do).
-        resolution: climbot.model.resolution.resolution() of the file against the summary's
+        resolution: None for a flown file (`climbot.model.resolution.planned`), else
+            climbot.model.resolution.resolution() of the file against the summary's
             robot: how far its efforts, flown between the samples, miss the next node.
     """
 
@@ -243,9 +247,12 @@ def verify_file(path: Path, tol: float = 1e-6, plot: bool = True) -> VerifyRepor
     scale = max(float(np.abs(ours_a).max()), 1e-12)
     max_rel = float(diff.max() / scale)
     clear = clearances(model_for(params), traj, params.collision)
-    report = VerifyReport(path, max_rel < tol and not clear.crossing() and gap is None,
-                          max_rel, dict(zip(COORDINATES, diff.max(axis=0).tolist())),
-                          len(ours), tol, clear.as_dict(), gap, resolution(traj, params))
+    res = resolution(traj, params) if planned(summary) else None
+    resolved = res is None or res["resolved"] or not res["steps"]
+    report = VerifyReport(path, max_rel < tol and not clear.crossing() and gap is None
+                          and resolved, max_rel,
+                          dict(zip(COORDINATES, diff.max(axis=0).tolist())),
+                          len(ours), tol, clear.as_dict(), gap, res)
     atomic_write_json(path.with_name("verify.json"), {
         "file": path.name, "passed": report.passed, "max_relative": max_rel, "tol": tol,
         "clearance": report.clearance, "coverage_gap": gap, "resolution": report.resolution,

@@ -32,11 +32,12 @@ def design_markdown(summary: dict) -> str:
     rows = [[c["case"], schedule_label(c["schedule"]), f"{c['start_J']:.6f}",
              f"{c['design_J']:.6f}",
              f"{c['resolve_J']:.6f} ({c['resolve_status']}, {c['resolve_iterations']} it)",
-             f"{c['ratio']:.4f}",
+             f"{c['ratio']:.4f}", _resolved_cell(c),
              f"{schedule_label(c['research_schedule'] or [])} {c['research_J']:.6f}",
              f"{c['restart_J']:.6f}"] for c in summary["cases"]]
     lines += ["", markdown_table(["case", "schedule", f"{what}, starting robot",
                                   "in the design", "re-solved, design fixed", "ratio",
+                                  "resolved between the samples (ratio)",
                                   "search at the design", "IPOPT restarted"], rows)]
     r = summary["rounds"][-1]
     lines += ["", f"{summary['over']} {what}: {summary['start_objective']:.6f} (starting robot) → "
@@ -46,6 +47,17 @@ def design_markdown(summary: dict) -> str:
               f"{r['iterations']} iterations, {r['solve_time_s']:.1f} s (build "
               f"{r['build_time_s']:.1f} s). Status: {summary['status']}.", ""]
     return "\n".join(lines + files_markdown(summary))
+
+
+def _resolved_cell(case: dict) -> str:
+    """The case's written motion: its J and ratio to the start, and its refined mesh."""
+    if case.get("resolved_J") is None:
+        return "NOT RESOLVED: no motion written"
+    ref = case.get("refinement")
+    mesh = f", refined to {ref['mesh']} intervals per step" if ref and ref["resolved"] else ""
+    ratio = case.get("resolved_ratio")
+    return f"{case['resolved_J']:.6f} ({ratio:.4f}{mesh})" if ratio else \
+        f"{case['resolved_J']:.6f}{mesh}"
 
 
 def written_cases(summary: dict) -> list[str]:
@@ -65,7 +77,9 @@ def files_markdown(summary: dict) -> list[str]:
                          f"re-solved with the design fixed.")
         else:
             why = ("its limbs pass through each other" if c.get("crossing") else
-                   f"the fixed-design solve ended {c['resolve_status']}")
+                   f"the fixed-design solve ended {c['resolve_status']}"
+                   if not c.get("resolve_valid") else
+                   "its efforts do not produce its motion between the samples")
             lines.append(f"- `design/{c['case']}/` holds no motion: {why}, so none was "
                          f"written (the table's numbers for it are not a result).")
     if summary["status"] != "ok":

@@ -17,6 +17,8 @@ import numpy as np
 from climbot.gait.schedules import schedule_label
 from climbot.gait.steps import Gait
 from climbot.model.collision import clearances
+from climbot.model.resolution import resolution
+from ocp.refine import refine
 from climbot.model.dynamics import model_for
 from climbot.model.params import Params, params_to_dict
 from climbot.runtime.errors import SolveFailed
@@ -220,13 +222,19 @@ def _starts(cases, opts: OCPOptions, out: Path, schedule, workers: int, say):
 
 def _set_aside(summary: dict) -> str:
     """Why the starting optimum is not the search's least J, when it is not: the
-    candidates of less J whose limbs cross between the samples (`optimise`)."""
-    rejected = summary.get("rejected_crossing") or []
-    if not rejected:
+    candidates of less J whose limbs cross, or whose motion is not resolved, between the
+    samples (`optimise`)."""
+    parts = []
+    for key, why in (("rejected_crossing", "its limbs cross between the samples"),
+                     ("rejected_unresolved", "its efforts do not produce its motion "
+                                             "between the samples")):
+        rejected = summary.get(key) or []
+        if rejected:
+            parts.append(", ".join(f"{r['J']:.6f} of {r['label']}" for r in rejected[:2])
+                         + f" ({why})")
+    if not parts:
         return ""
-    return (" (the search's least J, " + ", ".join(f"{r['J']:.6f} of {r['label']}"
-                                                   for r in rejected[:2])
-            + ", was set aside: its limbs cross between the samples)")
+    return " (set aside: the search's less J " + "; ".join(parts) + ")"
 
 
 def _next_starts(result: DesignResult, checks: list, current: list, say):
@@ -324,10 +332,20 @@ def _check(problem: DesignProblem, result: DesignResult, out: Path, workers: int
         home = _home_difference(prob, res.x, here, c.gait)
         clear = clearances(model_for(here), res.trajectory, here.collision)
         crossing = bool(here.collision.enabled and clear.crossing())
+        between = resolution(res.trajectory, here)
+        motion, refined = res, None
+        if res.valid and not crossing and not between["resolved"]:
+            refined = refine(here, c.gait, opts, span, c.schedule, res.trajectory,
+                             say=say.child(f"{c.name}, the design's motion: "))
+            if refined.resolved:
+                again = clearances(model_for(here), refined.trajectory, here.collision)
+                if not (here.collision.enabled and again.crossing()):
+                    motion, between, clear = refined.result, refined.resolution, again
         _clear_case(out / "design" / c.name)
-        written = bool(res.valid and not crossing)  # limbs through each other never are
+        # limbs through each other, or efforts that do not make the motion, never are
+        written = bool(res.valid and not crossing and between["resolved"])
         if written:
-            _write_case(out / "design" / c.name, res, here, c, clear)
+            _write_case(out / "design" / c.name, motion, here, c, clear, between)
         found = run_search(here, c.gait, opts, span, out / "design" / c.name / "research",
                            workers, fixed=fixed,
                            progress=say.child(f"{c.name}, search at the design: "))
@@ -353,6 +371,9 @@ def _check(problem: DesignProblem, result: DesignResult, out: Path, workers: int
             "reproduced": bool(res.valid and diff <= REPRODUCE_TOL),
             "home_difference_m": home,
             "clearance": clear.as_dict(), "crossing": crossing, "written": written,
+            "resolution": between, "resolved": bool(between["resolved"]),
+            "resolved_J": motion.cost if written else None,
+            "refinement": refined.as_dict() if refined is not None else None,
             "gradient": grads, "at_bound": at_bound,
             "research_schedule": list(best["schedule"]) if best else None,
             "research_J": best["J"] if best else math.inf,
@@ -391,7 +412,8 @@ def _clear_case(folder: Path) -> None:
         (Path(folder) / name).unlink(missing_ok=True)
 
 
-def _write_case(folder: Path, res, params: Params, case: Case, clear) -> None:
+def _write_case(folder: Path, res, params: Params, case: Case, clear, between: dict
+                ) -> None:
     """A fixed-design solve's files, as `climbot optimise` writes a run's (trajectory.csv,
     summary.json with the design's parameters, actuators.md, efforts.png)."""
     from climbot.io.plots import plot_efforts
@@ -400,7 +422,8 @@ def _write_case(folder: Path, res, params: Params, case: Case, clear) -> None:
               **res.stats()}
     summary = run_summary(res.trajectory, params, "design", {
         "case": case.name, "gait": gait_to_dict(case.gait), "best": record,
-        "schedule": list(case.schedule), "clearance": clear.as_dict()})
+        "schedule": list(case.schedule), "clearance": clear.as_dict(),
+        "resolution": between})
     write_run(folder, res.trajectory, summary)
     plot_efforts({f"design ({schedule_label(case.schedule)})": res.trajectory},
                  folder / "efforts.png", f"Efforts of the design's motion, {case.name}")
@@ -414,7 +437,9 @@ def assess(result: DesignResult, checks: list[dict], space: DesignSpace, over: s
     Its gradient is the cases' weighted by `result.weights`.  The status is "ok", or the
     first check that fails: "not_reproduced" (the re-solved objective differs from the
     design's by more than REPRODUCE_TOL), "crossing" (limbs overlap between samples),
-    "gradient" (a gradient neither near zero nor pointing out of a bound, or the stroke
+    "unresolved" (a case's efforts do not produce its motion between the samples:
+    `climbot.model.resolution`), "gradient" (a gradient neither near zero nor pointing out
+    of a bound, or the stroke
     rule), "better_motion" (the design's robot has a motion better than the design's by
     more than BETTER_TOL, and the rounds ran out).
     """
@@ -434,9 +459,11 @@ def assess(result: DesignResult, checks: list[dict], space: DesignSpace, over: s
            "reproduced": bool(valid and diff <= REPRODUCE_TOL), "gradient": grads,
            "at_bound": at_bound, "gradient_ok": ok,
            "crossing": any(ch["crossing"] for ch in checks),
+           "unresolved": [ch["case"] for ch in checks if not ch.get("resolved", True)],
            "better_objective": other, "weights": result.weights}
     out["status"] = ("not_reproduced" if not out["reproduced"] else
                      "crossing" if out["crossing"] else
+                     "unresolved" if out["unresolved"] else
                      "gradient" if not all(ok.values()) else
                      "better_motion" if other < resolved * (1 - BETTER_TOL) else "ok")
     return out
@@ -450,7 +477,9 @@ def _summary(result: DesignResult, rounds, cases_used, start_J, checks, space, o
     cases = []
     for c, J0, ch in zip(cases_used, start_J, checks):
         cases.append({**ch, "truss": asdict(c.params.truss), "schedule": list(c.schedule),
-                      "start_J": J0, "ratio": ch["resolve_J"] / J0})
+                      "start_J": J0, "ratio": ch["resolve_J"] / J0,
+                      "resolved_ratio": (ch["resolved_J"] / J0 if ch.get("resolved_J")
+                                         else None)})
     return {"command": "design", "status": verdict["status"], "over": over,
             "free": list(space.free), "bounds": [list(b) for b in zip(space.lower,
                                                                         space.upper)],

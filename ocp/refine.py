@@ -1,0 +1,193 @@
+"""Mesh refinement: a schedule's motion solved again until its efforts produce it between
+the samples, to a stated tolerance.
+
+A search at N is a search device.  Its chosen schedule's motion is checked between the
+samples (`climbot.model.resolution`: each interval flown from its node, the miss at the
+next).  Each step with an interval that misses by more than the tolerance gets more
+intervals, the others keep theirs:
+
+    N_k' = ceil(N_k · clip((miss_k / (SAFETY · tolerance))^(1/4), 1.5, 4))
+
+(Hermite-Simpson's error per interval in q falls as h⁴ or faster on a smooth motion; the
+clip keeps a chattering coarse motion, which does not follow that law, from asking for
+too little or too much).  The schedule is solved again on that mesh, warm-started from
+the last motion resampled onto it, and checked again: at most MAX_ROUNDS times, and no
+step beyond `climbot.runtime.caps.MAX_N`.  What comes back says whether it is resolved;
+a motion that is not is never written as a result by the commands that call this.
+
+The refined solves use the interpreted "sx" backend where the options say "auto": each
+mesh is a new NLP, and gcc's build of one (about a minute for a cycle) costs more than
+interpreting its few solves.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from climbot.gait.steps import Gait
+from climbot.model.dynamics import model_for
+from climbot.model.params import Params
+from climbot.model.resolution import TOLERANCE, resolution
+from climbot.model.trajectory import Trajectory
+from climbot.runtime.caps import MAX_N
+from ocp.problem import OCPOptions, gait_problem
+from ocp.solution import Guess, OCPResult, collocation_times, pack_guess
+
+SAFETY = 0.5
+"""The refined mesh aims at this fraction of the tolerance."""
+MAX_ROUNDS = 4
+"""Refinement rounds at most (each one solve on a new mesh)."""
+
+
+@dataclass(frozen=True)
+class Refined:
+    """The outcome of refining one schedule's motion.
+
+    Attributes:
+        resolved: whether the last motion is resolved to the tolerance (and valid).
+        result: the last refined solve (None when the first motion needed none).
+        trajectory: the last motion (the input's when no round ran).
+        resolution: its resolution record.
+        mesh: its intervals per step.
+        rounds: per round: the mesh, status, valid, J, iterations, the largest miss,
+            the intervals over the tolerance, and the build and solve seconds.
+        reason: why refinement stopped short, "" when resolved.
+    """
+
+    resolved: bool
+    result: OCPResult | None
+    trajectory: Trajectory
+    resolution: dict
+    mesh: tuple
+    rounds: list
+    reason: str = ""
+
+    def as_dict(self) -> dict:
+        """summary.json's "refinement" record."""
+        return {"resolved": self.resolved, "mesh": list(self.mesh), "rounds": self.rounds,
+                "reason": self.reason, "tolerance": self.resolution["tolerance"],
+                "rule": "N_k' = ceil(N_k clip((miss_k / (0.5 tol))^(1/4), 1.5, 4)) for "
+                        "each step over the tolerance"}
+
+
+def next_mesh(mesh: tuple, res: dict, tolerance: float = TOLERANCE) -> tuple:
+    """The mesh after one round (see the module doc): more intervals in the steps with an
+    interval over the tolerance, capped at MAX_N."""
+    out = list(mesh)
+    for k, step in enumerate(res["steps"]):
+        if step["intervals_over_tolerance"]:
+            grow = min(max((step["q_miss"] / (SAFETY * tolerance)) ** 0.25, 1.5), 4.0)
+            out[k] = min(MAX_N, math.ceil(mesh[k] * grow))
+    return tuple(out)
+
+
+def resample(traj: Trajectory, params: Params, mesh: tuple) -> Guess:
+    """A warm start on `mesh` from a sampled motion: q, q̇, q̈ and u interpolated linearly
+    onto the new collocation points of each step, the grasp reactions by least squares
+    from the dynamics (M q̈ + h − B u = Aᵀ λ)."""
+    model = model_for(params)
+    g = Guess([], [], [], [], [])
+    for seg, n in zip(traj.segments, mesh):
+        t = collocation_times(n, [float(seg.t[-1] - seg.t[0])], float(seg.t[0]))[0]
+
+        def interp(y):
+            return np.column_stack([np.interp(t, seg.t, y[:, i]) for i in range(y.shape[1])])
+
+        q, qd, qdd, u = interp(seg.q), interp(seg.qd), interp(seg.qdd), interp(seg.u)
+        m = len(t)
+        M = np.asarray(model.mass_matrix.map(m)(q.T)).reshape(9, 9, m, order="F")
+        rhs = np.einsum("ijn,nj->ni", M, qdd) + np.asarray(model.bias.map(m)(q.T, qd.T)).T \
+            - u @ model.B.T
+        A = np.asarray(model.grasp(seg.grasping).jacobian.map(m)(q.T)).reshape(4, 9, m,
+                                                                               order="F")
+        lam = np.array([np.linalg.lstsq(A[:, :, i].T, rhs[i], rcond=None)[0]
+                        for i in range(m)])
+        for name, value in zip(("q", "v", "a", "u", "lam"), (q, qd, qdd, u, lam)):
+            getattr(g, name).append(value)
+    return g
+
+
+def refine(params: Params, gait: Gait, opts: OCPOptions, span: tuple, schedule: tuple,
+           traj: Trajectory, tolerance: float = TOLERANCE, say=None) -> Refined:
+    """Refine one schedule's motion `traj` (solved on `opts`' mesh) until it is resolved
+    between its samples (see the module doc).
+
+    Args:
+        span: (first, last) 0-based steps of the motion.
+        say: a callable for one line per round (or None).
+    """
+    n_steps = span[1] - span[0] + 1
+    mesh = tuple(opts.mesh) or (opts.N,) * n_steps
+    res = resolution(traj, params, tolerance)
+    rounds: list = []
+    result = None
+    base = replace(opts, backend="sx") if opts.backend == "auto" else opts
+    for _ in range(MAX_ROUNDS):
+        if res["resolved"]:
+            return Refined(True, result, traj, res, mesh, rounds)
+        new = next_mesh(mesh, res, tolerance)
+        if new == mesh:
+            return Refined(False, result, traj, res, mesh, rounds,
+                           f"a step still misses by {res['q_miss']:.1e} at the cap of "
+                           f"{MAX_N} intervals")
+        t0 = time.perf_counter()
+        problem = gait_problem(gait, *span, replace(base, mesh=new), params.collision)
+        built = time.perf_counter() - t0
+        x0 = pack_guess(problem.transcription, resample(traj, params, new), model_for(params),
+                        params.limits, params.collision)
+        result = problem.solve(tuple(schedule), params, gait, x0, objective=opts.objective)
+        record = {"mesh": list(new), "status": result.status, "valid": result.valid,
+                  "J": result.cost, "iterations": result.iterations,
+                  "build_time_s": built, "solve_time_s": result.solve_time}
+        if not result.valid:
+            rounds.append(record)
+            return Refined(False, result, traj, res, mesh, rounds,
+                           f"the solve on the mesh {list(new)} ended {result.status}")
+        mesh, traj = new, result.trajectory
+        res = resolution(traj, params, tolerance)
+        record.update(q_miss=res["q_miss"], intervals_over=sum(
+            s["intervals_over_tolerance"] for s in res["steps"]))
+        rounds.append(record)
+        if say is not None:
+            say(f"refinement: mesh {list(new)} (intervals per step): {result.status}, "
+                f"J = {result.cost:.6f}, largest miss {res['q_miss']:.1e}, "
+                f"{record['intervals_over']} intervals over {tolerance:g}")
+    if res["resolved"]:
+        return Refined(True, result, traj, res, mesh, rounds)
+    return Refined(False, result, traj, res, mesh, rounds,
+                   f"still {res['q_miss']:.1e} after {MAX_ROUNDS} rounds")
+
+
+def trusted_refined(found, params: Params, gait: Gait, opts: OCPOptions, span: tuple,
+                    say=None):
+    """`ocp.search.trusted`'s choice, with the least-J schedule whose limbs keep apart
+    refined when its motion is not resolved: (Trusted, Refined or None).
+
+    The refined motion is taken when it is resolved, valid, keeps its limbs apart between
+    the samples and has no more J than the resolved candidate trusted found (if any)."""
+    from climbot.model.collision import clearances
+    from ocp.search import Trusted, _record, trusted
+    pick = trusted(found, params)
+    if not pick.unresolved:
+        return pick, None
+    first = pick.unresolved[0]
+    schedule = tuple(first["schedule"])
+    if say is not None:
+        say(f"refinement: {first['label']} (J = {first['J']:.6f}) is not resolved between "
+            f"its samples: {first['line']}")
+    ref = refine(params, gait, opts, span, schedule, found.trajectories[schedule], say=say)
+    if not ref.resolved:
+        return pick, ref
+    clear = clearances(model_for(params), ref.trajectory, params.collision)
+    if params.collision.enabled and clear.crossing():
+        return pick, replace(ref, resolved=False,
+                             reason="the refined motion's limbs overlap between the samples")
+    if pick.record is not None and pick.record["J"] < ref.result.cost:
+        return pick, ref
+    record = {**_record(ref.result, schedule), "refined_from": first["J"]}
+    return Trusted(record, ref.trajectory, clear, ref.resolution, pick.crossing,
+                   pick.unresolved), ref
