@@ -164,6 +164,13 @@ def test_track_writes_files_that_pass_verify_against_the_plant(cycle, tmp_path, 
         assert "Every actuator stays within its limit." in (out / "actuators.md").read_text()
         rep = verify_file(out / "trajectory.csv", plot=False)
         assert rep.passed, (engine, rep.max_relative, rep.coverage_gap)
+        # each flown step's file ends at its planned end, with the state at the grasp
+        planned = read_trajectory(cycle).segments
+        flown = read_trajectory(out / "trajectory.csv").segments
+        assert len(flown) == len(planned)
+        for f, p in zip(flown, planned):
+            assert f.t[-1] == pytest.approx(p.t[-1], abs=1e-9)
+            assert np.abs(f.q[-1] - p.q[-1]).max() < 1e-3
     capsys.readouterr()
 
 

@@ -215,6 +215,13 @@ class ClimbotPlant:
         self.q, self.qd = X[-1, :NQ], X[-1, NQ:2 * NQ]
         return X, np.vstack(outs)
 
+    def rigid_accelerations(self, pair, q, qd, u) -> np.ndarray:
+        """q̈ (9,) of the plant with the pair's grasps rigid, under efforts u and the
+        options' wrench (climbot's forward dynamics)."""
+        fd = self._sym.forward_dynamics_function(pair)
+        return np.asarray(fd(q, qd, u, np.asarray(self.opts.wrench, float), self.theta)[0]
+                          ).ravel()
+
     def grasp(self, pair):
         """Close the new pair where the grippers are: plastic impact onto its grasps."""
         M = np.asarray(self._mass(self.q, self.theta))
@@ -704,18 +711,21 @@ def _grippers_along(sym, q: np.ndarray, theta) -> np.ndarray:
 
 
 def _segment(f: _Flown, engine, opts: TrackOptions) -> Segment:
-    """The flown step's samples (every opts.sample_every periods, and its last) as a
-    Segment, with the reference and, under a wrench, the end point's columns."""
+    """The flown step's samples (every opts.sample_every periods, the last period's start
+    and the step's end) as a Segment, with the reference and, under a wrench, the end
+    point's columns.  At the end, the state at the grasp, the efforts are the last
+    period's, held (the law's zero-order hold)."""
     seg, X, OUT, rq, m, li = f.seg, f.X, f.OUT, f.rq, f.m, f.li
     grip_p, grip_r, times = f.grip_p, f.grip_r, f.times
-    idx = np.unique(np.r_[np.arange(0, m, opts.sample_every), m - 1])
+    idx = np.unique(np.r_[np.arange(0, m, opts.sample_every), m - 1, m])
     q, qd = X[idx, :NQ], X[idx, NQ:2 * NQ]
-    u = OUT[idx, 0:6]
+    u = OUT[np.minimum(idx, m - 1), 0:6]
     if isinstance(engine, MujocoPlant):
         qdd = np.array([engine.rigid_accelerations(seg.grasping, q[i], qd[i], u[i])
                         for i in range(len(idx))])
     else:
-        qdd = OUT[idx, 12:21]
+        qdd = np.vstack([OUT[idx[:-1], 12:21],
+                         engine.rigid_accelerations(seg.grasping, q[-1], qd[-1], u[-1])])
     extra = {f"{c}_ref": rq[idx, i] for i, c in enumerate(COORDINATES)}
     if np.any(opts.wrench):
         nan = np.full(len(idx), np.nan)
