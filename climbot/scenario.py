@@ -94,6 +94,28 @@ class PlanSettings:
 
 
 @dataclass(frozen=True)
+class FlySettings:
+    """The plant that `--fly` flies a written motion on (`climbot.sim.flight`).
+
+    Attributes:
+        piston_factor: the plant's pistons' mass over the model's (default 1.1: +10 %).
+        payload: kg at the chassis centroid, unknown to the controller (default 1).
+    """
+
+    piston_factor: float = 1.1
+    payload: float = 1.0
+
+    def __post_init__(self):
+        for name, low in (("piston_factor", 0.0), ("payload", None)):
+            value = getattr(self, name)
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool) \
+                and math.isfinite(value) and (value > low if low is not None else value >= 0)
+            if not ok:
+                raise InputError(f"FlySettings.{name} = {value!r} is invalid: it must be a "
+                                 f"finite number {'> 0' if low is not None else '>= 0'}")
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A robot on a truss with a gait: everything a command needs, validated and frozen.
 
@@ -104,6 +126,7 @@ class Scenario:
         options: ScenarioOptions.
         source: the file it came from ("" for the defaults).
         plan: PlanSettings.
+        fly: FlySettings (`--fly`).
     """
 
     params: Params = field(default_factory=Params)
@@ -112,6 +135,7 @@ class Scenario:
     options: ScenarioOptions = field(default_factory=ScenarioOptions)
     source: str = ""
     plan: PlanSettings = field(default_factory=PlanSettings)
+    fly: FlySettings = field(default_factory=FlySettings)
 
     def gait(self) -> Gait:
         """The one-cycle gait on the scenario's truss."""
@@ -189,7 +213,7 @@ def from_dict(data: dict, source: str = "", reach: bool = True) -> Scenario:
         ScenarioError: one line naming the key, its value and what would be valid.
     """
     where = f"{source}: " if source else ""
-    allowed = set(SECTIONS) | {"gait", "options", "plan"}
+    allowed = set(SECTIONS) | {"gait", "options", "plan", "fly"}
     for key in data:
         if key not in allowed:
             raise ScenarioError(f"{where}[{key}]: unknown table; valid tables are "
@@ -231,7 +255,8 @@ def from_dict(data: dict, source: str = "", reach: bool = True) -> Scenario:
         plan.rules()
     except InputError as exc:
         raise ScenarioError(f"{where}plan: {exc}") from None
-    scenario = Scenario(params, steps, duration, options, source, plan)
+    fly = _section(data, "fly", FlySettings, where)
+    scenario = Scenario(params, steps, duration, options, source, plan, fly)
     if reach:
         check(scenario)
     return scenario
@@ -271,6 +296,15 @@ def check(scenario: Scenario) -> None:
         home_pose(scenario.params)
     except UnreachableError as exc:
         raise ScenarioError(f"{where}truss.W = {scenario.params.truss.W}: {exc}") from None
+    from climbot.model.reactions import holding_weight
+    weight, held = holding_weight(scenario.params)
+    if held < weight:
+        grip = scenario.params.grippers
+        raise ScenarioError(
+            f"{where}grippers: at home grippers a and b hold {held:.1f} N up between them "
+            f"(friction {grip.friction:g} × clamp_force {grip.clamp_force:g} N each on a "
+            f"pole) against the robot's weight of {weight:.1f} N; give a clamp_force of at "
+            f"least {weight / (2 * grip.friction):.1f} N")
     robot, lim, truss = scenario.params.robot, scenario.params.limits, scenario.params.truss
     span = 2 * (robot.base_length + lim.d_max) + robot.b
     for st in gait.steps:
@@ -349,6 +383,7 @@ def scenario_to_dict(scenario: Scenario) -> dict:
         data["gait"]["steps"] = [_spec_to_dict(s) for s in scenario.steps]
     data["options"] = dict(scenario.options.__dict__)
     data["plan"] = {**scenario.plan.__dict__, "unusable": list(scenario.plan.unusable)}
+    data["fly"] = dict(scenario.fly.__dict__)
     return data
 
 
@@ -376,7 +411,7 @@ def to_toml(scenario: Scenario, explicit_gait: bool = True) -> str:
                                  paper_specs(scenario.params.truss, scenario.step_duration)]
     lines = ["# climbot scenario: robot, limits, truss, collision model, gait and options.",
              "# SI units (m, kg, s, N, N·m, rad). Every key is optional."]
-    for section in (*SECTIONS, "options", "plan"):
+    for section in (*SECTIONS, "options", "plan", "fly"):
         lines += ["", f"[{section}]"]
         for key, value in data[section].items():
             if key == "obstacles":

@@ -38,7 +38,7 @@ import numpy as np
 from climbot.gait.boundary import boundary_configurations
 from climbot.gait.schedules import DESIGN_SPACES, candidates
 from climbot.gait.steps import Gait
-from climbot.model.dynamics import model_for
+from climbot.model.dynamics import model_for, normalise_pair
 from climbot.model.kinematics import EFFORTS, MOTOR_OF, jack_index, motor_index
 from climbot.model.params import LIMBS, CollisionModel, Params
 from climbot.runtime.caps import MAX_N
@@ -350,7 +350,8 @@ class GaitProblem:
         bounds = bounds_for(tr, params.limits, tuple(passive), self._fixed_q(configs),
                             end_angle, self.margins(params, configs),
                             det_signs(tr, model, guess if not (signs_from_start and x0 is not None)
-                                      else self._motion(x0, params, gait, objective)))
+                                      else self._motion(x0, params, gait, objective)),
+                            grasp_limits(params, steps))
         start = (pack_guess(tr, guess, model, params.limits, params.collision) if x0 is None
                  else np.array(x0, float))
         objective = objective or self.opts.objective
@@ -392,6 +393,18 @@ HOME_COORDINATES = {2: 0.0, jack_index("a"): 0.0, jack_index("b"): 0.0, jack_ind
                     motor_index("c"): math.pi / 2}
 """Home's coordinates by index in q (docs/model.md): psi, the three jacks and phi_c; grippers a
 and b on their sites close it (`climbot.model.closure.home_pose`)."""
+
+
+def grasp_limits(params: Params, steps) -> dict:
+    """Per phase (0-based in `steps`), the largest |reaction| of its two grippers: x and y
+    of the pair's first, then its second's (N, world frame), by the member each one's
+    site is on (`climbot.model.params.Grippers`)."""
+    out = {}
+    for k, st in enumerate(steps):
+        held = dict(st.holds)
+        out[k] = np.concatenate([params.grippers.limits_xy(held[limb].pole, held[limb].height)
+                                 for limb in normalise_pair(st.grasping)])
+    return out
 
 
 def check_home_ends(gait: Gait, first: int, last: int) -> None:

@@ -6,14 +6,17 @@ samples (`climbot.model.resolution`: each interval flown from its node, the miss
 next).  Each step with an interval that misses by more than the tolerance gets more
 intervals, the others keep theirs:
 
-    N_k' = ceil(N_k · clip((miss_k / (SAFETY · tolerance))^(1/4), 1.5, 4))
+    N_k' = N_k · 2^ceil(log2(clip((miss_k / (SAFETY · tolerance))^(1/4), 1.5, 4)))
 
-(Hermite-Simpson's error per interval in q falls as h⁴ or faster on a smooth motion; the
-clip keeps a chattering coarse motion, which does not follow that law, from asking for
-too little or too much).  The schedule is solved again on that mesh, warm-started from
-the last motion resampled onto it, and checked again: at most MAX_ROUNDS times, and no
-step beyond `climbot.runtime.caps.MAX_N`.  What comes back says whether it is resolved;
-a motion that is not is never written as a result by the commands that call this.
+that is twice or four times as many (Hermite-Simpson's error per interval in q falls as
+h⁴ or faster on a smooth motion; the clip keeps a chattering coarse motion, which does
+not follow that law, from asking for too little or too much).  The factor is a power of
+two so that neighbouring problems (a sweep's points, a design's rounds) land on the
+same meshes, and a built NLP serves them all (`ocp.problem.gait_problem`'s cache).
+The schedule is solved again on that mesh, warm-started from the last motion resampled
+onto it, and checked again: at most MAX_ROUNDS times, and no step beyond
+`climbot.runtime.caps.MAX_N`.  What comes back says whether it is resolved; a motion
+that is not is never written as a result by the commands that call this.
 
 The refined solves use the interpreted "sx" backend where the options say "auto": each
 mesh is a new NLP, and gcc's build of one (about a minute for a cycle) costs more than
@@ -31,6 +34,7 @@ import numpy as np
 from climbot.gait.steps import Gait
 from climbot.model.dynamics import model_for
 from climbot.model.params import Params
+from climbot.model.reactions import grasp_reactions
 from climbot.model.resolution import TOLERANCE, resolution
 from climbot.model.trajectory import Trajectory
 from climbot.runtime.caps import MAX_N
@@ -70,8 +74,8 @@ class Refined:
         """summary.json's "refinement" record."""
         return {"resolved": self.resolved, "mesh": list(self.mesh), "rounds": self.rounds,
                 "reason": self.reason, "tolerance": self.resolution["tolerance"],
-                "rule": "N_k' = ceil(N_k clip((miss_k / (0.5 tol))^(1/4), 1.5, 4)) for "
-                        "each step over the tolerance"}
+                "rule": "N_k' = N_k 2^ceil(log2(clip((miss_k / (0.5 tol))^(1/4), 1.5, 4)))"
+                        " for each step over the tolerance"}
 
 
 def next_mesh(mesh: tuple, res: dict, tolerance: float = TOLERANCE) -> tuple:
@@ -81,15 +85,14 @@ def next_mesh(mesh: tuple, res: dict, tolerance: float = TOLERANCE) -> tuple:
     for k, step in enumerate(res["steps"]):
         if step["intervals_over_tolerance"]:
             grow = min(max((step["q_miss"] / (SAFETY * tolerance)) ** 0.25, 1.5), 4.0)
-            out[k] = min(MAX_N, math.ceil(mesh[k] * grow))
+            out[k] = min(MAX_N, mesh[k] * 2 ** math.ceil(math.log2(grow)))
     return tuple(out)
 
 
 def resample(traj: Trajectory, params: Params, mesh: tuple) -> Guess:
     """A warm start on `mesh` from a sampled motion: q, q̇, q̈ and u interpolated linearly
-    onto the new collocation points of each step, the grasp reactions by least squares
-    from the dynamics (M q̈ + h − B u = Aᵀ λ)."""
-    model = model_for(params)
+    onto the new collocation points of each step, the grasp reactions those of the
+    interpolated samples (`climbot.model.reactions.grasp_reactions`)."""
     g = Guess([], [], [], [], [])
     for seg, n in zip(traj.segments, mesh):
         t = collocation_times(n, [float(seg.t[-1] - seg.t[0])], float(seg.t[0]))[0]
@@ -98,14 +101,7 @@ def resample(traj: Trajectory, params: Params, mesh: tuple) -> Guess:
             return np.column_stack([np.interp(t, seg.t, y[:, i]) for i in range(y.shape[1])])
 
         q, qd, qdd, u = interp(seg.q), interp(seg.qd), interp(seg.qdd), interp(seg.u)
-        m = len(t)
-        M = np.asarray(model.mass_matrix.map(m)(q.T)).reshape(9, 9, m, order="F")
-        rhs = np.einsum("ijn,nj->ni", M, qdd) + np.asarray(model.bias.map(m)(q.T, qd.T)).T \
-            - u @ model.B.T
-        A = np.asarray(model.grasp(seg.grasping).jacobian.map(m)(q.T)).reshape(4, 9, m,
-                                                                               order="F")
-        lam = np.array([np.linalg.lstsq(A[:, :, i].T, rhs[i], rcond=None)[0]
-                        for i in range(m)])
+        lam = grasp_reactions(replace(seg, t=t, q=q, qd=qd, qdd=qdd, u=u, extra={}), params)
         for name, value in zip(("q", "v", "a", "u", "lam"), (q, qd, qdd, u, lam)):
             getattr(g, name).append(value)
     return g

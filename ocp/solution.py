@@ -102,7 +102,8 @@ class OCPResult:
 
 
 def bounds_for(tr: Transcription, limits: Limits, passive: tuple, fixed_q: dict,
-               end_angle: dict, margin: dict, signs: dict) -> tuple[np.ndarray, ...]:
+               end_angle: dict, margin: dict, signs: dict, grasps: dict | None = None
+               ) -> tuple[np.ndarray, ...]:
     """Bounds of one candidate.
 
     Args:
@@ -112,6 +113,8 @@ def bounds_for(tr: Transcription, limits: Limits, passive: tuple, fixed_q: dict,
         end_angle: phase index -> required absolute angle of the moving limb (rad).
         margin: phase index -> {motor: minimum |det|}.
         signs: phase index -> {motor: +1 or -1}, the det's sign along the guess.
+        grasps: phase index -> the largest |reaction| (4: the pair's grippers' x and y,
+            N, world frame; `climbot.model.params.Grippers.limits_xy`).
     """
     lbx, ubx, lbg, ubg = tr.lbx.copy(), tr.ubx.copy(), tr.lbg.copy(), tr.ubg.copy()
     tr.bound_joints((lbx, ubx, lbg, ubg), *joint_bounds(limits))
@@ -129,6 +132,8 @@ def bounds_for(tr: Transcription, limits: Limits, passive: tuple, fixed_q: dict,
             j = EFFORTS.index(name)
             for sl in tr.vars[k].w_sl:
                 lbx[sl.start + j] = ubx[sl.start + j] = 0.0
+    for k, r_max in (grasps or {}).items():
+        tr.bound_reactions((lbx, ubx, lbg, ubg), k, np.asarray(r_max, float))
     for s, q in fixed_q.items():
         lbx[tr.node_q[s]] = ubx[tr.node_q[s]] = q
     for k, angle in end_angle.items():

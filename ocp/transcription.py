@@ -215,13 +215,16 @@ class PhaseVars:
     rate_rows: int = 0   # first row of the efforts' rates at the intervals' ends (12 N rows)
     speed_rows: int = 0  # first row of the joints' speed control points (12 N rows)
     sample_speed_rows: int | None = None  # the reduced form's joint speeds (6 (2N+1) rows)
+    reaction_rows: int | None = None  # the reduced form's grasp reactions, N (4 (2N+1) rows)
 
     def limit_rows(self, n: int) -> list[slice]:
-        """The g-rows of the speed and rate limits of a phase of n intervals."""
+        """The g-rows of the speed, rate and grasp limits of a phase of n intervals."""
         out = [slice(self.rate_rows, self.rate_rows + 12 * n),
                slice(self.speed_rows, self.speed_rows + 12 * n)]
         if self.sample_speed_rows is not None:
             out.append(slice(self.sample_speed_rows, self.sample_speed_rows + 6 * (2 * n + 1)))
+        if self.reaction_rows is not None:
+            out.append(slice(self.reaction_rows, self.reaction_rows + 4 * (2 * n + 1)))
         return out
 
 
@@ -587,8 +590,9 @@ class Transcription:
             pv.rate_rows = self._add(effort_rates(blk[f"W{k}"]) / hstep, -np.inf, np.inf)
             pv.speed_rows = self._add(speed_control_points(values[-1][1][JOINTS, :]), -np.inf,
                                        np.inf)
-            if self.form == "reduced":  # its velocities are expressions, not variables
+            if self.form == "reduced":  # its velocities and reactions are expressions
                 pv.sample_speed_rows = self._add(values[-1][1][JOINTS, :], -np.inf, np.inf)
+                pv.reaction_rows = self._add(values[-1][4], -np.inf, np.inf)
             free = [j for j in range(npp) if 2 * self.node0[k] + j not in self.fixed]
             start = self._add(dets[:, free], -np.inf, np.inf)
             motors = [MOTOR_OF[limb] for limb in ph.pair]
@@ -801,6 +805,20 @@ class Transcription:
                 rows = slice(pv.sample_speed_rows, pv.sample_speed_rows + 6 * (2 * n + 1))
                 lbg[rows] = -np.tile(v_max[JOINTS], 2 * n + 1)
                 ubg[rows] = np.tile(v_max[JOINTS], 2 * n + 1)
+
+    def bound_reactions(self, bounds, k: int, r_max: np.ndarray) -> None:
+        """Apply |reaction| <= r_max (4: the pair's first gripper's x and y, the second's;
+        N, world frame) at every point of phase k, in place."""
+        lbx, ubx, lbg, ubg = bounds
+        n = 2 * self.Ns[k] + 1
+        pv = self.vars[k]
+        if pv.reaction_rows is not None:
+            rows = slice(pv.reaction_rows, pv.reaction_rows + 4 * n)
+            lbg[rows], ubg[rows] = -np.tile(r_max, n), np.tile(r_max, n)
+            return
+        for j in range(n):
+            sl = self.blocks.col(f"R{k}", j)
+            lbx[sl], ubx[sl] = -r_max / REACTION_SCALE, r_max / REACTION_SCALE
 
     def pack(self, q: list, v: list, a: list, w: list, r: list) -> np.ndarray:
         """The decision vector of per-phase values at the 2N+1 points ((2N+1, rows) arrays:

@@ -10,7 +10,8 @@ import pytest
 
 from conftest import assert_picture, assert_tables
 from climbot.cli import main
-from climbot.io.files import BASE_COLUMNS, TrajectoryFileError, read_trajectory, write_trajectory
+from climbot.io.files import (BASE_COLUMNS, REACTION_COLUMNS, TrajectoryFileError,
+                              read_trajectory, write_trajectory)
 from climbot.model.params import Params
 from climbot.sim.baseline import BaselineOptions, plan_baseline
 
@@ -38,8 +39,8 @@ def test_baseline_writes_every_promised_file(baseline_dir):
     assert summary["params"]["truss"] == {"W": 0.4, "h": 0.1, "H": 0.4, "top": 2.0}
     with open(baseline_dir / "trajectory.csv") as fh:
         header = next(csv.reader(fh))
-    assert header == BASE_COLUMNS
-    assert assert_tables(baseline_dir) == 3  # table2.md, actuators.md's two
+    assert header == BASE_COLUMNS + list(REACTION_COLUMNS)  # the grasp reactions follow
+    assert assert_tables(baseline_dir) == 4  # table2.md; actuators.md's efforts, speeds, grippers
     assert (baseline_dir / "actuators.md").read_text().startswith("# Actuators: baseline\n")
 
 
@@ -158,7 +159,7 @@ def test_a_one_step_run_draws_no_pictures_unless_asked(tmp_path):
     assert json.loads((tmp_path / "summary.json").read_text())["pictures"] == []
     # comparison.md (its quantities hold |F_a|-like bars) and actuators.md, titled by
     # what was solved
-    assert assert_tables(tmp_path) == 3  # comparison.md, actuators.md's two
+    assert assert_tables(tmp_path) == 4  # comparison.md; actuators.md's three
     assert r"\|" in (tmp_path / "comparison.md").read_text()
     assert (tmp_path / "actuators.md").read_text().startswith(
         "# Actuators: step 3 (optimise)\n")

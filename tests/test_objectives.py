@@ -132,7 +132,7 @@ def test_a_time_effort_front_is_monotone_and_dominates_the_baseline(tmp_path,
     assert summary["references"]["baseline step"]["dominated"]
     assert_picture(tmp_path / "pareto.png")
     assert len((tmp_path / "pareto.csv").read_text().splitlines()) == 9
-    assert assert_tables(tmp_path / "points") == 16  # each point's actuators.md: two
+    assert assert_tables(tmp_path / "points") == 24  # each point's actuators.md: three
     # each end counts its steps at the step-time bounds, as pareto.png names them: one
     # step, at the 0.1 s bound exactly when its time is 0.1 s
     for end in summary["ends"].values():

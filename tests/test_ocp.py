@@ -201,23 +201,22 @@ def test_the_reduced_form_has_half_the_variables_and_the_same_solution():
     assert motion_variables(red.transcription) < 0.6 * motion_variables(sep.transcription)
     a = sep.solve(("tau_e",), PARAMS, GAIT)
     assert a.valid
-    # the separated optimum, written in the reduced variables, is the reduced optimum
-    ts, tr = sep.transcription, red.transcription
-    q, v, acc, w, r = ts.unpack(a.x, sep.p(PARAMS, GAIT))[0]
-    x0 = tr.pack([q], [v], [acc], [w], [r])
-    for s_sep, s_red in zip(ts.lines, tr.lines):
-        x0[s_red] = a.x[s_sep]
-    b = red.solve(("tau_e",), PARAMS, GAIT, x0=x0)
+
+    def written_in(src, dst, x):  # one form's decision vector in the other's variables
+        q, v, acc, w, r = src.transcription.unpack(x, src.p(PARAMS, GAIT))[0]
+        out = dst.transcription.pack([q], [v], [acc], [w], [r])
+        for s_src, s_dst in zip(src.transcription.lines, dst.transcription.lines):
+            out[s_dst] = x[s_src]
+        return out
+
+    # the separated optimum, written in the reduced variables, starts the reduced solve
+    b = red.solve(("tau_e",), PARAMS, GAIT, x0=written_in(sep, red, a.x))
     assert b.valid
     # From there the reduced solve may settle in a better local optimum (with the speed
     # limits binding at N = 10 it does: 0.906 against 0.917); written back in the
     # separated variables, that one is the separated form's optimum too.
     assert b.cost <= a.cost * (1 + 1e-7)
-    q, v, acc, w, r = tr.unpack(b.x, red.p(PARAMS, GAIT))[0]
-    x1 = ts.pack([q], [v], [acc], [w], [r])
-    for s_sep, s_red in zip(ts.lines, tr.lines):
-        x1[s_sep] = b.x[s_red]
-    c = sep.solve(("tau_e",), PARAMS, GAIT, x0=x1)
+    c = sep.solve(("tau_e",), PARAMS, GAIT, x0=written_in(red, sep, b.x))
     assert c.valid
     assert c.cost == pytest.approx(b.cost, rel=1e-7)
     sa, sb = c.trajectory.segments[0], b.trajectory.segments[0]

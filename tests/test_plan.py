@@ -266,7 +266,7 @@ def test_a_plan_past_an_unusable_site_holds_no_unusable_site_and_verifies(tmp_pa
         assert est["qd_miss"] == pytest.approx(replay[:, 1].max(), rel=1e-3, abs=1e-8)
         assert est["grasp_drift_m"] < 1e-8 and replay[:, 2].max() < 1e-6
     assert (tmp_path / "plan.md").read_text().count("\n| ") == len(steps) + 1
-    assert assert_tables(tmp_path) == 3  # plan.md, actuators.md's two
+    assert assert_tables(tmp_path) == 4  # plan.md; actuators.md's three
     assert (tmp_path / "actuators.md").read_text().startswith("# Actuators: plan to 0.2 m")
     assert_picture(tmp_path / "truss.png")
     data = json.loads((tmp_path / "summary.json").read_text())

@@ -135,7 +135,7 @@ def test_the_next_mesh_grows_only_the_steps_over_the_tolerance():
                      {"q_miss": 8e-4, "intervals_over_tolerance": 3},
                      {"q_miss": 1.0, "intervals_over_tolerance": 9},
                      {"q_miss": 1.2e-4, "intervals_over_tolerance": 1}]}
-    assert next_mesh((20, 20, 20, 20), res) == (20, 40, 80, 30)
+    assert next_mesh((20, 20, 20, 20), res) == (20, 40, 80, 40)
     assert next_mesh((20, MAX_N, 20, 20), res)[1] == MAX_N
 
 

@@ -28,6 +28,14 @@ def _print_report(path, rep) -> None:
     print("  per joint max |Δq̈|: " + ", ".join(f"{k} {v:.1e}"
                                                 for k, v in rep.per_joint.items()))
     print("  " + resolution_line(rep.resolution))
+    if rep.grippers:
+        worst = min(rep.grippers, key=lambda g: g["slip_margin"])
+        bad = [g for g in rep.grippers if not g["holds"]]
+        verdict = "every grasp holds" if not bad else f"{len(bad)} grasp(s) SLIP OR BREAK"
+        print(f"  grippers: {verdict}; least margin to slip "
+              f"{100 * worst['slip_margin']:.0f} % (step {worst['step']}, gripper "
+              f"{worst['gripper']}: {worst['along_N']:.1f} N along the {worst['member']} "
+              f"of {worst['along_limit_N']:g} N)")
 
 
 def run(args) -> int:

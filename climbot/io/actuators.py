@@ -130,6 +130,25 @@ def _actuator_rows(report: dict) -> list:
     return rows
 
 
+def grippers_markdown(rows: list[dict]) -> list[str]:
+    """The gripper section of actuators.md: per step and held gripper, the peak force
+    along and across its member against what the gripper holds."""
+    table = [(f"{r['step']}", r["gripper"], f"{r['site']} ({r['member']})",
+              f"{r['along_N']:.1f} N", f"{r['along_limit_N']:g} N",
+              f"{r['across_N']:.1f} N", f"{r['across_limit_N']:g} N",
+              f"{100 * r['slip_margin']:.0f} %", "holds" if r["holds"] else "**SLIPS OR BREAKS**")
+             for r in rows]
+    bad = [f"step {r['step']} gripper {r['gripper']}" for r in rows if not r["holds"]]
+    return ["## Grippers", "",
+            "The force the truss exerts on each held gripper, recomputed from the samples "
+            "(`climbot.model.reactions`), along and across the member it clamps: slip "
+            "along it at friction times the clamp force, break across it at its rating "
+            "(`[grippers]`).", "",
+            markdown_table(("step", "gripper", "site", "peak along", "holds along",
+                            "peak across", "holds across", "margin to slip", ""), table), "",
+            f"Past a gripper's limit: {', '.join(bad)}." if bad else "Every grasp holds."]
+
+
 def actuators_markdown(report: dict, title: str = "") -> str:
     """actuators.md: one row per actuator, the over-limit ones flagged."""
     lines = [f"# Actuators{': ' + title if title else ''}", "",
@@ -162,4 +181,6 @@ def actuators_markdown(report: dict, title: str = "") -> str:
                                   "rate limit", ""), rows), "",
                   f"Past their speed or rate limits: {', '.join(fast)}." if fast else
                   "Every actuator stays within its speed and rate limits."]
+    if report.get("grippers"):
+        lines += ["", *grippers_markdown(report["grippers"])]
     return "\n".join(lines) + "\n"

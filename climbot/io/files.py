@@ -6,6 +6,7 @@ Trajectory CSV columns, one row per sample:
     F_a, F_b, F_c, tau_d, tau_e, tau_f
     [ee_x, ee_y, ee_phi, ee_x_ref, ee_y_ref, ee_phi_ref, Fx, Fy, Mz, Fx_hat, Fy_hat, Mz_hat]
     [x_ref, y_ref, ..., phi_c_ref]   (a tracked run's reference configuration)
+    [R_a_x, R_a_y, R_b_x, R_b_y, R_c_x, R_c_y]   (the grasp reactions, N, world frame)
 Numbers are written with 17 significant digits, so a file read back gives
 the same doubles.  Every write is atomic: written to a temporary file in the
 same folder, then renamed.
@@ -22,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from climbot.model.kinematics import COORDINATES, EFFORTS
+from climbot.model.reactions import COLUMNS
 from climbot.model.trajectory import Segment, Trajectory
 from climbot.runtime.errors import InputError
 from climbot.runtime.reading import read_text_file
@@ -36,6 +38,9 @@ OPTIONAL_COLUMNS = ("cycle",)
 LOAD_COLUMNS = ["ee_x", "ee_y", "ee_phi", "ee_x_ref", "ee_y_ref", "ee_phi_ref",
                 "Fx", "Fy", "Mz", "Fx_hat", "Fy_hat", "Mz_hat"]
 REFERENCE_COLUMNS = [f"{c}_ref" for c in COORDINATES]
+REACTION_COLUMNS = COLUMNS
+"""Each grasping gripper's reaction, the force the truss exerts on it, N, world frame
+(`climbot.model.reactions`; empty for a gripper that does not grasp)."""
 """A tracked run's reference configuration, beside the flown one (`climbot track`)."""
 
 
@@ -88,7 +93,9 @@ def trajectory_csv_text(traj: Trajectory) -> str:
     """The trajectory as docs/model.md CSV text."""
     with_load = any("Fx" in seg.extra for seg in traj.segments)
     with_ref = any("x_ref" in seg.extra for seg in traj.segments)
-    extras = (LOAD_COLUMNS if with_load else []) + (REFERENCE_COLUMNS if with_ref else [])
+    with_reactions = any("R_a_x" in seg.extra for seg in traj.segments)
+    extras = (LOAD_COLUMNS if with_load else []) + (REFERENCE_COLUMNS if with_ref else []) \
+        + (list(REACTION_COLUMNS) if with_reactions else [])
     columns = BASE_COLUMNS + extras
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")

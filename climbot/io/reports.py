@@ -57,9 +57,12 @@ def write_run(out: Path, traj: Trajectory, summary: dict) -> None:
     `out` (atomic writes); the actuators are measured against the summary's limits."""
     from climbot.io.actuators import actuator_report, actuators_markdown
     from climbot.model.params import params_from_dict
+    from climbot.model.reactions import gripper_report, with_reactions
     out = Path(out)
-    limits = params_from_dict(summary["params"]).limits if "params" in summary else None
-    report = actuator_report(traj, limits or Params().limits)
+    params = params_from_dict(summary["params"]) if "params" in summary else Params()
+    report = actuator_report(traj, params.limits)
+    traj = with_reactions(traj, params)
+    report["grippers"] = gripper_report(traj, params)
     summary["actuators"] = report
     write_trajectory(out / "trajectory.csv", traj)
     atomic_write_text(out / "actuators.md", actuators_markdown(report, solved_label(summary)))

@@ -280,6 +280,71 @@ class CollisionModel:
 
 
 @dataclass(frozen=True)
+class Grippers:
+    """What a grasping gripper holds before it slips or breaks (docs/model.md, Grippers).
+
+    A gripper clamps the member its site is on: a pole (vertical) or a rung
+    (horizontal).  Along the member it holds friction times its clamp force; across it,
+    its structural rating.  The reaction is the force the truss exerts on the gripper,
+    in the world frame, resolved along and across the member.
+
+    Attributes:
+        clamp_force: the gripper's clamping force, N.
+        friction: the pads' friction coefficient on the member (> 0).
+        across_rating: the largest force across the member, N.
+        rungs: the sites (`"POLE:HEIGHT"`, in m) whose gripper clamps the rung, not the
+            pole (the default for every other site).
+
+    The defaults are those of a screw-driven gripper for a 16 kg robot: 600 N of clamp
+    force on rubber pads (friction 0.5 on painted steel) holds 300 N along a pole, about
+    twice the robot's weight; 800 N across.  They are orders of magnitude, not one
+    product's datasheet.  `inf` lifts a limit.
+    """
+
+    clamp_force: float = 600.0
+    friction: float = 0.5
+    across_rating: float = 800.0
+    rungs: tuple = ()
+
+    def __post_init__(self) -> None:
+        for name in ("clamp_force", "friction", "across_rating"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool)
+                    and value > 0 and not math.isnan(value)):
+                raise InputError(f"Grippers.{name} = {value!r} is invalid: it must be a "
+                                 f"number > 0 (inf lifts the limit)")
+        sites = []
+        for text in self.rungs:
+            pole, _, height = str(text).partition(":")
+            try:
+                site = (int(pole), round(float(height), 12))
+            except ValueError:
+                site = None
+            if site is None or site[0] not in (0, 1) or not math.isfinite(site[1]):
+                raise InputError(f"Grippers.rungs: {text!r} is invalid: give sites as "
+                                 f"POLE:HEIGHT with pole 0 or 1 and the height in m, e.g. "
+                                 f"\"0:0.1\"")
+            sites.append(site)
+        object.__setattr__(self, "rungs", tuple(f"{p}:{h:g}" for p, h in sites))
+
+    @property
+    def along_limit(self) -> float:
+        """The largest force along the member before the gripper slips, N."""
+        return self.friction * self.clamp_force
+
+    def on_rung(self, pole: int, height: float) -> bool:
+        """Whether the gripper at that site clamps the rung."""
+        return f"{pole}:{round(float(height), 12):g}" in self.rungs
+
+    def limits_xy(self, pole: int, height: float) -> tuple[float, float]:
+        """The largest |R_x| and |R_y| (N, world frame) of a gripper at that site: a pole
+        is vertical (along = y), a rung horizontal (along = x)."""
+        if self.on_rung(pole, height):
+            return self.along_limit, self.across_rating
+        return self.across_rating, self.along_limit
+
+
+@dataclass(frozen=True)
 class Drives:
     """The DC motor and gear behind each actuator, seen at its joint (for the energy).
 
@@ -325,10 +390,11 @@ class Params:
     truss: Truss = field(default_factory=Truss)
     collision: CollisionModel = field(default_factory=CollisionModel)
     drives: Drives = field(default_factory=Drives)
+    grippers: Grippers = field(default_factory=Grippers)
 
 
 SECTIONS = {"robot": RobotParams, "limits": Limits, "truss": Truss, "collision": CollisionModel,
-            "drives": Drives}
+            "drives": Drives, "grippers": Grippers}
 """The parameter sections, by the names that files and the Python API share."""
 
 

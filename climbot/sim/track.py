@@ -397,6 +397,16 @@ class TrackResult:
         status, reason = self.status, self.reason
         if status == "ok" and clear.crossing():
             status, reason = "collision", clear.reason()
+        if status == "ok" and self.trajectory.segments:
+            from climbot.model.reactions import gripper_report
+            slipped = [g for g in gripper_report(self.trajectory, self.plant) if not g["holds"]]
+            if slipped:
+                g = slipped[0]
+                status, reason = "slipped", (
+                    f"step {g['step']}: gripper {g['gripper']} on the {g['member']} at "
+                    f"{g['site']} takes {g['along_N']:.1f} N along it (holds "
+                    f"{g['along_limit_N']:g} N) and {g['across_N']:.1f} N across (holds "
+                    f"{g['across_limit_N']:g} N): it would slip or break")
         extra = {
             "source": self.source, "controller": o.controller, "engine": o.engine,
             "dt": o.dt, "payload_kg": o.payload, "wrench": list(map(float, o.wrench)),

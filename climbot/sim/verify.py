@@ -23,6 +23,7 @@ from climbot.model.collision import clearances
 from climbot.model.dynamics import model_for
 from climbot.model.kinematics import COORDINATES
 from climbot.model.params import Params, params_from_dict
+from climbot.model.reactions import gripper_report
 from climbot.model.resolution import planned, resolution
 from climbot.runtime.errors import InputError
 from climbot.runtime.reading import read_json_file
@@ -38,7 +39,8 @@ class VerifyReport:
         passed: max relative difference below tol, no limbs overlapping, the samples
             covering the summary's steps, and, for a motion sampled on a collocation grid,
             every interval resolved (its efforts, flown from a node, reach the next node
-            within `climbot.model.resolution.TOLERANCE`).
+            within `climbot.model.resolution.TOLERANCE`), and every grasp within what
+            its gripper holds (`climbot.model.reactions.gripper_report`).
         max_relative: max |q̈_file − q̈_MuJoCo| / max |q̈_file| over all samples.
         per_joint: coordinate name -> max |difference| (m/s² or rad/s²).
         samples: number of samples replayed.
@@ -48,6 +50,8 @@ class VerifyReport:
         resolution: None for a flown file (`climbot.model.resolution.planned`), else
             climbot.model.resolution.resolution() of the file against the summary's
             robot: how far its efforts, flown between the samples, miss the next node.
+        grippers: per step and held gripper, the peak force along and across its member
+            against its limits (`climbot.model.reactions.gripper_report`).
     """
 
     path: Path
@@ -59,6 +63,7 @@ class VerifyReport:
     clearance: dict
     coverage_gap: str | None = None
     resolution: dict | None = None
+    grippers: list | None = None
 
 
 def summary_beside(path: Path) -> tuple[Params, dict | None]:
@@ -249,13 +254,15 @@ def verify_file(path: Path, tol: float = 1e-6, plot: bool = True) -> VerifyRepor
     clear = clearances(model_for(params), traj, params.collision)
     res = resolution(traj, params) if planned(summary) else None
     resolved = res is None or res["resolved"] or not res["steps"]
+    grips = gripper_report(traj, params)
     report = VerifyReport(path, max_rel < tol and not clear.crossing() and gap is None
-                          and resolved, max_rel,
+                          and resolved and all(g["holds"] for g in grips), max_rel,
                           dict(zip(COORDINATES, diff.max(axis=0).tolist())),
-                          len(ours), tol, clear.as_dict(), gap, res)
+                          len(ours), tol, clear.as_dict(), gap, res, grips)
     atomic_write_json(path.with_name("verify.json"), {
         "file": path.name, "passed": report.passed, "max_relative": max_rel, "tol": tol,
         "clearance": report.clearance, "coverage_gap": gap, "resolution": report.resolution,
+        "grippers": grips,
         "per_joint_max_abs": report.per_joint, "samples": report.samples,
         "method": "MuJoCo rigid-pin KKT from mj_fullM, qfrc_bias, efc_J, mj_jacDot"})
     if plot:
