@@ -308,3 +308,25 @@ def test_the_literal_baseline_leaves_the_strokes_and_track_says_so(tmp_path, cap
         else:
             assert summary["tracking"]["joint_limit_excess"] <= 1e-3
     capsys.readouterr()
+
+
+def test_fly_flies_the_written_cycle_on_mujoco_and_records_it(cycle, tmp_path):
+    """--fly's check (climbot.sim.flight) on the optimised cycle at N = 20, refined where it
+    missed: pistons +10 % and 1 kg unknown to the adaptive law, on MuJoCo.  It flies; a
+    plant far heavier does not, and the record says why."""
+    pytest.importorskip("mujoco")
+    import shutil
+
+    from climbot.scenario import FlySettings
+    from climbot.sim.flight import fly_run
+    run = tmp_path / "run"
+    shutil.copytree(cycle.parent, run)
+    record = fly_run(run, FlySettings())
+    assert record["flies"], record
+    assert record["targets_reached"] == record["steps"] == 5
+    assert record["largest_target_miss_m"] < 1e-3 and record["saturated_s"] == 0.0
+    assert json.loads((run / "summary.json").read_text())["flight"] == record
+    flown = json.loads((run / "flight" / "summary.json").read_text())
+    assert flown["params"]["robot"]["m_piston"] == pytest.approx(2.2)
+    heavy = fly_run(run, FlySettings(piston_factor=2.5, payload=12.0))
+    assert not heavy["flies"] and heavy["reason"]

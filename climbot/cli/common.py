@@ -263,3 +263,29 @@ def print_measures(summary: dict, objective) -> None:
     print(f"measures: effort J {m['effort']:.6f}, energy {m['energy']:.3f} J, peak "
           f"{m['peak']:.4f} of the rating, time {m['time']:.4f} s (minimised: "
           f"{objective.minimise if objective else 'effort'})")
+
+
+def fly_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--fly", action="store_true",
+                        help="fly the written motion on MuJoCo with the scenario's [fly] "
+                             "mismatch (default pistons +10 %%, a 1 kg payload) before "
+                             "calling it a result; written to OUT/flight/, recorded in "
+                             "summary.json's flight; exit 3 when it does not fly")
+
+
+def check_fly(args) -> None:
+    """Before any work: --fly needs MuJoCo."""
+    if getattr(args, "fly", False):
+        from climbot.sim.mujoco_twin import require_mujoco
+        require_mujoco("--fly")
+
+
+def fly_written(args, scenario, folder) -> int:
+    """With --fly, fly the run just written (`climbot.sim.flight`) and say how it went: 0,
+    or 3 when it does not fly."""
+    if not getattr(args, "fly", False):
+        return 0
+    from climbot.sim.flight import flight_line, fly_run
+    record = fly_run(folder, scenario.fly)
+    print(flight_line(record))
+    return 0 if record["flies"] else 3

@@ -5,8 +5,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from climbot.cli.common import (check_boundaries, check_workers,
-                                collisions_arg, command, design_space_arg, info, n_arg,
+from climbot.cli.common import (check_boundaries, check_fly, check_workers,
+                                collisions_arg, command, design_space_arg, fly_arg,
+                                fly_written, info, n_arg,
                                 objective_args, objective_of, ocp_options, out_arg, policy_arg,
                                 print_measures, print_steps, scenario_of, schedule_of,
                                 truss_args, truss_text, workers_arg)
@@ -37,6 +38,7 @@ def add_parser(sub) -> None:
                    help="with --step: fix its passive effort (e.g. tau_e, or none)")
     p.add_argument("--schedule", default=None,
                    help=f"fix every step's passive effort, e.g. {','.join(PAPER_PASSIVE)}")
+    fly_arg(p)
     p.add_argument("--pictures", default="auto", choices=("auto", "all", "none"),
                    help="efforts.png and cycle.gif: auto draws them for a whole gait and "
                         "not for one --step (default auto)")
@@ -69,6 +71,7 @@ def run(args) -> int:
     if args.step is not None and not 1 <= args.step <= n:
         raise InputError(f"--step {args.step} is invalid: this gait has steps 1..{n}")
     check_workers(args.workers)
+    check_fly(args)
     if opts.objective is not None:
         opts.objective.check_steps(1 if args.step else n)
     schedule = _schedule(args, gait, o.design_space)
@@ -88,7 +91,7 @@ def run(args) -> int:
         print(f"climbot optimise: {exc}", file=sys.stderr)
         return 1
     _report(result.summary, opts.objective, args.out, params.collision.enabled)
-    return 0
+    return fly_written(args, scenario, args.out)
 
 
 def _report(summary: dict, objective, out: str, collisions: bool = True) -> None:

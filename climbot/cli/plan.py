@@ -5,9 +5,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from climbot.cli.common import (check_workers, collisions_arg, command,
-                                large_arg, n_arg, ocp_options, out_arg, policy_arg, print_steps,
-                                scenario_of, truss_args, workers_arg)
+from climbot.cli.common import (check_fly, check_workers, collisions_arg, command, fly_arg,
+                                fly_written, large_arg, n_arg, ocp_options, out_arg, policy_arg,
+                                print_steps, scenario_of, truss_args, workers_arg)
 from climbot.io.clearance import clearance_lines
 from climbot.io.files import writable_folder
 
@@ -41,6 +41,7 @@ def add_parser(sub) -> None:
     p.add_argument("--pictures", default="all", choices=("all", "none"),
                    help="efforts.png, truss.png and climb.gif (default all)")
     p.add_argument("--no-animation", action="store_true", help="skip climb.gif")
+    fly_arg(p)
     p.set_defaults(run=run)
 
 
@@ -56,6 +57,7 @@ def run(args) -> int:
                          max_rise=args.max_rise, c_window=args.c_window,
                          max_offset=args.max_offset)
     check_workers(args.workers)
+    check_fly(args)
     writable_folder(args.out)
     cache = None if args.cache == "none" else writable_folder(
         args.cache or cache_dir() / "transitions", "--cache")
@@ -83,4 +85,4 @@ def run(args) -> int:
         print(line)
     print(f"wrote trajectory.csv, summary.json, plan.md"
           f"{''.join(', ' + p for p in pictures)} to {args.out}")
-    return 0
+    return fly_written(args, scenario, args.out)
