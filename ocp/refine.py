@@ -18,6 +18,9 @@ onto it, and checked again: at most MAX_ROUNDS times, and no step beyond
 `climbot.runtime.caps.MAX_N`.  What comes back says whether it is resolved; a motion
 that is not is never written as a result by the commands that call this.
 
+A refined solve starts from the last motion resampled; should it fail (a coarse motion
+that chatters is a poor start), it is solved again from the consistent baseline.
+
 The refined solves use the interpreted "sx" backend where the options say "auto": each
 mesh is a new NLP, and gcc's build of one (about a minute for a cycle) costs more than
 interpreting its few solves.
@@ -136,9 +139,15 @@ def refine(params: Params, gait: Gait, opts: OCPOptions, span: tuple, schedule: 
         x0 = pack_guess(problem.transcription, resample(traj, params, new), model_for(params),
                         params.limits, params.collision)
         result = problem.solve(tuple(schedule), params, gait, x0, objective=opts.objective)
-        record = {"mesh": list(new), "status": result.status, "valid": result.valid,
-                  "J": result.cost, "iterations": result.iterations,
+        record = {"mesh": list(new), "start": "the last motion", "status": result.status,
+                  "valid": result.valid, "J": result.cost, "iterations": result.iterations,
                   "build_time_s": built, "solve_time_s": result.solve_time}
+        if not result.valid:  # a chattering motion is a poor start: the baseline's instead
+            rounds.append(record)
+            result = problem.solve(tuple(schedule), params, gait, objective=opts.objective)
+            record = {**record, "start": "the consistent baseline", "status": result.status,
+                      "valid": result.valid, "J": result.cost, "iterations": result.iterations,
+                      "solve_time_s": result.solve_time}
         if not result.valid:
             rounds.append(record)
             return Refined(False, result, traj, res, mesh, rounds,

@@ -154,3 +154,28 @@ def test_verify_fails_a_file_consistent_at_its_samples_but_not_between_them(tmp_
     fine = plan_baseline(PARAMS, BaselineOptions("consistent"))
     write_run(tmp_path / "fine", fine, run_summary(fine, PARAMS, "baseline"))
     assert verify_file(tmp_path / "fine" / "trajectory.csv", plot=False).passed
+
+
+def test_a_refined_solve_that_fails_from_the_motion_starts_again_from_the_baseline(
+        monkeypatch):
+    """A chattering coarse motion can be a start that IPOPT does not recover from (the plan
+    to 0.3 m at N = 20 ran out of iterations from one).  Poisoned here, the warm start
+    fails, and the round is solved again from the consistent baseline, and resolves."""
+    import ocp.refine as refine_module
+    problem = gait_problem(GAIT, 0, 0, OCPOptions(N=4), PARAMS.collision)
+    coarse = problem.solve(("tau_e",), PARAMS, GAIT)
+    assert coarse.valid and not resolution(coarse.trajectory, PARAMS)["resolved"]
+    real = refine_module.resample
+
+    def poisoned(traj, params, mesh):
+        guess = real(traj, params, mesh)
+        guess.q[0][:] = np.nan
+        return guess
+
+    monkeypatch.setattr(refine_module, "resample", poisoned)
+    ref = refine_module.refine(PARAMS, GAIT, OCPOptions(N=4), (0, 0), ("tau_e",),
+                               coarse.trajectory)
+    first, second = ref.rounds[0], ref.rounds[1]
+    assert first["start"] == "the last motion" and not first["valid"]
+    assert second["start"] == "the consistent baseline" and second["valid"]
+    assert ref.resolved, ref.reason
