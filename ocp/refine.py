@@ -48,6 +48,8 @@ SAFETY = 0.5
 """The refined mesh aims at this fraction of the tolerance."""
 MAX_ROUNDS = 4
 """Refinement rounds at most (each one solve on a new mesh)."""
+REFINED_SCHEDULES = 3
+"""Schedules refined at most, in order of J, before a command says none could be."""
 
 
 @dataclass(frozen=True)
@@ -169,30 +171,34 @@ def refine(params: Params, gait: Gait, opts: OCPOptions, span: tuple, schedule: 
 
 def trusted_refined(found, params: Params, gait: Gait, opts: OCPOptions, span: tuple,
                     say=None):
-    """`ocp.search.trusted`'s choice, with the least-J schedule whose limbs keep apart
-    refined when its motion is not resolved: (Trusted, Refined or None).
+    """`ocp.search.trusted`'s choice, with the schedules whose limbs keep apart refined, in
+    order of J, when their motion is not resolved: (Trusted, the last Refined or None).
 
     The refined motion is taken when it is resolved, valid, keeps its limbs apart between
-    the samples and has no more J than the resolved candidate trusted found (if any)."""
+    the samples and has no more J than the resolved candidate trusted found (if any).  A
+    schedule whose refinement fails gives way to the next, at most REFINED_SCHEDULES of
+    them (a coarse search's least J may be a motion that only chatters)."""
     from climbot.model.collision import clearances
     from ocp.search import Trusted, _record, trusted
     pick = trusted(found, params)
-    if not pick.unresolved:
-        return pick, None
-    first = pick.unresolved[0]
-    schedule = tuple(first["schedule"])
-    if say is not None:
-        say(f"refinement: {first['label']} (J = {first['J']:.6f}) is not resolved between "
-            f"its samples: {first['line']}")
-    ref = refine(params, gait, opts, span, schedule, found.trajectories[schedule], say=say)
-    if not ref.resolved:
-        return pick, ref
-    clear = clearances(model_for(params), ref.trajectory, params.collision)
-    if params.collision.enabled and clear.crossing():
-        return pick, replace(ref, resolved=False,
-                             reason="the refined motion's limbs overlap between the samples")
-    if pick.record is not None and pick.record["J"] < ref.result.cost:
-        return pick, ref
-    record = {**_record(ref.result, schedule), "refined_from": first["J"]}
-    return Trusted(record, ref.trajectory, clear, ref.resolution, pick.crossing,
-                   pick.unresolved), ref
+    ref = None
+    for cand in pick.unresolved[:REFINED_SCHEDULES]:
+        schedule = tuple(cand["schedule"])
+        if say is not None:
+            say(f"refinement: {cand['label']} (J = {cand['J']:.6f}) is not resolved between "
+                f"its samples: {cand['line']}")
+        ref = refine(params, gait, opts, span, schedule, found.trajectories[schedule],
+                     say=say)
+        if not ref.resolved:
+            continue
+        clear = clearances(model_for(params), ref.trajectory, params.collision)
+        if params.collision.enabled and clear.crossing():
+            ref = replace(ref, resolved=False,
+                          reason="the refined motion's limbs overlap between the samples")
+            continue
+        if pick.record is not None and pick.record["J"] < ref.result.cost:
+            return pick, ref
+        record = {**_record(ref.result, schedule), "refined_from": cand["J"]}
+        return Trusted(record, ref.trajectory, clear, ref.resolution, pick.crossing,
+                       pick.unresolved), ref
+    return pick, ref

@@ -163,10 +163,13 @@ def test_optimise_skips_a_schedule_whose_limbs_cross_between_points(tmp_path, mo
     assert not summary["clearance"]["capsules_overlap"]
 
 
-# N = 14: with casadi 3.8 every schedule of the paper's cycle at N = 10 or 12 passes two limbs
-# through each other between the samples (optimise then rightly refuses to write it).
-FAST = OCPOptions(N=14)
-"""Coarse collocation for the planner's slow tests: every comparison is made at one N."""
+# N = 40, the default.  At N = 14 (these tests' N before issue 21) the one-rung plan's
+# sequence chatters (its step 3 misses its next sample by 8.4e-2) and no refinement of it
+# converges, so the plan is rightly refused; at N = 20 the same (3.6e-2).  With casadi 3.8
+# every schedule of the paper's cycle at N = 10 or 12 also passes two limbs through each
+# other between the samples.
+FAST = OCPOptions(N=40)
+"""The collocation of the planner's slow tests: every comparison is made at one N."""
 RULES = PlanRules(c_window=3)
 """The planner's slow tests let gripper c reach three rungs above the lowest held site, not
 the default four.  Both plans under the default rules lie inside these (to 0.1 m: c to
