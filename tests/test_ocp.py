@@ -175,7 +175,12 @@ def test_the_compiled_backend_solves_the_same_nlp(monkeypatch, tmp_path):
     assert list((tmp_path / "nlp").glob("nlp_*.so"))  # it really was compiled
     assert sx.valid and res.valid
     assert res.cost == pytest.approx(sx.cost, rel=1e-7)
-    assert np.allclose(res.x, sx.x, atol=1e-6)
+    # the same motion; the separating lines of limbs far apart are free within the gap,
+    # so the two solves may leave them anywhere there
+    for a, b in zip(res.trajectory.segments, sx.trajectory.segments):
+        for name in ("q", "qd", "qdd", "u"):
+            scale = max(1.0, np.abs(getattr(b, name)).max())
+            assert np.abs(getattr(a, name) - getattr(b, name)).max() <= 1e-5 * scale, name
     assert res.solver.backend == "compiled"
 
     def no_compiling(*args):
