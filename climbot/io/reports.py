@@ -121,7 +121,7 @@ def baseline_notes(summary: dict, params: Params) -> str:
     """Why our numbers differ from Table II, with the figures of this run."""
     r = params.robot
     w_piston = r.m_piston * r.gravity
-    total = (r.m_chassis + 3 * (r.m_cylinder + r.m_piston)) * r.gravity
+    total = r.weight
     steps = summary["steps"]
     fc = [s["peak_abs"]["F_c"] for s in steps]
     taus = [s["peak_abs"]["tau_f"] for s in steps]

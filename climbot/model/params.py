@@ -74,6 +74,11 @@ class RobotParams:
         return self.b / math.sqrt(3.0)
 
     @property
+    def weight(self) -> float:
+        """The whole robot's weight: chassis, three cylinders and three pistons (N)."""
+        return (self.m_chassis + 3 * (self.m_cylinder + self.m_piston)) * self.gravity
+
+    @property
     def base_length(self) -> float:
         """Limb length with the jack retracted, L1 + L2 (m)."""
         return self.L1 + self.L2

@@ -90,6 +90,5 @@ def holding_weight(params: Params) -> tuple[float, float]:
     At home a and b hold sites 0:0 and 1:0; between them they carry the weight, each up
     to what it holds vertically: friction times clamp force on a pole, its rating across
     a rung.  Less than the weight, and no motion can hold the robot up."""
-    r, grip = params.robot, params.grippers
-    weight = (r.m_chassis + 3 * (r.m_cylinder + r.m_piston)) * r.gravity
-    return weight, sum(grip.limits_xy(pole, 0.0)[1] for pole in (0, 1))
+    grip = params.grippers
+    return params.robot.weight, sum(grip.limits_xy(pole, 0.0)[1] for pole in (0, 1))
