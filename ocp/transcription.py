@@ -85,6 +85,7 @@ from climbot.model.dynamics import RobotModel, moving_limb, normalise_pair, symb
 from climbot.model.kinematics import EFFORT_COORDINATE, EFFORTS, MOTOR_OF, NQ, motor_index
 from climbot.model.measures import MEASURES, power_function
 from climbot.model.params import LIMBS, ROBOT_FIELDS
+from climbot.model.trajectory import end_slopes
 from climbot.runtime.errors import InputError
 from climbot.runtime.interrupts import StopCallback
 from climbot.runtime.store import content_key, sweep_stale, temp_folder
@@ -235,10 +236,9 @@ JOINTS = [3, 4, 5, 6, 7, 8]
 def effort_rates(w):
     """Per interval, the slope (per unit of the interval's length) of the quadratic through
     the efforts at its node, midpoint and node, at both ends: (12, N) from w (6, 2N+1).
-    A quadratic's slope is linear, so its largest |slope| over the interval is at an end:
-    bounding these bounds the rate everywhere between the samples."""
-    w0, wm, w1 = w[:, 0:-1:2], w[:, 1::2], w[:, 2::2]
-    return ca.vertcat(-3 * w0 + 4 * wm - w1, w0 - 4 * wm + 3 * w1)
+    Bounding these bounds the rate everywhere between the samples
+    (`climbot.model.trajectory.end_slopes`)."""
+    return ca.vertcat(*end_slopes(w))
 
 
 def speed_control_points(v):

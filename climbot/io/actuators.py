@@ -27,7 +27,7 @@ import numpy as np
 from climbot.io.markdown import markdown_table
 from climbot.model.kinematics import EFFORT_COORDINATE, EFFORTS
 from climbot.model.params import Limits
-from climbot.model.trajectory import Segment, Trajectory, integral, simpson_grid
+from climbot.model.trajectory import Segment, Trajectory, end_slopes, integral, simpson_grid
 
 LIMIT_SLACK = 1e-6
 """Relative round-off allowed above a speed or rate limit (the OCP holds both between the
@@ -74,9 +74,9 @@ def between_samples(seg: Segment) -> tuple[np.ndarray, np.ndarray]:
         return np.abs(seg.qd).max(axis=0), rates.max(axis=0, initial=0.0)
     h = seg.t[2] - seg.t[0]
     v0, vm, v1 = seg.qd[0:-1:2], seg.qd[1::2], seg.qd[2::2]
-    u0, um, u1 = seg.u[0:-1:2], seg.u[1::2], seg.u[2::2]
-    slopes = np.maximum(np.abs(-3 * u0 + 4 * um - u1), np.abs(u0 - 4 * um + 3 * u1)) / h
-    return _quadratic_peaks(v0, vm, v1).max(axis=0), slopes.max(axis=0)
+    start, end = end_slopes(seg.u.T)
+    slopes = np.maximum(np.abs(start), np.abs(end)) / h
+    return _quadratic_peaks(v0, vm, v1).max(axis=0), slopes.max(axis=1)
 
 
 def actuator_report(traj: Trajectory, limits: Limits) -> dict:

@@ -81,6 +81,15 @@ def simpson_grid(t: np.ndarray) -> bool:
             and bool(np.all(np.abs(dt - dt[0]) <= 1e-6 * dt[0])))
 
 
+def end_slopes(y):
+    """Per interval of a collocation grid, the slopes (per unit of the interval's length)
+    of the quadratic through its node, midpoint and node, at its start and at its end:
+    two (rows, N) arrays from y (rows, 2N+1), numpy or casadi.  A quadratic's slope is
+    linear, so its largest |slope| over the interval is at one of these."""
+    y0, ym, y1 = y[:, 0:-1:2], y[:, 1::2], y[:, 2::2]
+    return -3 * y0 + 4 * ym - y1, y0 - 4 * ym + 3 * y1
+
+
 def integral(y: np.ndarray, t: np.ndarray) -> float:
     """∫ y dt over one step's samples, as every report gives it: composite Simpson's rule
     on a `simpson_grid` (on an OCP's step, the nodes and midpoints, this is the NLP's own
