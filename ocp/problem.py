@@ -164,7 +164,7 @@ class GaitProblem:
             between stances whose chassis pose is free.
         free_ends: do not fix the home poses at the ends to numbers: hold their
             definition instead (grippers a and b on their sites by the pins, psi = 0, the
-            jacks at 0, limb c straight up; `HOME_COORDINATES`), so that they follow the
+            jacks at d_home, limb c straight up; `home_coordinates`), so that they follow the
             robot's dimensions.  The whole of a gait that starts at home and ends its
             cycle at home raised.  Co-design's problem (`ocp.design`).
     """
@@ -359,7 +359,7 @@ class GaitProblem:
             self._measure_bounds(bounds, start, objective or Objective(), steps, params)
         for s in self.home_points:
             sl = tr.node_q[s]
-            for i, value in HOME_COORDINATES.items():
+            for i, value in home_coordinates(params.limits).items():
                 bounds[0][sl.start + i] = bounds[1][sl.start + i] = value
         start = np.clip(start, bounds[0], bounds[1])
         times = collocation_times(tr.Ns, [st.duration for st in steps],
@@ -389,10 +389,11 @@ class Prepared:
     config: dict
 
 
-HOME_COORDINATES = {2: 0.0, jack_index("a"): 0.0, jack_index("b"): 0.0, jack_index("c"): 0.0,
-                    motor_index("c"): math.pi / 2}
-"""Home's coordinates by index in q (docs/model.md): psi, the three jacks and phi_c; grippers a
-and b on their sites close it (`climbot.model.closure.home_pose`)."""
+def home_coordinates(limits) -> dict:
+    """Home's coordinates by index in q (docs/model.md): psi 0, the three jacks at
+    `limits.d_home` (m) and phi_c π/2; grippers a and b on their sites close it
+    (`climbot.model.closure.home_pose`)."""
+    return {2: 0.0, **{jack_index(k): limits.d_home for k in LIMBS}, motor_index("c"): math.pi / 2}
 
 
 def grasp_limits(params: Params, steps) -> dict:

@@ -10,7 +10,7 @@ from climbot.gait.boundary import BoundaryError
 from climbot.gait.steps import paper_gait, quintic
 from climbot.model.closure import UnreachableError
 from climbot.model.kinematics import EFFORTS
-from climbot.model.params import Params, Truss
+from climbot.model.params import Limits, Params, Truss
 from climbot.model.trajectory import trajectory_effort
 from climbot.sim.baseline import (BaselineOptions, limit_violations, paper_delta_p, paper_pull_up,
                                   plan_baseline)
@@ -42,7 +42,7 @@ def test_eq_10_in_the_paper_frames_matches_its_printed_numbers():
          math.pi / 3 - math.atan(2 * s60 - 1)),
         (-0.2, 0.4 * s60 - 0.2, math.atan(0.2 / (0.4 - 0.4 * s60))),
     ]
-    ours = paper_delta_p(Params())
+    ours = paper_delta_p(Params(limits=Limits(margin=0.0)))  # the paper's home: d = 0
     for mine, theirs in zip(ours, eq10):
         assert np.allclose(mine["local"], theirs, atol=1e-4)
     assert math.degrees(ours[2]["frame"]) == pytest.approx(143.13, abs=0.01)

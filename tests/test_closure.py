@@ -13,8 +13,11 @@ from climbot.model.closure import (UnreachableError, close_chain_closed_form, cl
                                    dependent_indices, home_anchors, paper_coordinates)
 from climbot.model.dynamics import PAIRS, SingularActiveSet
 from climbot.model.kinematics import jack_index, motor_index
-from climbot.model.params import Params, Truss
+from climbot.model.params import Limits, Params, Truss
 from climbot.runtime.errors import InputError
+
+PAPER = Params(limits=Limits(margin=0.0))
+"""The paper's robot: no stroke margin, so home has its jacks at d = 0 (Eq. 28)."""
 
 
 @pytest.mark.parametrize("pair", PAIRS)
@@ -55,7 +58,7 @@ def test_branch_follows_the_reference_configuration(model):
 
 
 def test_unreachable_geometry_names_limbs_and_spacing(model):
-    q = home_pose()
+    q = home_pose(PAPER)
     far = np.array([0.0, 0.0, 0.9, 0.0])
     with pytest.raises(UnreachableError,
                        match=r"limb b of length 0\.2000 m .* spacing of 0\.9000 m"):
@@ -106,10 +109,13 @@ def test_the_chain_takes_exactly_one_passive_effort_and_four_unknowns(model):
 
 
 def test_home_pose_names_the_spacings_it_can_span():
-    """Retracted limbs of L1 + L2 = 0.2 m and b = 0.2 m span W in (0, 0.6) m."""
+    """Retracted limbs of L1 + L2 = 0.2 m and b = 0.2 m span W in (0, 0.6) m; at home
+    with the default 3 mm margin they are 0.203 m long and span (0, 0.606) m."""
     with pytest.raises(UnreachableError, match=r"W must lie in \(0\.0000, 0\.6000\) m"):
+        home_pose(dataclasses.replace(PAPER, truss=Truss(W=1.0)))
+    with pytest.raises(UnreachableError, match=r"W must lie in \(0\.0000, 0\.6060\) m"):
         home_pose(Params(truss=Truss(W=1.0)))
-    wide = Params(robot=dataclasses.replace(Params().robot, b=0.9))
+    wide = Params(robot=dataclasses.replace(Params().robot, b=0.9), limits=PAPER.limits)
     with pytest.raises(UnreachableError, match=r"W must lie in \(0\.5000, 1\.3000\) m"):
         home_pose(dataclasses.replace(wide, truss=Truss(W=0.4)))
 
@@ -123,7 +129,7 @@ def test_paper_coordinates_are_the_named_joints():
 
 
 def test_paper_coordinates_at_the_initial_state_of_eq_28():
-    d1, d2, gamma, theta3, d3 = paper_coordinates(home_pose())
+    d1, d2, gamma, theta3, d3 = paper_coordinates(home_pose(PAPER))
     assert (d1, d2, d3) == (0.0, 0.0, 0.0)
     assert np.isclose(gamma, 2 * np.pi / 3) and np.isclose(theta3, np.pi / 2)
 

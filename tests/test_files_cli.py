@@ -2,11 +2,14 @@
 
 import csv
 import json
+import math
 import re
 from importlib.util import find_spec
 
 import numpy as np
 import pytest
+
+import climbot
 
 from conftest import assert_picture, assert_tables
 from climbot.cli import main
@@ -109,7 +112,10 @@ def test_cli_reports_bad_input_in_one_line(capsys):
 def test_model_command_prints_the_home_pose(capsys, tmp_path):
     assert main(["model", "--json", str(tmp_path / "m.json")]) == 0
     out = capsys.readouterr().out
-    assert re.search(r"phi_a\s+240\.000°", out) and "gripper c at (0.2000, 0.5464) m" in out
+    home = climbot.home_pose()
+    grip_c = np.asarray(climbot.model_for().grippers(home))[:, 2]
+    assert re.search(rf"phi_a\s+{math.degrees(home[6]):.3f}°", out)
+    assert f"gripper c at ({grip_c[0]:.4f}, {grip_c[1]:.4f}) m" in out
     report = json.loads((tmp_path / "m.json").read_text())
     eff = report["static_efforts"]["tau_e"]["efforts"]
     assert eff["F_a"] == pytest.approx(eff["F_b"]) and eff["tau_e"] == 0.0

@@ -9,11 +9,14 @@ from conftest import random_configuration
 from climbot import home_pose
 from climbot.model.closure import UnreachableError
 from climbot.model.dynamics import PAIRS
-from climbot.model.params import LIMBS, Params, Truss
+from climbot.model.params import LIMBS, Limits, Params, Truss
+
+PAPER = Params(limits=Limits(margin=0.0))
+"""The paper's robot: no stroke margin, so home has its jacks at d = 0."""
 
 
 def test_home_pose_matches_model_md(model):
-    q = home_pose()
+    q = home_pose(PAPER)
     grip = np.asarray(model.grippers(q))
     assert np.allclose(q[:3], [0.2, 0.2 / math.sqrt(3) * 0.5 + 0.1 * math.sqrt(3), 0.0])
     assert np.allclose(np.degrees(q[6:9]), [240.0, 300.0, 90.0])
@@ -23,6 +26,20 @@ def test_home_pose_matches_model_md(model):
     vertex_a = np.asarray(model.bodies(q))[:2, 0] + 0.2 / math.sqrt(3) * np.array(
         [math.cos(math.radians(210)), math.sin(math.radians(210))])
     assert np.allclose(vertex_a, [0.1, 0.1732], atol=1e-4)
+
+
+@pytest.mark.parametrize("margin", [0.003, 0.02])
+def test_home_with_a_margin_keeps_its_grasps_and_shape_with_the_jacks_off_their_stops(
+        model, margin):
+    params = Params(limits=Limits(margin=margin))
+    q = home_pose(params)
+    grip = np.asarray(model.grippers(q))
+    assert np.allclose(q[3:6], margin, atol=0) and q[2] == 0.0 and q[8] == math.pi / 2
+    assert np.allclose(grip[:, 0], [0.0, 0.0], atol=1e-12)
+    assert np.allclose(grip[:, 1], [0.4, 0.0], atol=1e-12)
+    assert q[6] + q[7] == pytest.approx(3 * math.pi) and q[0] == pytest.approx(0.2)
+    # longer limbs lift the chassis: its centroid is higher than the paper's home
+    assert q[1] > home_pose(PAPER)[1] + margin / 2
 
 
 def test_home_pose_on_an_unspannable_truss_names_the_spacing():

@@ -114,3 +114,36 @@ def test_a_bad_speed_or_rate_is_refused_naming_it(value):
 def test_inf_lifts_a_limit():
     lim = Limits(jack_speed_max=math.inf, motor_torque_rate_max=math.inf)
     assert np.isinf(lim.speed_limits()[3:6]).all() and math.isinf(lim.rate_limits()[5])
+
+
+@pytest.mark.parametrize("value", [-0.001, math.nan, 0.05, "wide"])
+def test_a_margin_that_leaves_no_stroke_is_refused_naming_it(value):
+    with pytest.raises(InputError, match=r"Limits.margin = "):
+        Limits(margin=value)
+
+
+def test_the_stroke_and_range_margin_binds_and_every_sample_keeps_it():
+    """Step 1 at N = 10: without a margin its motion between the ends comes nearer a stop
+    than 6 mm; with a 6 mm (6 mrad) margin every sample, the ends included, keeps it,
+    and the grasps stay exact."""
+    from climbot.gait.boundary import boundary_configurations
+    from climbot.model.dynamics import model_for
+    from climbot.model.kinematics import joint_bounds
+
+    problem = gait_problem(GAIT, 0, 0, OCPOptions(N=10), PARAMS.collision)
+    depth = {}
+    for margin in (0.0, 0.006):
+        params = dataclasses.replace(PARAMS, limits=dataclasses.replace(PARAMS.limits,
+                                                                        margin=margin))
+        res = problem.solve(("tau_e",), params, paper_gait(params))
+        assert res.valid, (margin, res.status)
+        seg = res.trajectory.segments[0]
+        lo, hi = joint_bounds(params.limits, margin=False)
+        inside = np.minimum(seg.q[:, 3:] - lo[3:], hi[3:] - seg.q[:, 3:])
+        depth[margin] = (float(inside.min()), float(inside[1:-1].min()))
+        start = boundary_configurations(params, paper_gait(params))[0]
+        assert np.allclose(seg.q[0], start, atol=1e-9)
+        grip = np.asarray(model_for(params).grippers(seg.q[0]))
+        assert np.allclose(grip[:, :2].T.ravel(), [0.0, 0.0, 0.4, 0.0], atol=1e-9)
+    assert depth[0.0][1] < 0.006 - 1e-3
+    assert depth[0.006][0] >= 0.006 - 1e-9

@@ -93,14 +93,14 @@ def _boundary_configurations(params: Params, gait: Gait) -> tuple[np.ndarray, ..
                 where = ", ".join(f"{k} at {sites[k]}" for k in LIMBS)
                 raise BoundaryError(
                     f"step {st.index}: no pose puts the grippers {where} within the jack "
-                    f"strokes [{params.limits.d_min}, {params.limits.d_max}] m and motor "
-                    f"ranges on truss W = {truss.W} m, h = {truss.h} m (IPOPT: {status}, "
-                    f"grasp violation {viol:.2e} m)")
+                    f"strokes [{lo[3]:.4g}, {hi[3]:.4g}] m and motor ranges (each "
+                    f"{params.limits.margin:g} inside the stops) on truss W = {truss.W} m, "
+                    f"h = {truss.h} m (IPOPT: {status}, grasp violation {viol:.2e} m)")
         elif st.ends_cycle:
             q = home_pose(params, lift=st.cycle * gait.rise)
         else:
             q = configs[-1].copy()
-            q[jack_index(st.moving)] = 0.0
+            q[jack_index(st.moving)] = params.limits.d_home
             q[motor_index(st.moving)] = home_dir[st.moving] - q[2]
             _check_inside(q, lo, hi, st.index, truss)
         configs.append(q)

@@ -163,24 +163,28 @@ def close_chain_newton(model: RobotModel, grasping: str, anchors, q_guess, passi
 def home_pose(params: Params | None = None, *, lift: float = 0.0) -> np.ndarray:
     """The home configuration of docs/model.md on a truss, raised by `lift` metres.
 
-    Grippers a at (0, lift) and b at (W, lift), psi = 0, all jacks at 0,
-    limb c straight up; mirror-symmetric about x = W/2.
+    Grippers a at (0, lift) and b at (W, lift), psi = 0, all jacks at
+    `limits.d_home` (d_min + margin: 0 for the paper's robot without a margin), limb c
+    straight up; mirror-symmetric about x = W/2.
 
     Raises:
-        UnreachableError: W is too large or too small for retracted limbs.
+        UnreachableError: W is too large or too small for the limbs at home.
     """
     params = params or Params()
     robot, truss = params.robot, params.truss
     half_gap = truss.W / 2.0 - robot.b / 2.0
-    reach = robot.base_length
+    d_home = params.limits.d_home
+    reach = robot.base_length + d_home
     if abs(half_gap) >= reach:
         raise UnreachableError(
-            f"home pose: with retracted limbs of length L1 + L2 = {reach:.4f} m and chassis "
+            f"home pose: with limbs at home of length L1 + L2 + d_home = {reach:.4f} m and "
+            f"chassis "
             f"side b = {robot.b:.4f} m, pole spacing W = {truss.W:.4f} m is unreachable; "
             f"W must lie in ({max(0.0, robot.b - 2 * reach):.4f}, {robot.b + 2 * reach:.4f}) m")
     height = math.sqrt(reach * reach - half_gap * half_gap)
     phi_a = math.atan2(-height, -half_gap) % (2.0 * math.pi)
     q = np.zeros(NQ)
+    q[3:6] = d_home
     q[0] = truss.W / 2.0
     q[1] = lift + height + robot.vertex_radius / 2.0
     q[motor_index("a")] = phi_a

@@ -47,12 +47,14 @@ def motor_index(limb: str) -> int:
     return 6 + LIMBS.index(limb)
 
 
-def joint_bounds(limits) -> tuple:
-    """Lower and upper bounds (9,) of q: jack strokes and motor ranges; x, y, psi free."""
+def joint_bounds(limits, *, margin: bool = True) -> tuple:
+    """Lower and upper bounds (9,) of q: jack strokes (m) and motor ranges (rad); x, y, psi
+    free.  With `margin` (every planned motion) they lie `limits.margin` inside the
+    hardware's stops; without it (the flown plant) they are the stops."""
     lo, hi = np.full(NQ, -np.inf), np.full(NQ, np.inf)
     for k in LIMBS:
-        lo[jack_index(k)], hi[jack_index(k)] = limits.d_min, limits.d_max
-        lo[motor_index(k)], hi[motor_index(k)] = limits.motor_range(k)
+        lo[jack_index(k)], hi[jack_index(k)] = limits.stroke(margin=margin)
+        lo[motor_index(k)], hi[motor_index(k)] = limits.motor_range(k, margin=margin)
     return lo, hi
 
 

@@ -118,6 +118,12 @@ class Limits:
         motor_speed_max: largest |φ̇| of a motor relative to the chassis, rad/s.
         jack_force_rate_max: largest |dF/dt| of a jack, N/s (its force bandwidth).
         motor_torque_rate_max: largest |dτ/dt| of a motor, N·m/s.
+        margin: how far every planned motion stays inside each stroke (m) and motor
+            range (rad); the flown robot passes a planned pose by its tracking error, so
+            a plan at a stop would drive the hardware into it.  Home has its jacks at
+            `d_home` = d_min + margin.  The default, 3 mm and 3 mrad, is some ten times the
+            adaptive controller's worst joint error on the mismatched MuJoCo plant; 0 gives
+            the paper's home, with every jack at d_min.
 
     The speeds and rates are constraints of every OCP, the rates along the efforts'
     interpolant between the samples (`ocp.transcription`).  Their defaults are those of a
@@ -138,6 +144,7 @@ class Limits:
     motor_speed_max: float = 10.0
     jack_force_rate_max: float = 3000.0
     motor_torque_rate_max: float = 300.0
+    margin: float = 0.003
 
     def __post_init__(self) -> None:
         _check_nonnegative(self, "d_min")
@@ -161,11 +168,30 @@ class Limits:
                     and value > 0 and not math.isnan(value)):
                 raise InputError(f"Limits.{name} = {value!r} is invalid: it must be a number "
                                  f"> 0 (inf lifts the limit)")
+        _check_nonnegative(self, "margin")
+        widest = min((self.d_max - self.d_min) / 2, self.motor_half_range)
+        if not self.margin < widest:
+            raise InputError(
+                f"Limits.margin = {self.margin!r} leaves no room: it must lie in [0, "
+                f"{widest:.6g}), below half the stroke d_max - d_min and the motor half-range")
 
-    def motor_range(self, limb: str) -> tuple[float, float]:
-        """(lower, upper) bound of motor angle phi_limb, rad."""
+    @property
+    def d_home(self) -> float:
+        """Every jack's extension at home, m: d_min + margin."""
+        return self.d_min + self.margin
+
+    def motor_range(self, limb: str, *, margin: bool = False) -> tuple[float, float]:
+        """(lower, upper) bound of motor angle phi_limb, rad: the hardware's stops, or with
+        `margin` the planned motion's range inside them."""
         centre = VERTEX_ANGLES[limb]
-        return centre - self.motor_half_range, centre + self.motor_half_range
+        half = self.motor_half_range - (self.margin if margin else 0.0)
+        return centre - half, centre + half
+
+    def stroke(self, *, margin: bool = False) -> tuple[float, float]:
+        """(lower, upper) bound of every jack's d, m: the hardware's stops, or with
+        `margin` the planned motion's stroke inside them."""
+        m = self.margin if margin else 0.0
+        return self.d_min + m, self.d_max - m
 
     def effort_limits(self) -> tuple[float, ...]:
         """Largest |effort| of each of the six actuators (N, N·m)."""

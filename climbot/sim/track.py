@@ -56,10 +56,12 @@ from climbot.runtime.store import atomic_write_json
 
 ENGINES = ("climbot", "mujoco")
 LIMIT_TOLERANCE = 1e-3
-"""Largest excursion beyond a joint range (m or rad) of a run whose limits held.  An
-optimised plan rides its bounds (a jack at full stroke), and the flown robot passes them
-by its tracking error, 1e-7 to 1e-4 here; a reference that leaves a range by more (the
-literal baseline: 0.1 m) is reported as limits_exceeded.  The excess is always reported."""
+"""Largest excursion beyond a joint's hardware stop (m or rad) of a run whose limits held.
+A plan keeps `limits.margin` inside the stops, so a flown robot that tracks it stays
+inside them; one planned with margin 0 rides the stops, and its flown robot passes them
+by its tracking error, 1e-7 to 1e-4 here.  A reference that leaves a range by more (the
+literal baseline: 0.1 m) is reported as limits_exceeded.  The excess is always reported,
+and `--fly` (`climbot.sim.flight`) allows none."""
 
 
 @dataclass(frozen=True)
@@ -568,7 +570,7 @@ class _Flight:
         self.theta_m, self.theta_p = model.robot.vector(), plant.robot.vector()
         self.u_ref = np.array(model.limits.ratings())
         self.u_max = np.array(plant.limits.effort_limits())
-        self.lower, self.upper = (np.asarray(b) for b in joint_bounds(plant.limits))
+        self.lower, self.upper = (np.asarray(b) for b in joint_bounds(plant.limits, margin=False))
         self.engine = (ClimbotPlant if opts.engine == "climbot" else MujocoPlant)(plant, opts)
         first = traj.segments[0]
         self.engine.start(first.q[0], first.qd[0], first.grasping)

@@ -8,7 +8,7 @@ robot's lengths), and its NLP Function is called on the case's slice of x and on
 whose theta is the design's:
   * lengths (robot.b, robot.L1, robot.L2) enter theta, with the masses following them
     by `climbot.model.density` (`DesignSpace.masses` "follow"), or not ("fixed");
-  * the stroke limits.d_max is a row d_k(t) <= d_max at every state point of every
+  * the stroke limits.d_max is a row d_k(t) <= d_max - margin at every state point of every
     case (the jacks' own bounds open to the stroke's upper bound).
 The objective is the mean of the cases' objectives (effort J by default) or the worst
 (an epigraph t >= J_i).  Θ is scaled by its starting values, so IPOPT sees numbers of
@@ -167,7 +167,8 @@ class DesignProblem:
             fs.append(f)
             gs.append(g)
             if d_index is not None:
-                strokes.append(x[_jack_columns(tr).tolist()] - design[d_index])
+                strokes.append(x[_jack_columns(tr).tolist()] - design[d_index]
+                               + c.params.limits.margin)
         self.n_cases = len(cases)
         rule = []
         if space.stroke_rule and ({"limits.d_max", "robot.L1"} & set(space.free)):
@@ -259,7 +260,7 @@ class DesignProblem:
             lo, hi, glo, ghi = (b.copy() for b in prep.bounds)
             if d_upper is not None:  # the stroke's row bounds the jacks, not their box
                 jacks = _jack_columns(prob.transcription)
-                stroke = jacks[hi[jacks] == here.limits.d_max]  # not home's d = 0
+                stroke = jacks[hi[jacks] == here.limits.stroke(margin=True)[1]]  # not home's
                 hi[stroke] = d_upper
             lbx.append(lo)
             ubx.append(hi)
@@ -374,7 +375,7 @@ def sensitivities(result, problem, space: DesignSpace, reference: Params, here: 
     grads = -result.lam_p[:n_theta] @ np.asarray(jac(space.values(here)))
     out = dict(zip(space.free, grads.tolist()))
     if "limits.d_max" in space.free:
-        # home's jacks are fixed at 0: their multipliers belong to home, not the stroke
+        # home's jacks are fixed at d_home: their multipliers belong to home, not the stroke
         strokes = _jack_columns(tr, skip=set(tr.fixed) | set(problem.home_points))
         out["limits.d_max"] = float(-np.sum(np.maximum(result.lam_x[strokes], 0.0)))
     return out
