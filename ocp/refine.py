@@ -24,13 +24,17 @@ that chatters is a poor start), it is solved again from the consistent baseline.
 The refined solves use the interpreted "sx" backend where the options say "auto": each
 mesh is a new NLP, and gcc's build of one (about a minute for a cycle) costs more than
 interpreting its few solves.
+
+Each refined solve is kept in the caller's record store, keyed by the problem, the mesh,
+the schedule and its start, so that a rerun loads it (`refined_key`); an interrupted or
+timed-out one is kept too but never loaded as final.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 
@@ -41,8 +45,10 @@ from climbot.model.reactions import grasp_reactions
 from climbot.model.resolution import TOLERANCE, resolution
 from climbot.model.trajectory import Trajectory
 from climbot.runtime.caps import MAX_N
+from climbot.runtime.store import RecordStore, content_key, record_key
 from ocp.problem import OCPOptions, gait_problem
 from ocp.solution import Guess, OCPResult, collocation_times, pack_guess
+from ocp.solver import SolverStats
 
 SAFETY = 0.5
 """The refined mesh aims at this fraction of the tolerance."""
@@ -112,14 +118,82 @@ def resample(traj: Trajectory, params: Params, mesh: tuple) -> Guess:
     return g
 
 
+_ARRAYS = ("x", "lam_g", "lam_x", "lam_p")
+_STORED = {"solve_time": "solve_time_s", "build_time": "build_time_s"}
+"""OCPResult's fields stored under the records' names for wall seconds."""
+_LOADED = {v: k for k, v in _STORED.items()}
+
+
+def refined_key(params: Params, gait: Gait, opts: OCPOptions, span: tuple, schedule: tuple,
+                x0) -> str:
+    """The record key of one refined solve: a candidate's key on its mesh (`opts.mesh`),
+    with its start x0 (None: the baseline's) by digest."""
+    from ocp.search import candidate_key
+    start = None if x0 is None else content_key(np.asarray(x0, float).tobytes())
+    return record_key("refined solve", candidate=candidate_key(params, gait, opts, span,
+                                                               schedule), start=start)
+
+
+def _save_result(store: RecordStore, key: str, result: OCPResult) -> None:
+    from ocp.search import pack
+    arrays, meta = pack(result.trajectory)
+    arrays.update({n: getattr(result, n) for n in _ARRAYS if getattr(result, n) is not None})
+    plain = {_STORED.get(f.name, f.name): getattr(result, f.name) for f in fields(OCPResult)
+             if f.name not in (*_ARRAYS, "trajectory", "solver")}
+    store.save(key, {**plain, "passive": list(result.passive), "segments": meta,
+                     "solver": None if result.solver is None else asdict(result.solver)},
+               arrays)
+
+
+def _check_result(record: dict, arrays) -> None:
+    from ocp.search import unpack
+    if arrays is None or "x" not in arrays:
+        raise ValueError("no decision vector")
+    unpack(arrays, record["segments"])
+
+
+def _load_result(store: RecordStore | None, key: str) -> OCPResult | None:
+    """A stored final refined solve, or None."""
+    from ocp.search import unpack
+    hit = None if store is None else store.load(key, _check_result)
+    if hit is None:
+        return None
+    record, arrays = hit
+    traj = unpack(arrays, record.pop("segments"))
+    solver = record.pop("solver")
+    record["passive"] = tuple(record["passive"])
+    record = {_LOADED.get(k, k): v for k, v in record.items()}
+    return OCPResult(**record, trajectory=traj,
+                     solver=None if solver is None else SolverStats(**solver),
+                     **{n: arrays[n] for n in _ARRAYS if n in arrays})
+
+
+def _solve_kept(problem, store, key_of, schedule, params, gait, x0, objective) -> OCPResult:
+    """problem.solve, or the solve that `store` keeps under `key_of(x0)`; a new one is
+    kept there."""
+    key = key_of(x0)
+    result = _load_result(store, key)
+    if result is None:
+        result = problem.solve(tuple(schedule), params, gait, x0, objective=objective)
+        if store is not None:
+            _save_result(store, key, result)
+    return result
+
+
 def refine(params: Params, gait: Gait, opts: OCPOptions, span: tuple, schedule: tuple,
-           traj: Trajectory, tolerance: float = TOLERANCE, say=None) -> Refined:
+           traj: Trajectory, tolerance: float = TOLERANCE, say=None,
+           store: RecordStore | None = None) -> Refined:
     """Refine one schedule's motion `traj` (solved on `opts`' mesh) until it is resolved
     between its samples (see the module doc).
 
     Args:
         span: (first, last) 0-based steps of the motion.
         say: a callable for one line per round (or None).
+        store: where each refined solve is kept and loaded from (None: nowhere).
+
+    Long because: each round builds, starts, solves (again from the baseline when the
+    motion is a poor start) and checks one mesh, and records it; the problem's four
+    coordinates and the motion come first, the tolerance, progress and store after.
     """
     n_steps = span[1] - span[0] + 1
     mesh = tuple(opts.mesh) or (opts.N,) * n_steps
@@ -136,17 +210,24 @@ def refine(params: Params, gait: Gait, opts: OCPOptions, span: tuple, schedule: 
                            f"a step still misses by {res['q_miss']:.1e} at the cap of "
                            f"{MAX_N} intervals")
         t0 = time.perf_counter()
-        problem = gait_problem(gait, *span, replace(base, mesh=new), params.collision)
+        on_mesh = replace(base, mesh=new)
+        problem = gait_problem(gait, *span, on_mesh, params.collision)
         built = time.perf_counter() - t0
         x0 = pack_guess(problem.transcription, resample(traj, params, new), model_for(params),
                         params.limits, params.collision)
-        result = problem.solve(tuple(schedule), params, gait, x0, objective=opts.objective)
+
+        def key_of(start, on_mesh=on_mesh):
+            return refined_key(params, gait, on_mesh, span, schedule, start)
+
+        result = _solve_kept(problem, store, key_of, schedule, params, gait, x0,
+                             opts.objective)
         record = {"mesh": list(new), "start": "the last motion", "status": result.status,
                   "valid": result.valid, "J": result.cost, "iterations": result.iterations,
                   "build_time_s": built, "solve_time_s": result.solve_time}
         if not result.valid:  # a chattering motion is a poor start: the baseline's instead
             rounds.append(record)
-            result = problem.solve(tuple(schedule), params, gait, objective=opts.objective)
+            result = _solve_kept(problem, store, key_of, schedule, params, gait, None,
+                                 opts.objective)
             record = {**record, "start": "the consistent baseline", "status": result.status,
                       "valid": result.valid, "J": result.cost, "iterations": result.iterations,
                       "solve_time_s": result.solve_time}
@@ -170,7 +251,7 @@ def refine(params: Params, gait: Gait, opts: OCPOptions, span: tuple, schedule: 
 
 
 def trusted_refined(found, params: Params, gait: Gait, opts: OCPOptions, span: tuple,
-                    say=None):
+                    say=None, store: RecordStore | None = None):
     """`ocp.search.trusted`'s choice, with the schedules whose limbs keep apart refined, in
     order of J, when their motion is not resolved: (Trusted, the last Refined or None).
 
@@ -188,7 +269,7 @@ def trusted_refined(found, params: Params, gait: Gait, opts: OCPOptions, span: t
             say(f"refinement: {cand['label']} (J = {cand['J']:.6f}) is not resolved between "
                 f"its samples: {cand['line']}")
         ref = refine(params, gait, opts, span, schedule, found.trajectories[schedule],
-                     say=say)
+                     say=say, store=store)
         if not ref.resolved:
             continue
         clear = clearances(model_for(params), ref.trajectory, params.collision)

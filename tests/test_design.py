@@ -144,16 +144,22 @@ def test_design_run_is_reproduced_verified_resumed_and_unbeaten(tmp_path, capsys
                "--collisions", "off", "--schedule", ",".join(PAPER_PASSIVE), "--out",
                str(tmp_path)]
 
-    def design():
-        code = main(command)
+    def design(*extra):
+        code = main(command + list(extra))
         said = capsys.readouterr()
         return code, said.out, said.err
 
-    code, stdout, stderr = design()
-    assert code == 0, stderr
-    assert "| robot.L2 |" in stdout
+    code, stdout, stderr = design("--fly")
     summary = json.loads((tmp_path / "design.json").read_text())
     assert summary["status"] == "ok"
+    # flown on the mismatched MuJoCo plant: the exit code is the flights' verdict
+    flights = summary["flight"]
+    assert set(flights) == {c["case"] for c in summary["cases"] if c["written"]} != set()
+    assert code == (0 if all(f["flies"] for f in flights.values()) else 3), stderr
+    for case_name in flights:
+        assert f"design/{case_name}: flown on MuJoCo" in stdout
+        assert (tmp_path / "design" / case_name / "flight" / "summary.json").is_file()
+    assert "| robot.L2 |" in stdout
     assert_picture(tmp_path / "design.png")
     from conftest import check_in_browser  # the design's page and each case's, indexed
     assert check_in_browser(tmp_path) == 1 + len(list(tmp_path.rglob("summary.json")))

@@ -107,12 +107,16 @@ def test_samples_off_a_collocation_grid_have_no_estimate():
     assert resolution(Trajectory((even,)), PARAMS)["resolved"] is False
 
 
-def test_refinement_adds_intervals_where_the_cycle_misses_until_it_is_resolved(cycle):
+def test_refinement_adds_intervals_where_the_cycle_misses_until_it_is_resolved(
+        cycle, tmp_path, monkeypatch):
     """The N = 10 cycle refined: the steps that missed get more intervals, the others keep
-    10, and the refined motion is resolved by the independent RK4 replay too."""
+    10, and the refined motion is resolved by the independent RK4 replay too.  Its solves
+    are kept: a rerun on the same store solves nothing and gives the same motion."""
+    from climbot.runtime.store import RecordStore
     from ocp.refine import refine
     before = resolution(cycle, PARAMS)
-    ref = refine(PARAMS, GAIT, OCPOptions(N=10), (0, 4), SCHEDULE, cycle)
+    ref = refine(PARAMS, GAIT, OCPOptions(N=10), (0, 4), SCHEDULE, cycle,
+                 store=RecordStore(tmp_path))
     assert ref.resolved, ref.reason
     assert ref.result is not None and ref.result.valid
     for step, n, seg in zip(before["steps"], ref.mesh, ref.trajectory.segments):
@@ -126,6 +130,18 @@ def test_refinement_adds_intervals_where_the_cycle_misses_until_it_is_resolved(c
     coarse = trajectory_effort(cycle, PARAMS.limits)["J"]
     assert ref.result.cost == pytest.approx(coarse, rel=0.05)
     assert ref.result.cost == pytest.approx(ref.rounds[-1]["J"])
+    assert len(list(tmp_path.glob("*.npz"))) == len(ref.rounds) >= 1  # a record per solve
+    import ocp.problem
+    solved = []
+    real = ocp.problem.GaitProblem.solve
+    monkeypatch.setattr(ocp.problem.GaitProblem, "solve",
+                        lambda *a, **k: solved.append(1) or real(*a, **k))
+    again = refine(PARAMS, GAIT, OCPOptions(N=10), (0, 4), SCHEDULE, cycle,
+                   store=RecordStore(tmp_path))
+    assert solved == [] and again.mesh == ref.mesh
+    for a, b in zip(again.trajectory.segments, ref.trajectory.segments):
+        assert np.array_equal(a.q, b.q) and np.array_equal(a.u, b.u)
+    assert again.result.cost == ref.result.cost and again.result.valid
 
 
 def test_the_next_mesh_grows_only_the_steps_over_the_tolerance():

@@ -5,9 +5,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from climbot.cli.common import (check_workers, collisions_arg, command, info, large_arg, n_arg,
-                                objective_args, objective_of, ocp_options, out_arg, scenario_of,
-                                schedule_of, truss_args, workers_arg)
+from climbot.cli.common import (check_fly, check_workers, collisions_arg, command, fly_arg, info,
+                                large_arg, n_arg, objective_args, objective_of, ocp_options,
+                                out_arg, scenario_of, schedule_of, truss_args, workers_arg)
 from climbot.io.files import writable_folder
 from climbot.runtime.errors import InputError
 from ocp.design import MASSES, OVER
@@ -40,6 +40,7 @@ def add_parser(sub) -> None:
     collisions_arg(p, "the collision model (default: the scenario's, on)")
     workers_arg(p, "processes for the searches")
     p.add_argument("--no-pictures", action="store_true", help="do not draw design.png")
+    fly_arg(p)
     out_arg(p, "results/design")
     p.set_defaults(run=run)
 
@@ -51,6 +52,7 @@ def run(args) -> int:
     space = DesignSpace.parse(args.free, args.bounds, args.masses, args.stroke_rule == "on")
     opts = ocp_options(scenario, objective_of(args))
     check_workers(args.workers)
+    check_fly(args)
     if opts.objective is not None and opts.objective.free_time:
         raise InputError("--objective time (or --max-time) frees the durations: the design "
                          "keeps each step's duration; use effort, energy or peak")
@@ -82,4 +84,23 @@ def run(args) -> int:
         print(f"climbot design: the design failed its check {result.status!r}: it is not a "
               f"result (design.md says which files hold what)", file=sys.stderr)
         return 1
-    return 0
+    return _fly_cases(args, scenario, Path(args.out), cases)
+
+
+def _fly_cases(args, scenario, out: Path, cases: list[str]) -> int:
+    """With --fly, fly each case's design motion (design/<case>/, its flight in
+    design/<case>/flight/ and its summary.json) and record the verdicts in design.json's
+    "flight": 0, or 3 when one does not fly."""
+    if not args.fly:
+        return 0
+    import json
+
+    from climbot.runtime.store import atomic_write_json
+    from climbot.sim.flight import flight_line, fly_run
+    records = {}
+    for case in cases:
+        records[case] = fly_run(out / "design" / case, scenario.fly)
+        print(f"design/{case}: {flight_line(records[case])}")
+    path = out / "design.json"
+    atomic_write_json(path, {**json.loads(path.read_text()), "flight": records})
+    return 0 if all(r["flies"] for r in records.values()) else 3

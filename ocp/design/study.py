@@ -336,7 +336,8 @@ def _check(problem: DesignProblem, result: DesignResult, out: Path, workers: int
         motion, refined = res, None
         if res.valid and not crossing and not between["resolved"]:
             refined = refine(here, c.gait, opts, span, c.schedule, res.trajectory,
-                             say=say.child(f"{c.name}, the design's motion: "))
+                             say=say.child(f"{c.name}, the design's motion: "),
+                             store=RecordStore(out / "refined", "refined solve", say))
             if refined.resolved:
                 again = clearances(model_for(here), refined.trajectory, here.collision)
                 if not (here.collision.enabled and again.crossing()):
