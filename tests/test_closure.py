@@ -110,11 +110,11 @@ def test_the_chain_takes_exactly_one_passive_effort_and_four_unknowns(model):
 
 def test_home_pose_names_the_spacings_it_can_span():
     """Retracted limbs of L1 + L2 = 0.2 m and b = 0.2 m span W in (0, 0.6) m; at home
-    with the default 3 mm margin they are 0.203 m long and span (0, 0.606) m."""
+    with a 3 mm margin they are 0.203 m long and span (0, 0.606) m."""
     with pytest.raises(UnreachableError, match=r"W must lie in \(0\.0000, 0\.6000\) m"):
         home_pose(dataclasses.replace(PAPER, truss=Truss(W=1.0)))
     with pytest.raises(UnreachableError, match=r"W must lie in \(0\.0000, 0\.6060\) m"):
-        home_pose(Params(truss=Truss(W=1.0)))
+        home_pose(Params(limits=Limits(margin=0.003), truss=Truss(W=1.0)))
     wide = Params(robot=dataclasses.replace(Params().robot, b=0.9), limits=PAPER.limits)
     with pytest.raises(UnreachableError, match=r"W must lie in \(0\.5000, 1\.3000\) m"):
         home_pose(dataclasses.replace(wide, truss=Truss(W=0.4)))

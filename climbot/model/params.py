@@ -120,10 +120,12 @@ class Limits:
         motor_torque_rate_max: largest |dτ/dt| of a motor, N·m/s.
         margin: how far every planned motion stays inside each stroke (m) and motor
             range (rad); the flown robot passes a planned pose by its tracking error, so
-            a plan at a stop would drive the hardware into it.  Home has its jacks at
-            `d_home` = d_min + margin.  The default, 3 mm and 3 mrad, is some ten times the
-            adaptive controller's worst joint error on the mismatched MuJoCo plant; 0 gives
-            the paper's home, with every jack at d_min.
+            a plan at a stop drives the hardware into it.  Home has its jacks at
+            `d_home` = d_min + margin.  Default 0, the paper's robot (home on the stops);
+            0.003 (3 mm, 3 mrad, some ten times the adaptive controller's worst joint
+            error on the mismatched MuJoCo plant) keeps the main job's flight off every
+            stop, but sends the planner's one-rung sequence into a far worse local
+            optimum (docs/model.md), so it is not yet the default.
 
     The speeds and rates are constraints of every OCP, the rates along the efforts'
     interpolant between the samples (`ocp.transcription`).  Their defaults are those of a
@@ -144,7 +146,7 @@ class Limits:
     motor_speed_max: float = 10.0
     jack_force_rate_max: float = 3000.0
     motor_torque_rate_max: float = 300.0
-    margin: float = 0.003
+    margin: float = 0.0
 
     def __post_init__(self) -> None:
         _check_nonnegative(self, "d_min")

@@ -5,10 +5,11 @@ The plant is the model's robot with its pistons `[fly] piston_factor` times as h
 `[fly] payload` (kg) at the chassis centroid, neither known to the controller, integrated
 by MuJoCo (its grasps switched by eq_active); the controller is `climbot track`'s
 default, the adaptive law, at 1 kHz.  The motion flies when every grasp target is
-reached within the capture distance (1 mm) with no collision and no gripper past what it
-holds (`climbot track`'s status `ok`), no joint past its hardware stop at all (the plan
-keeps `limits.margin` inside them; `track` alone allows 1 mm) and no effort saturated
-longer than one control period in all.
+reached within the capture distance (1 mm) with no collision, no gripper past what it
+holds and no joint past its hardware stop by more than 1 mm (`climbot track`'s status
+`ok`; with `limits.margin` > 0 the plan keeps inside the stops, and the flight records by
+how much a joint passed one) and no effort saturated longer than one control period in
+all.
 """
 
 from __future__ import annotations
@@ -41,13 +42,9 @@ def fly_run(folder: Path, settings, progress=None) -> dict:
     t = summary["tracking"]
     saturated = max(t["saturated_s"].values())
     misses = [s["tracking"]["target_miss_m"] for s in summary["steps"]]
-    excess = t["joint_limit_excess"]
-    flies = bool(summary["climbed"] and saturated <= opts.dt * (1 + 1e-9) and excess <= 0.0)
-    reason = summary["reason"] or (
-        "" if flies else f"an effort saturates for {saturated:.3f} s in all"
-        if saturated > opts.dt * (1 + 1e-9) else
-        f"a joint passes its hardware stop by {excess:.3g} (m or rad); limits.margin = "
-        f"{model.limits.margin:g} keeps a plan inside them")
+    flies = bool(summary["climbed"] and saturated <= opts.dt * (1 + 1e-9))
+    reason = summary["reason"] or ("" if flies else
+                                   f"an effort saturates for {saturated:.3f} s in all")
     record = {"flies": flies, "status": summary["status"], "reason": reason,
               "targets_reached": t["targets_reached"], "steps": t["steps_planned"],
               "largest_target_miss_m": max(misses) if misses else None,

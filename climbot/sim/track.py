@@ -60,8 +60,7 @@ LIMIT_TOLERANCE = 1e-3
 A plan keeps `limits.margin` inside the stops, so a flown robot that tracks it stays
 inside them; one planned with margin 0 rides the stops, and its flown robot passes them
 by its tracking error, 1e-7 to 1e-4 here.  A reference that leaves a range by more (the
-literal baseline: 0.1 m) is reported as limits_exceeded.  The excess is always reported,
-and `--fly` (`climbot.sim.flight`) allows none."""
+literal baseline: 0.1 m) is reported as limits_exceeded.  The excess is always reported."""
 
 
 @dataclass(frozen=True)
