@@ -13,7 +13,7 @@ from climbot.model.params import Params
 from climbot.model.trajectory import Trajectory
 from climbot.runtime.errors import InputError, SolveFailed
 from climbot.runtime.progress import Progress
-from climbot.runtime.store import atomic_write_json, atomic_write_text
+from climbot.runtime.store import RecordStore, atomic_write_json, atomic_write_text
 from climbot.sim.baseline import BaselineOptions, plan_baseline
 from ocp.problem import OCPOptions
 from ocp.refine import trusted_refined
@@ -201,7 +201,8 @@ def _best_clear(found: SearchResult, params: Params, gait: Gait, opts: OCPOption
         statuses = ", ".join(f"{c['label']}: {c['status']}" for c in cands)
         raise NoValidSolution(f"no candidate gave a valid solution ({statuses}); "
                               f"records in {out / 'candidates.json'}")
-    pick, refined = trusted_refined(found, params, gait, opts, span, say)
+    pick, refined = trusted_refined(found, params, gait, opts, span, say,
+                                    RecordStore(out / "candidates", "refined solve", say))
     if refined is not None:
         summary_extra["refinement"] = refined.as_dict()
     summary_extra["rejected_crossing"] = pick.crossing
