@@ -79,18 +79,17 @@ def optimise(scenario: Scenario, out, *, step: int | None = None, schedule=None,
 
 
 def plan_options(scenario: Scenario, to_height: float, unusable: str = "",
-                 large: bool = False, search_N: int | None = None, **rules):
+                 large: bool = False, **rules):
     """The `ocp.plan.PlanOptions` of a climb to `to_height` m, checked against the
     scenario's truss (`ocp.plan.check_goal`): the scenario's [plan] unusable sites and
     rules, with `unusable` ("POLE:HEIGHT,...") and the `rules` given (max_rise, c_window,
-    max_offset; None keeps the scenario's) on top; `search_N` intervals per step for the
-    graph search's transitions (None: the sequence's N)."""
+    max_offset; None keeps the scenario's) on top."""
     from climbot.gait.stance import parse_sites
     from ocp.plan import PlanOptions, check_goal
     h = scenario.params.truss.h
     settings = scenario.plan.with_flags(**rules)
     popts = PlanOptions(to_height, settings.sites(h) | parse_sites(unusable or "", h),
-                        settings.rules(), scenario.step_duration, large, search_N)
+                        settings.rules(), scenario.step_duration, large)
     check_goal(popts, scenario.params.truss)
     return popts
 

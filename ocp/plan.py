@@ -11,12 +11,10 @@
    of the scenario, and all six efforts active.  Every schedule and every pair
    of switch poses of a sequence is feasible for the sum of its edges' problems,
    so (up to local optimality) the path's cost is a lower bound on the
-   sequence's J at the same N.  The search may use a coarser N than the sequence
-   (`PlanOptions.search_N`): its edges then only rank the paths.  The truss is
-   periodic, so costs are keyed by the transition relative to its lowest held site,
-   together with the robot, options, duration and code (`transition_key`).  They are
-   kept on disk (`TransitionCache`, one atomic JSON per transition), so they are reused
-   across rungs and across runs.
+   sequence's J.  The truss is periodic, so costs are keyed by the transition
+   relative to its lowest held site, together with the robot, options, duration
+   and code (`transition_key`).  They are kept on disk (`TransitionCache`, one
+   atomic JSON per transition), so they are reused across rungs and across runs.
    An interrupted or timed-out solve is never kept.
 3. **The search** is Dijkstra's algorithm from the home stance to the first
    stance popped whose held sites are all at the height or above.  Ties are
@@ -51,7 +49,7 @@ from climbot.io.markdown import markdown_table
 from climbot.model.closure import UnreachableError
 from climbot.model.collision import inside_polygon
 from climbot.model.params import Params, params_to_dict
-from climbot.runtime.caps import MAX_N, check_count
+from climbot.runtime.caps import check_count
 from climbot.runtime.errors import InputError, SolveFailed
 from climbot.runtime.pool import run_parallel
 from climbot.runtime.progress import Progress
@@ -78,10 +76,6 @@ class PlanOptions:
         rules: the transitions considered (climbot.gait.stance.PlanRules).
         duration: seconds per step.
         large: allow a climb of more rungs than `climbot.runtime.caps.CAPS` does.
-        search_N: collocation intervals per step of the graph search's transition OCPs
-            (None: the sequence's N).  The edges only rank the paths; the chosen path is
-            then solved as one sequence at the sequence's N and resolved between its
-            samples (`ocp.search.trusted`), so a coarse search_N is a search device.
     """
 
     to_height: float
@@ -89,7 +83,6 @@ class PlanOptions:
     rules: PlanRules = PlanRules()
     duration: float = 1.0
     large: bool = False
-    search_N: int | None = None
 
     def __post_init__(self):
         h = self.to_height
@@ -105,18 +98,6 @@ class PlanOptions:
             raise InputError(f"duration = {self.duration!r} s is invalid: it must be > 0")
         if not isinstance(self.large, bool):
             raise InputError(f"large = {self.large!r} is invalid: give True or False")
-        n = self.search_N
-        if n is not None and not (isinstance(n, int) and not isinstance(n, bool)
-                                  and 2 <= n <= MAX_N):
-            raise InputError(f"search_N = {n!r} is invalid: use an integer from 2 to {MAX_N} "
-                             f"(or none: the sequence's N)", "search_N")
-
-    def search_options(self, opts: OCPOptions) -> OCPOptions:
-        """The transitions' OCP options: `opts` at search_N intervals per step."""
-        n = opts.N if self.search_N is None else self.search_N
-        if n == opts.N and not opts.mesh:
-            return opts
-        return replace(opts, N=n, mesh=())
 
 
 @dataclass
@@ -553,15 +534,13 @@ def plan_climb(params: Params, opts: OCPOptions, popts: PlanOptions, out: Path,
     check_goal(popts, params.truss)
     out = Path(out)
     say = Progress(progress)
-    search_opts = popts.search_options(opts)
-    graph_plan = search_graph(params, search_opts, popts, TransitionCache(cache_folder, say),
+    graph_plan = search_graph(params, opts, popts, TransitionCache(cache_folder, say),
                               workers, progress)
     say(f"plan: {len(graph_plan.transitions)} steps to ({graph_plan.goal}), edge costs sum to "
         f"{graph_plan.cost:.4f}; {graph_plan.expanded} stances expanded, "
         f"{graph_plan.solved} transitions solved, {graph_plan.cache_hits} cache hits")
     gait = plan_gait(params, graph_plan, popts.duration)
-    extra = {"plan": {**graph_plan.as_dict(), "search_N": search_opts.N,
-                      "to_height": popts.to_height,
+    extra = {"plan": {**graph_plan.as_dict(), "to_height": popts.to_height,
                       "unusable": sorted(str(s) for s in popts.unusable),
                       "rules": asdict(popts.rules)}}
     optimised = optimise(params, gait, opts, out, workers=workers, policy=policy,
@@ -595,8 +574,8 @@ def plan_markdown(summary: dict, graph_plan: GraphPlan, popts: PlanOptions) -> s
         f"joints searched: {summary['search']['policy']}, {summary['search']['solves']} "
         f"solves; IPOPT {best['status']}).",
         f"The edge costs sum to {p['cost_lower_bound']:.6f}: each transition alone with both "
-        f"ends free and all six efforts active, at N = {p.get('search_N', '?')}, a lower "
-        f"bound on the sequence's J at that N up to local optimality.",
+        f"ends free and all six efforts active, a lower bound on the sequence's J up to "
+        f"local optimality.",
         f"Graph search: {p['stances_in_graph']} stances reachable, {p['states_expanded']} "
         f"expanded, {p['transitions_solved']} transitions solved, {p['cache_hits']} from the "
         f"cache, {len(p['transitions_failed'])} failed; {p['search_time_s']:.1f} s.", ""]

@@ -118,7 +118,6 @@ def test_plan_command_reports_unreachable_height_in_one_line(tmp_path, capsys):
     (["--to-height", "0.3", "--unusable", "1:0.15"], "1:0.15"),
     (["--to-height", "0.3", "--unusable", "0:0"], "0:0"),
     (["--to-height", "0.3", "--max-rise", "0"], "--max-rise 0 is invalid"),
-    (["--to-height", "0.3", "--search-N", "1"], "--search-N 1 is invalid"),
 ])
 def test_plan_command_rejects_bad_input(tmp_path, capsys, argv, words):
     from climbot.cli import main
@@ -170,11 +169,7 @@ def test_optimise_skips_a_schedule_whose_limbs_cross_between_points(tmp_path, mo
 # every schedule of the paper's cycle at N = 10 or 12 also passes two limbs through each
 # other between the samples.
 FAST = OCPOptions(N=40)
-"""The collocation of the planner's slow tests' sequences: every comparison is made at one N."""
-SEARCH_N = 14
-"""Their graph search's N (`PlanOptions.search_N`): the edges only rank the paths, and the
-catalogue's 105 transition OCPs cost a third of what they do at N = 40."""
-SEARCH = OCPOptions(N=SEARCH_N)
+"""The collocation of the planner's slow tests: every comparison is made at one N."""
 RULES = PlanRules(c_window=3)
 """The planner's slow tests let gripper c reach three rungs above the lowest held site, not
 the default four.  Both plans under the default rules lie inside these (to 0.1 m: c to
@@ -186,15 +181,13 @@ N = 14).  c_window = 2 finds the same one-rung plan but another, crossing, plan 
 
 @pytest.fixture(scope="module")
 def catalogue(tmp_path_factory):
-    """One cold plan to one rung under RULES, searched at N = 14 and solved at N = 40: its
-    summary, its transition cache
+    """One cold plan to one rung at N = 14 under RULES: its summary, its transition cache
     (shared by the planner's slow tests, which then solve only what the first plan did
     not) and the number of records the cold run left there."""
     from ocp.plan import plan_climb
     root = tmp_path_factory.mktemp("catalogue")
     cache = root / "cache"
-    plan = plan_climb(PARAMS, FAST, PlanOptions(0.1, rules=RULES, search_N=SEARCH_N),
-                      root / "plan", cache,
+    plan = plan_climb(PARAMS, FAST, PlanOptions(0.1, rules=RULES), root / "plan", cache,
                       workers=2, progress=False, pictures=()).summary
     return plan, cache, len(list(cache.glob("*.json")))
 
@@ -213,18 +206,19 @@ def test_plan_to_one_rung_costs_no_more_than_the_cycle_and_a_warm_cache_solves_n
                      progress=False, pictures=()).summary
     assert plan["best"]["valid"] and not plan["clearance"]["capsules_overlap"]
     assert plan["cycle"]["J"] <= cycle["cycle"]["J"] + 1e-3
+    # the sequence OCP is no cheaper than its lower bound, the sum of its edges
+    assert plan["cycle"]["J"] >= plan["plan"]["cost_lower_bound"] - 1e-6
     first = plan["plan"]
-    assert first["search_N"] == SEARCH_N and plan["options"]["N"] == FAST.N
     assert first["transitions_solved"] > 0 and first["cache_hits"] == 0
     assert records == first["transitions_solved"]
-    warm = search_graph(PARAMS, SEARCH, PlanOptions(0.1, rules=RULES), TransitionCache(cache),
+    warm = search_graph(PARAMS, FAST, PlanOptions(0.1, rules=RULES), TransitionCache(cache),
                         workers=1, progress=False)
     assert warm.solved == 0 and warm.cache_hits == first["transitions_solved"]
     assert warm.as_dict()["transitions"] == first["transitions"]
     assert warm.goal.reaches(0.1) and warm.cost == pytest.approx(sum(warm.costs))
     victim = sorted(cache.glob("*.json"))[0]
     victim.write_text("{not json")
-    third = search_graph(PARAMS, SEARCH, PlanOptions(0.1, rules=RULES), TransitionCache(cache),
+    third = search_graph(PARAMS, FAST, PlanOptions(0.1, rules=RULES), TransitionCache(cache),
                          workers=1, progress=False)
     assert third.solved == 1 and third.transitions == warm.transitions
     assert victim.with_name(victim.name + ".corrupt").exists()
@@ -241,8 +235,7 @@ def test_a_plan_past_an_unusable_site_holds_no_unusable_site_and_verifies(tmp_pa
     _, cache, _ = catalogue
     unusable = parse_sites("1:0.1", H)
     # the passive search is "rounding": this test is about the sites held, not the schedule
-    summary = plan_climb(PARAMS, FAST, PlanOptions(0.2, unusable, rules=RULES,
-                                                   search_N=SEARCH_N), tmp_path,
+    summary = plan_climb(PARAMS, FAST, PlanOptions(0.2, unusable, rules=RULES), tmp_path,
                          cache, workers=2, policy="rounding", progress=False,
                          pictures=("truss.png",)).summary
     from conftest import check_in_browser  # its report.html, before verify writes beside it

@@ -29,10 +29,6 @@ def add_parser(sub) -> None:
                         "transitions/; 'none' keeps costs in memory only)")
     workers_arg(p, "processes for the solves")
     n_arg(p)
-    p.add_argument("--search-N", type=int, default=None, metavar="K",
-                   help="collocation intervals per step of the graph search's transition "
-                        "OCPs (default: --N); the chosen path is solved at --N and "
-                        "resolved")
     collisions_arg(p)
     policy_arg(p, "the sequence's passive-joint search: neighbourhood (default), "
                   "enumerate, or rounding (two solves, for long climbs)")
@@ -59,7 +55,7 @@ def run(args) -> int:
     opts = ocp_options(scenario)
     popts = plan_options(scenario, args.to_height, args.unusable, args.large,
                          max_rise=args.max_rise, c_window=args.c_window,
-                         max_offset=args.max_offset, search_N=args.search_N)
+                         max_offset=args.max_offset)
     check_workers(args.workers)
     check_fly(args)
     writable_folder(args.out)
