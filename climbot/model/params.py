@@ -124,8 +124,7 @@ class Limits:
             `d_home` = d_min + margin.  Default 0, the paper's robot (home on the stops);
             0.003 (3 mm, 3 mrad, some ten times the adaptive controller's worst joint
             error on the mismatched MuJoCo plant) keeps the main job's flight off every
-            stop, but sends the planner's one-rung sequence into a far worse local
-            optimum (docs/model.md), so it is not yet the default.
+            stop (docs/model.md), and is not yet the default.
 
     The speeds and rates are constraints of every OCP, the rates along the efforts'
     interpolant between the samples (`ocp.transcription`).  Their defaults are those of a
