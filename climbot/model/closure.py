@@ -178,8 +178,8 @@ def home_pose(params: Params | None = None, *, lift: float = 0.0) -> np.ndarray:
     if abs(half_gap) >= reach:
         raise UnreachableError(
             f"home pose: with limbs at home of length L1 + L2 + d_home = {reach:.4f} m and "
-            f"chassis "
-            f"side b = {robot.b:.4f} m, pole spacing W = {truss.W:.4f} m is unreachable; "
+            f"chassis side b = {robot.b:.4f} m, pole spacing W = {truss.W:.4f} m is "
+            f"unreachable; "
             f"W must lie in ({max(0.0, robot.b - 2 * reach):.4f}, {robot.b + 2 * reach:.4f}) m")
     height = math.sqrt(reach * reach - half_gap * half_gap)
     phi_a = math.atan2(-height, -half_gap) % (2.0 * math.pi)
