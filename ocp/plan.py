@@ -323,6 +323,14 @@ class _EdgeCosts:
             return False
         tasks = list(todo.values())
         by_key = {task["key"]: rel for rel, task in todo.items()}
+        if self.workers > 1 and len(tasks) > 1:
+            # Each stance's batch runs on a new pool of forked workers: built here, each
+            # structure's NLP is built once for the whole search instead of once per
+            # worker and batch (at N = 40, 2.6 s interpreted or 20 s compiled, against
+            # about 1 s for a solve).
+            for task in tasks:
+                gait_problem(task["gaits"][0], 0, 0, self.opts, self.params.collision,
+                             free_start=True)
         for task, record in run_parallel(_solve_transition, tasks, self.workers):
             self.cache.put(task["key"], record)
             self.costs[by_key[task["key"]]] = record
