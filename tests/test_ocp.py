@@ -458,20 +458,22 @@ def test_verify_fails_a_file_whose_limbs_cross(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_the_neighbourhood_search_finds_the_enumerations_best_cycle(tmp_path):
-    """On one cycle the neighbourhood search ends on the schedule that enumerating all 32
-    finds, with fewer distinct schedules; the records are shared, so it solves nothing.
-    (At N = 20 it stops one flip short, in step 4, where schedules differ by < 0.1 %:
-    a local optimum of the search; N = 20 is below the grid this project trusts.  At
-    N = 30, used here, both end on the N = 40 optimum, tau_d-tau_e-tau_d-tau_d-tau_d,
-    0.03 % below the next of the 32, after 10 distinct schedules.)"""
+def test_the_neighbourhood_search_finds_the_enumerations_best_schedule(tmp_path):
+    """On steps 1-3 the neighbourhood search moves from the rounded relaxation to the
+    schedule that enumerating all 8 finds, with fewer distinct schedules; the records are
+    shared, so it solves nothing.  (Measured at N = 30: from tau_e-tau_e-tau_d to
+    tau_d-tau_e-tau_d, 0.15 % below the next of the 8, after 6 schedules.  On the whole
+    cycle the same holds, tau_d-tau_e-tau_d-tau_d-tau_d after 10 of 32, for six times the
+    step-solves (33 of five steps against 9 of three); at N = 20 it stops one flip short
+    there, in step 4, where schedules differ by < 0.1 %: a local optimum of the search.)"""
     opts = OCPOptions(N=30)
-    full = run_search(PARAMS, GAIT, opts, (0, 4), tmp_path, workers=2, policy="enumerate",
+    full = run_search(PARAMS, GAIT, opts, (0, 2), tmp_path, workers=2, policy="enumerate",
                       progress=None)
-    local = run_search(PARAMS, GAIT, opts, (0, 4), tmp_path, workers=2,
+    local = run_search(PARAMS, GAIT, opts, (0, 2), tmp_path, workers=2,
                        policy="neighbourhood", progress=None)
     assert full.best["valid"] and local.best["valid"]
     assert local.best["schedule"] == full.best["schedule"]
+    assert local.candidates[0]["schedule"] != local.best["schedule"], "the search moved"
     assert local.best["J"] == full.best["J"]
     assert len(local.candidates) < len(full.candidates)
     assert local.solves == 0 and local.loaded == len(local.candidates) + 1
@@ -486,7 +488,7 @@ def test_a_two_cycle_climb_closes_two_rungs_up_and_passes_verify(tmp_path, capsy
     from climbot.cli import main
     from climbot.io.files import read_trajectory
     best = ("tau_d", "tau_e", "tau_d", "tau_d", "tau_d")
-    assert main(["optimise", "--cycles", "2", "--N", "20", "--schedule",
+    assert main(["optimise", "--cycles", "2", "--schedule",
                  ",".join(best * 2), "--out", str(tmp_path), "--no-animation"]) == 0
     traj = read_trajectory(tmp_path / "trajectory.csv")
     assert [s.step for s in traj.segments] == list(range(1, 11))

@@ -159,7 +159,9 @@ def test_a_dask_worker_killed_mid_point_is_retried_and_said(swept, tmp_path):
 
 
 def test_a_robot_parameter_axis_runs_on_the_same_machinery(tmp_path):
-    records = run_sweep(BASE, {"robot.m_piston": [2.0, 3.0]}, FAST, tmp_path,
+    """At the default N = 40 both points are resolved as solved (at N = 20, or with 3 kg
+    pistons, each needs a refined solve: 150 s instead of 30 s in the suite)."""
+    records = run_sweep(Scenario(), {"robot.m_piston": [2.0, 2.5]}, FAST, tmp_path,
                         progress=False).records
     assert [r["status"] for r in records] == ["ok", "ok"]
     assert records[1]["J"] > records[0]["J"]
