@@ -162,10 +162,14 @@ def test_a_one_step_run_draws_no_pictures_unless_asked(tmp_path):
     assert main(["optimise", "--step", "3", "--passive", "tau_d", "--N", "6",
                  "--out", str(tmp_path)]) == 0
     assert not list(tmp_path.glob("*.png")) and not list(tmp_path.glob("*.gif"))
-    assert json.loads((tmp_path / "summary.json").read_text())["pictures"] == []
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["pictures"] == []
+    # flown by default (no --fly given), and the flight's files beside the plan's
+    assert summary["flight"]["flies"] and summary["flight"]["steps"] == 1
+    assert (tmp_path / "flight" / "trajectory.csv").is_file()
     # comparison.md (its quantities hold |F_a|-like bars) and actuators.md, titled by
-    # what was solved
-    assert assert_tables(tmp_path) == 4  # comparison.md; actuators.md's three
+    # what was solved; the flight's actuators.md
+    assert assert_tables(tmp_path) == 7  # comparison.md; actuators.md's three, twice
     assert r"\|" in (tmp_path / "comparison.md").read_text()
     assert (tmp_path / "actuators.md").read_text().startswith(
         "# Actuators: step 3 (optimise)\n")
@@ -174,10 +178,11 @@ def test_a_one_step_run_draws_no_pictures_unless_asked(tmp_path):
 def test_two_optimise_runs_write_identical_files(tmp_path):
     for name in ("one", "two"):
         assert main(["optimise", "--step", "3", "--passive", "tau_d", "--N", "20",
-                     "--out", str(tmp_path / name), "--no-animation"]) == 0
+                     "--out", str(tmp_path / name), "--no-animation", "--no-fly"]) == 0
     for name in ("trajectory.csv", "comparison.csv", "comparison.md"):
         assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
     one = json.loads((tmp_path / "one" / "summary.json").read_text())
+    assert "flight" not in one and not (tmp_path / "one" / "flight").exists()  # --no-fly
     two = json.loads((tmp_path / "two" / "summary.json").read_text())
 
     def strip(d):  # wall times are the only thing allowed to differ

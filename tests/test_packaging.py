@@ -61,7 +61,7 @@ def test_an_installed_wheel_runs_shipped_scenarios_from_an_empty_folder(tmp_path
                            cwd=empty, env=env, capture_output=True, text=True, check=True)
     assert all(line.startswith(str(site)) for line in where.stdout.split())
     run = subprocess.run([sys.executable, "-m", "climbot.cli", "optimise", "--config",
-                          "bracket", "--step", "1", "--N", "10", "--collisions", "off",
+                          "bracket", "--step", "1", "--N", "10", "--collisions", "off", "--no-fly",
                           "--out", "out"], cwd=empty, env=env, capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     assert (empty / "out" / "trajectory.csv").is_file()

@@ -265,12 +265,17 @@ def print_measures(summary: dict, objective) -> None:
           f"{objective.minimise if objective else 'effort'})")
 
 
-def fly_arg(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--fly", action="store_true",
-                        help="fly the written motion on MuJoCo with the scenario's [fly] "
-                             "mismatch (default pistons +10 %%, a 1 kg payload) before "
-                             "calling it a result; written to OUT/flight/, recorded in "
-                             "summary.json's flight; exit 3 when it does not fly")
+def fly_arg(parser: argparse.ArgumentParser, default: bool = False) -> None:
+    """--fly, off by default; with `default` True, on unless --no-fly (the main job's
+    flight costs 4 s against its 3 min)."""
+    text = ("fly the written motion on MuJoCo with the scenario's [fly] mismatch (default "
+            "pistons +10 %%, a 1 kg payload) before calling it a result; written to "
+            "OUT/flight/, recorded in summary.json's flight; exit 3 when it does not fly")
+    if default:
+        parser.add_argument("--fly", action=argparse.BooleanOptionalAction, default=True,
+                            help=text + " (on by default: --no-fly skips it)")
+    else:
+        parser.add_argument("--fly", action="store_true", help=text)
 
 
 def check_fly(args) -> None:

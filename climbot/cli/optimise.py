@@ -38,7 +38,7 @@ def add_parser(sub) -> None:
                    help="with --step: fix its passive effort (e.g. tau_e, or none)")
     p.add_argument("--schedule", default=None,
                    help=f"fix every step's passive effort, e.g. {','.join(PAPER_PASSIVE)}")
-    fly_arg(p)
+    fly_arg(p, default=True)
     p.add_argument("--pictures", default="auto", choices=("auto", "all", "none"),
                    help="efforts.png and cycle.gif: auto draws them for a whole gait and "
                         "not for one --step (default auto)")
