@@ -56,7 +56,7 @@ def run(cmd: list[str], env: dict) -> tuple[float, str]:
 def climbot(args: list[str], env: dict) -> dict:
     with tempfile.TemporaryDirectory() as out:
         wall, _ = run(["climbot", "optimise", "--collisions", "off", "--no-animation",
-                       "--out", out, *args], env)
+                       "--no-fly", "--out", out, *args], env)
         summary = json.loads((Path(out) / "summary.json").read_text())
     best = summary["best"]
     solver_s = sum(c.get("solve_time_s", 0.0) for c in summary["candidates"]

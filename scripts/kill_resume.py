@@ -36,7 +36,7 @@ from pathlib import Path
 
 STUDIES = {
     "optimise": (["optimise", "--N", "6", "--policy", "enumerate", "--collisions", "off",
-                  "--no-animation"],
+                  "--no-animation", "--no-fly"],
                  ["trajectory.csv", "comparison.csv", "summary.json"]),
     "plan": (["plan", "--to-height", "0.1", "--N", "8", "--collisions", "off",
               "--pictures", "none"],

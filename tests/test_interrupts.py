@@ -107,9 +107,10 @@ def test_killed_ten_times_and_resumed_it_ends_as_an_uninterrupted_run(tmp_path):
     while other candidates are being solved; the run that finishes loads at least one
     candidate per kill, and its files equal an uninterrupted run's."""
     # collisions off: at small N every schedule of the cycle may pass its limbs through each
-    # other between the samples (seen with casadi 3.8), and this test is about resuming
+    # other between the samples (seen with casadi 3.8), and this test is about resuming (so
+    # the written motion is not flown either)
     args = ["optimise", "--N", "4", "--policy", "enumerate", "--workers", "2", "--no-animation",
-            "--collisions", "off"]
+            "--collisions", "off", "--no-fly"]
     ref = tmp_path / "ref"
     # the uninterrupted run goes on beside the killed ones, in its own folder and process
     # group (nothing else is shared: the interpreted NLPs use no cache): a killed attempt
