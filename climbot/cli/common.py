@@ -290,7 +290,8 @@ def fly_written(args, scenario, folder) -> int:
     or 3 when it does not fly."""
     if not getattr(args, "fly", False):
         return 0
-    from climbot.sim.flight import flight_line, fly_run
+    from climbot.io.reports import flight_line
+    from climbot.sim.flight import fly_run
     record = fly_run(folder, scenario.fly)
     print(flight_line(record))
     return 0 if record["flies"] else 3

@@ -96,7 +96,8 @@ def _fly_cases(args, scenario, out: Path, cases: list[str]) -> int:
     import json
 
     from climbot.runtime.store import atomic_write_json
-    from climbot.sim.flight import flight_line, fly_run
+    from climbot.io.reports import flight_line
+    from climbot.sim.flight import fly_run
     records = {}
     for case in cases:
         records[case] = fly_run(out / "design" / case, scenario.fly)

@@ -307,7 +307,12 @@ def _other_verdicts(folder: Path, data: dict | None) -> list:
     verified = verify_verdict(folder)
     if verified is not None:
         out.append(("verify (MuJoCo replay)", *verified))
-        if data is not None and "climbed" in data:
+        if data is not None and isinstance(data.get("flight"), dict):  # --fly
+            from climbot.io.reports import flight_line
+            record = data["flight"]
+            out.append(("flown", flight_line(record) + f" ({record['folder']}/)",
+                        _state(bool(record["flies"]))))
+        elif data is not None and "climbed" in data:
             engine = {"mujoco": "MuJoCo"}.get(data.get("engine"), "climbot")
             out.append(("flown", f"yes, in closed loop on {engine}'s plant ("
                                  f"{data.get('controller', '')} controller): "

@@ -288,3 +288,14 @@ def comparison_markdown(rows: list[dict], summary: dict, steps) -> str:
                       None if r[c] is None else f"{r[c]:.3f}" if isinstance(r[c], float)
                       else r[c] for c in COMPARISON_COLUMNS)] for r in rows])]
     return "\n".join(lines) + "\n"
+
+
+def flight_line(record: dict) -> str:
+    """One console line of a flight record."""
+    plant = record["plant"]
+    head = (f"flown on MuJoCo (pistons x{plant['piston_factor']:g}, payload "
+            f"{plant['payload_kg']:g} kg, {record['controller']} law): ")
+    if record["flies"]:
+        return head + (f"flies: {record['targets_reached']} of {record['steps']} targets within "
+                       f"{record['largest_target_miss_m'] * 1e3:.3f} mm, no effort saturated")
+    return head + f"DOES NOT FLY: {record['status']}: {record['reason']}"

@@ -58,15 +58,7 @@ def fly_run(folder: Path, settings, progress=None) -> dict:
     path = folder / "summary.json"
     written = json.loads(path.read_text())
     atomic_write_json(path, {**written, "flight": record})
+    if (folder / "report.html").is_file():  # its page shows the verdict and links flight/
+        from climbot.io.report_page import write_report_page
+        write_report_page(folder)
     return record
-
-
-def flight_line(record: dict) -> str:
-    """One console line of a flight record."""
-    plant = record["plant"]
-    head = (f"flown on MuJoCo (pistons x{plant['piston_factor']:g}, payload "
-            f"{plant['payload_kg']:g} kg, {record['controller']} law): ")
-    if record["flies"]:
-        return head + (f"flies: {record['targets_reached']} of {record['steps']} targets within "
-                       f"{record['largest_target_miss_m'] * 1e3:.3f} mm, no effort saturated")
-    return head + f"DOES NOT FLY: {record['status']}: {record['reason']}"
