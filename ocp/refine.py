@@ -19,7 +19,9 @@ onto it, and checked again: at most MAX_ROUNDS times, and no step beyond
 that is not is never written as a result by the commands that call this.
 
 A refined solve starts from the last motion resampled; should it fail (a coarse motion
-that chatters is a poor start), it is solved again from the consistent baseline.
+that chatters is a poor start), it is solved again from the consistent baseline.  Should
+both fail on a mesh where a step grew fourfold, the round tries the gentler mesh where no
+step more than doubles, from both starts again (`fallback_meshes`).
 
 The refined solves use the interpreted "sx" backend where the options say "auto": each
 mesh is a new NLP, and gcc's build of one (about a minute for a cycle) costs more than
@@ -180,6 +182,41 @@ def _solve_kept(problem, store, key_of, schedule, params, gait, x0, objective) -
     return result
 
 
+def fallback_meshes(mesh: tuple, new: tuple) -> tuple:
+    """The meshes a round tries in turn: `new`, then, if a step grew fourfold there, the
+    gentler mesh where no step more than doubles (a far finer mesh warm-started from a
+    chattering motion is the likelier to run out of iterations)."""
+    gentle = tuple(min(n, 2 * m) for n, m in zip(new, mesh))
+    return (new,) if gentle == new else (new, gentle)
+
+
+def _solve_round(params, gait, base, span, schedule, traj, new, store, objective, rounds):
+    """One round's solve on the mesh `new`: from the last motion `traj` resampled, and
+    again from the consistent baseline if that fails.  Returns (the result, its round
+    record); a failed first start's record is appended to `rounds`."""
+    t0 = time.perf_counter()
+    on_mesh = replace(base, mesh=new)
+    problem = gait_problem(gait, *span, on_mesh, params.collision)
+    built = time.perf_counter() - t0
+    x0 = pack_guess(problem.transcription, resample(traj, params, new), model_for(params),
+                    params.limits, params.collision)
+
+    def key_of(start):
+        return refined_key(params, gait, on_mesh, span, schedule, start)
+
+    result = _solve_kept(problem, store, key_of, schedule, params, gait, x0, objective)
+    record = {"mesh": list(new), "start": "the last motion", "status": result.status,
+              "valid": result.valid, "J": result.cost, "iterations": result.iterations,
+              "build_time_s": built, "solve_time_s": result.solve_time}
+    if not result.valid:  # a chattering motion is a poor start: the baseline's instead
+        rounds.append(record)
+        result = _solve_kept(problem, store, key_of, schedule, params, gait, None, objective)
+        record = {**record, "start": "the consistent baseline", "status": result.status,
+                  "valid": result.valid, "J": result.cost, "iterations": result.iterations,
+                  "solve_time_s": result.solve_time}
+    return result, record
+
+
 def refine(params: Params, gait: Gait, opts: OCPOptions, span: tuple, schedule: tuple,
            traj: Trajectory, tolerance: float = TOLERANCE, say=None,
            store: RecordStore | None = None) -> Refined:
@@ -209,39 +246,24 @@ def refine(params: Params, gait: Gait, opts: OCPOptions, span: tuple, schedule: 
             return Refined(False, result, traj, res, mesh, rounds,
                            f"a step still misses by {res['q_miss']:.1e} at the cap of "
                            f"{MAX_N} intervals")
-        t0 = time.perf_counter()
-        on_mesh = replace(base, mesh=new)
-        problem = gait_problem(gait, *span, on_mesh, params.collision)
-        built = time.perf_counter() - t0
-        x0 = pack_guess(problem.transcription, resample(traj, params, new), model_for(params),
-                        params.limits, params.collision)
-
-        def key_of(start, on_mesh=on_mesh):
-            return refined_key(params, gait, on_mesh, span, schedule, start)
-
-        result = _solve_kept(problem, store, key_of, schedule, params, gait, x0,
-                             opts.objective)
-        record = {"mesh": list(new), "start": "the last motion", "status": result.status,
-                  "valid": result.valid, "J": result.cost, "iterations": result.iterations,
-                  "build_time_s": built, "solve_time_s": result.solve_time}
-        if not result.valid:  # a chattering motion is a poor start: the baseline's instead
+        failed = []
+        for attempt in fallback_meshes(mesh, new):
+            result, record = _solve_round(params, gait, base, span, schedule, traj, attempt,
+                                          store, opts.objective, rounds)
+            if result.valid:
+                break
             rounds.append(record)
-            result = _solve_kept(problem, store, key_of, schedule, params, gait, None,
-                                 opts.objective)
-            record = {**record, "start": "the consistent baseline", "status": result.status,
-                      "valid": result.valid, "J": result.cost, "iterations": result.iterations,
-                      "solve_time_s": result.solve_time}
-        if not result.valid:
-            rounds.append(record)
+            failed.append(f"on the mesh {list(attempt)} ended {result.status}")
+        else:
             return Refined(False, result, traj, res, mesh, rounds,
-                           f"the solve on the mesh {list(new)} ended {result.status}")
-        mesh, traj = new, result.trajectory
+                           "the solve " + ", and ".join(failed))
+        mesh, traj = attempt, result.trajectory
         res = resolution(traj, params, tolerance)
         record.update(q_miss=res["q_miss"], intervals_over=sum(
             s["intervals_over_tolerance"] for s in res["steps"]))
         rounds.append(record)
         if say is not None:
-            say(f"refinement: mesh {list(new)} (intervals per step): {result.status}, "
+            say(f"refinement: mesh {list(attempt)} (intervals per step): {result.status}, "
                 f"J = {result.cost:.6f}, largest miss {res['q_miss']:.1e}, "
                 f"{record['intervals_over']} intervals over {tolerance:g}")
     if res["resolved"]:
