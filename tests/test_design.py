@@ -47,27 +47,36 @@ def test_density_rule_scales_rods_and_plate_and_agrees_symbolically():
         follow_lengths(ref, replace(ref, L2=0.05, m_piston=3.0))
 
 
-def test_free_ends_problem_is_the_fixed_one_and_its_home_is_closures():
+@pytest.mark.parametrize("margin", [0.0, 0.004])
+def test_free_ends_problem_is_the_fixed_one_and_its_home_is_closures(margin):
     """Home held by its definition instead of by numbers: the standard optimum is a
     feasible point of the free-ends problem with the same cost, and the free-ends
-    optimum's home poses are home_pose's (so it is feasible for the standard one)."""
+    optimum's home poses are home_pose's (so it is feasible for the standard one).  With
+    a stroke margin, home's jacks are at d_home (d_min + margin) in both, and the
+    motion keeps the margin inside both ends of the strokes."""
     from climbot.model.closure import home_pose
-    std = gait_problem(GAIT, 0, 4, OPTS, FREE.collision)
-    free = gait_problem(GAIT, 0, 4, OPTS, FREE.collision, free_ends=True)
-    a = std.solve(PAPER_PASSIVE, FREE, GAIT)
+    params = replace(FREE, limits=replace(FREE.limits, margin=margin))
+    gait = paper_gait(params)
+    std = gait_problem(gait, 0, 4, OPTS, params.collision)
+    free = gait_problem(gait, 0, 4, OPTS, params.collision, free_ends=True)
+    a = std.solve(PAPER_PASSIVE, params, gait)
     assert a.valid
-    prep = free.prepare(PAPER_PASSIVE, FREE, GAIT, a.x, signs_from_start=True)
+    prep = free.prepare(PAPER_PASSIVE, params, gait, a.x, signs_from_start=True)
     lbx, ubx, lbg, ubg = prep.bounds
     f, g = (np.asarray(v).ravel() for v in free.transcription.nlp_function(a.x, prep.p))
     assert f[0] == pytest.approx(a.cost, abs=1e-12)
     assert max(np.max(lbg - g), np.max(g - ubg), np.max(lbx - a.x), np.max(a.x - ubx)) < 1e-9
     assert len(g) > len(std.transcription.lbg)  # it does hold home by rows of its own
-    b = free.solve(PAPER_PASSIVE, FREE, GAIT, a.x)
+    b = free.solve(PAPER_PASSIVE, params, gait, a.x)
     assert b.valid
     tr = free.transcription
-    assert np.allclose(b.x[tr.node_q[0]], home_pose(FREE), atol=1e-9)
-    assert np.allclose(b.x[tr.node_q[tr.n_state - 1]], home_pose(FREE, lift=GAIT.rise),
+    assert np.allclose(b.x[tr.node_q[0]], home_pose(params), atol=1e-9)
+    assert np.allclose(b.x[tr.node_q[tr.n_state - 1]], home_pose(params, lift=gait.rise),
                        atol=1e-9)
+    assert np.allclose(b.x[tr.node_q[0]][3:6], params.limits.d_home, atol=1e-12)
+    d = np.concatenate([s.q[:, 3:6] for s in b.trajectory.segments])
+    assert d.min() >= params.limits.d_min + margin - 1e-9
+    assert d.max() <= params.limits.d_max - margin + 1e-9
 
 
 def reoptimum(prob, res, solver, space, start, value):
