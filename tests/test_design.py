@@ -244,3 +244,23 @@ def test_sweep_masses_follow_the_lengths(tmp_path):
                          .read_text())
     assert written["params"]["robot"]["m_piston"] == pytest.approx(2.0 * 0.08 / 0.1)
     assert written["params"]["robot"]["I_piston"] == pytest.approx(0.0016 * 0.8 ** 3)
+
+
+def test_a_designed_stroke_keeps_the_margin_below_its_stop():
+    """limits.d_max free with a 4 mm margin: J falls as the stroke grows, so the jacks ride
+    the design's stroke row, which stops them the margin short of the designed d_max
+    (not at it)."""
+    margin = 0.004
+    params = replace(FREE, limits=replace(FREE.limits, margin=margin))
+    gait = paper_gait(params)
+    res = gait_problem(gait, 0, 4, OPTS, params.collision).solve(PAPER_PASSIVE, params, gait)
+    assert res.valid, res.status
+    space = DesignSpace.parse("limits.d_max", "limits.d_max=0.09:0.11")
+    problem = DesignProblem([Case("margin", params, gait, PAPER_PASSIVE)], space, OPTS)
+    result = problem.solve([res.x], space.values(params))
+    assert result.valid, result.status
+    d_max = result.design["limits.d_max"]
+    assert result.params[0].limits.d_max == pytest.approx(d_max)
+    d = np.concatenate([s.q[:, 3:6] for s in result.trajectories[0].segments])
+    assert d.max() == pytest.approx(d_max - margin, abs=1e-7)
+    assert d.min() >= params.limits.d_min + margin - 1e-9
