@@ -190,10 +190,14 @@ def fallback_meshes(mesh: tuple, new: tuple) -> tuple:
     return (new,) if gentle == new else (new, gentle)
 
 
-def _solve_round(params, gait, base, span, schedule, traj, new, store, objective, rounds):
+def _solve_round(params, gait, base, span, schedule, traj, new, store, objective, rounds,
+                 say=None):
     """One round's solve on the mesh `new`: from the last motion `traj` resampled, and
     again from the consistent baseline if that fails.  Returns (the result, its round
-    record); a failed first start's record is appended to `rounds`."""
+    record); a failed first start's record is appended to `rounds`.  `say` gets a line
+    before each solve (one can take minutes)."""
+    if say is not None:
+        say(f"refinement: solving on the mesh {list(new)} from the last motion ...")
     t0 = time.perf_counter()
     on_mesh = replace(base, mesh=new)
     problem = gait_problem(gait, *span, on_mesh, params.collision)
@@ -210,6 +214,9 @@ def _solve_round(params, gait, base, span, schedule, traj, new, store, objective
               "build_time_s": built, "solve_time_s": result.solve_time}
     if not result.valid:  # a chattering motion is a poor start: the baseline's instead
         rounds.append(record)
+        if say is not None:
+            say(f"refinement: {result.status} on the mesh {list(new)} from the last motion; "
+                f"solving again from the consistent baseline ...")
         result = _solve_kept(problem, store, key_of, schedule, params, gait, None, objective)
         record = {**record, "start": "the consistent baseline", "status": result.status,
                   "valid": result.valid, "J": result.cost, "iterations": result.iterations,
@@ -249,7 +256,7 @@ def refine(params: Params, gait: Gait, opts: OCPOptions, span: tuple, schedule: 
         failed = []
         for attempt in fallback_meshes(mesh, new):
             result, record = _solve_round(params, gait, base, span, schedule, traj, attempt,
-                                          store, opts.objective, rounds)
+                                          store, opts.objective, rounds, say)
             if result.valid:
                 break
             rounds.append(record)
