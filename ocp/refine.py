@@ -19,9 +19,7 @@ onto it, and checked again: at most MAX_ROUNDS times, and no step beyond
 that is not is never written as a result by the commands that call this.
 
 A refined solve starts from the last motion resampled; should it fail (a coarse motion
-that chatters is a poor start), it is solved again from the consistent baseline.  Should
-both fail on a mesh where a step grew fourfold, the round tries the gentler mesh where no
-step more than doubles, from both starts again (`fallback_meshes`).
+that chatters is a poor start), it is solved again from the consistent baseline.
 
 The refined solves use the interpreted "sx" backend where the options say "auto": each
 mesh is a new NLP, and gcc's build of one (about a minute for a cycle) costs more than
@@ -182,14 +180,6 @@ def _solve_kept(problem, store, key_of, schedule, params, gait, x0, objective) -
     return result
 
 
-def fallback_meshes(mesh: tuple, new: tuple) -> tuple:
-    """The meshes a round tries in turn: `new`, then, if a step grew fourfold there, the
-    gentler mesh where no step more than doubles (a far finer mesh warm-started from a
-    chattering motion is the likelier to run out of iterations)."""
-    gentle = tuple(min(n, 2 * m) for n, m in zip(new, mesh))
-    return (new,) if gentle == new else (new, gentle)
-
-
 def _solve_round(params, gait, base, span, schedule, traj, new, store, objective, rounds,
                  say=None):
     """One round's solve on the mesh `new`: from the last motion `traj` resampled, and
@@ -253,24 +243,19 @@ def refine(params: Params, gait: Gait, opts: OCPOptions, span: tuple, schedule: 
             return Refined(False, result, traj, res, mesh, rounds,
                            f"a step still misses by {res['q_miss']:.1e} at the cap of "
                            f"{MAX_N} intervals")
-        failed = []
-        for attempt in fallback_meshes(mesh, new):
-            result, record = _solve_round(params, gait, base, span, schedule, traj, attempt,
-                                          store, opts.objective, rounds, say)
-            if result.valid:
-                break
+        result, record = _solve_round(params, gait, base, span, schedule, traj, new, store,
+                                      opts.objective, rounds, say)
+        if not result.valid:
             rounds.append(record)
-            failed.append(f"on the mesh {list(attempt)} ended {result.status}")
-        else:
             return Refined(False, result, traj, res, mesh, rounds,
-                           "the solve " + ", and ".join(failed))
-        mesh, traj = attempt, result.trajectory
+                           f"the solve on the mesh {list(new)} ended {result.status}")
+        mesh, traj = new, result.trajectory
         res = resolution(traj, params, tolerance)
         record.update(q_miss=res["q_miss"], intervals_over=sum(
             s["intervals_over_tolerance"] for s in res["steps"]))
         rounds.append(record)
         if say is not None:
-            say(f"refinement: mesh {list(attempt)} (intervals per step): {result.status}, "
+            say(f"refinement: mesh {list(new)} (intervals per step): {result.status}, "
                 f"J = {result.cost:.6f}, largest miss {res['q_miss']:.1e}, "
                 f"{record['intervals_over']} intervals over {tolerance:g}")
     if res["resolved"]:

@@ -196,36 +196,3 @@ def test_a_refined_solve_that_fails_from_the_motion_starts_again_from_the_baseli
     assert second["start"] == "the consistent baseline" and second["valid"]
     assert ref.resolved, ref.reason
 
-
-def test_a_round_whose_fourfold_mesh_fails_from_both_starts_tries_the_doubled_one(
-        monkeypatch):
-    """The plan to 0.3 m at N = 20 ran out of iterations on a mesh four times as fine in
-    three of its steps, from the motion and from the baseline.  Made to fail there, the
-    round tries the mesh where no step more than doubles, and the refinement resolves."""
-    from dataclasses import replace as dc_replace
-
-    import ocp.refine as refine_module
-    assert refine_module.fallback_meshes((20, 20, 20), (80, 40, 20)) == (
-        (80, 40, 20), (40, 40, 20))
-    assert refine_module.fallback_meshes((20, 20), (40, 20)) == ((40, 20),)
-    problem = gait_problem(GAIT, 0, 0, OCPOptions(N=4), PARAMS.collision)
-    coarse = problem.solve(("tau_e",), PARAMS, GAIT)
-    assert refine_module.next_mesh((4,), resolution(coarse.trajectory, PARAMS)) == (16,)
-    real = refine_module._solve_kept
-    calls = []
-
-    def failing_first_two(problem, *args):
-        result = real(problem, *args)
-        calls.append(problem.transcription.Ns)
-        if len(calls) <= 2:
-            return dc_replace(result, valid=False, status="Maximum_Iterations_Exceeded")
-        return result
-
-    monkeypatch.setattr(refine_module, "_solve_kept", failing_first_two)
-    ref = refine_module.refine(PARAMS, GAIT, OCPOptions(N=4), (0, 0), ("tau_e",),
-                               coarse.trajectory)
-    assert calls[:3] == [(16,), (16,), (8,)]
-    assert [(r["mesh"], r["start"], r["valid"]) for r in ref.rounds[:3]] == [
-        ([16], "the last motion", False), ([16], "the consistent baseline", False),
-        ([8], "the last motion", True)]
-    assert ref.resolved, ref.reason
