@@ -185,7 +185,10 @@ def _solve_round(params, gait, base, span, schedule, traj, new, store, objective
     """One round's solve on the mesh `new`: from the last motion `traj` resampled, and
     again from the consistent baseline if that fails.  Returns (the result, its round
     record); a failed first start's record is appended to `rounds`.  `say` gets a line
-    before each solve (one can take minutes)."""
+    before each solve (one can take minutes).
+
+    Long because: a refined solve is keyed by the whole problem (robot, gait, options,
+    span, schedule) and its start, and each of those is one argument, as in `refine`."""
     if say is not None:
         say(f"refinement: solving on the mesh {list(new)} from the last motion ...")
     t0 = time.perf_counter()
