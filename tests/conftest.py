@@ -253,6 +253,8 @@ def assert_verdicts_match(page, parsed: dict) -> None:
             expect("climbot's checks of the solve", summary["best"]["valid"])
         if "climbed" in summary:
             expect("flown", summary["climbed"], "yes")
+        elif isinstance(summary.get("flight"), dict):  # --fly: the flight's own verdict
+            expect("flown", summary["flight"]["flies"], "flown on MuJoCo")
         if "capsules_overlap" in summary.get("clearance", {}):
             overlap = summary["clearance"]["capsules_overlap"]
             if summary["params"]["collision"]["enabled"]:

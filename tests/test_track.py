@@ -328,9 +328,12 @@ def test_fly_flies_the_written_cycle_on_mujoco_and_records_it(cycle, tmp_path):
     assert json.loads((run / "summary.json").read_text())["flight"] == record
     flown = json.loads((run / "flight" / "summary.json").read_text())
     assert flown["params"]["robot"]["m_piston"] == pytest.approx(2.2)
+    from conftest import check_report_page  # the page's verdicts are the summary's
     page = (run / "report.html").read_text()  # its verdict, and a link to the flight's page
     assert "flies: 5 of 5 targets" in page and 'href="flight/report.html"' in page
+    check_report_page(run / "report.html")
     heavy = fly_run(run, FlySettings(piston_factor=2.5, payload=12.0))
     assert not heavy["flies"] and heavy["reason"]
     page = (run / "report.html").read_text()
     assert "DOES NOT FLY" in page and "PASSED" not in page
+    check_report_page(run / "report.html")
