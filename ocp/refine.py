@@ -180,43 +180,6 @@ def _solve_kept(problem, store, key_of, schedule, params, gait, x0, objective) -
     return result
 
 
-def _solve_round(params, gait, base, span, schedule, traj, new, store, objective, rounds,
-                 say=None):
-    """One round's solve on the mesh `new`: from the last motion `traj` resampled, and
-    again from the consistent baseline if that fails.  Returns (the result, its round
-    record); a failed first start's record is appended to `rounds`.  `say` gets a line
-    before each solve (one can take minutes).
-
-    Long because: a refined solve is keyed by the whole problem (robot, gait, options,
-    span, schedule) and its start, and each of those is one argument, as in `refine`."""
-    if say is not None:
-        say(f"refinement: solving on the mesh {list(new)} from the last motion ...")
-    t0 = time.perf_counter()
-    on_mesh = replace(base, mesh=new)
-    problem = gait_problem(gait, *span, on_mesh, params.collision)
-    built = time.perf_counter() - t0
-    x0 = pack_guess(problem.transcription, resample(traj, params, new), model_for(params),
-                    params.limits, params.collision)
-
-    def key_of(start):
-        return refined_key(params, gait, on_mesh, span, schedule, start)
-
-    result = _solve_kept(problem, store, key_of, schedule, params, gait, x0, objective)
-    record = {"mesh": list(new), "start": "the last motion", "status": result.status,
-              "valid": result.valid, "J": result.cost, "iterations": result.iterations,
-              "build_time_s": built, "solve_time_s": result.solve_time}
-    if not result.valid:  # a chattering motion is a poor start: the baseline's instead
-        rounds.append(record)
-        if say is not None:
-            say(f"refinement: {result.status} on the mesh {list(new)} from the last motion; "
-                f"solving again from the consistent baseline ...")
-        result = _solve_kept(problem, store, key_of, schedule, params, gait, None, objective)
-        record = {**record, "start": "the consistent baseline", "status": result.status,
-                  "valid": result.valid, "J": result.cost, "iterations": result.iterations,
-                  "solve_time_s": result.solve_time}
-    return result, record
-
-
 def refine(params: Params, gait: Gait, opts: OCPOptions, span: tuple, schedule: tuple,
            traj: Trajectory, tolerance: float = TOLERANCE, say=None,
            store: RecordStore | None = None) -> Refined:
@@ -246,8 +209,33 @@ def refine(params: Params, gait: Gait, opts: OCPOptions, span: tuple, schedule: 
             return Refined(False, result, traj, res, mesh, rounds,
                            f"a step still misses by {res['q_miss']:.1e} at the cap of "
                            f"{MAX_N} intervals")
-        result, record = _solve_round(params, gait, base, span, schedule, traj, new, store,
-                                      opts.objective, rounds, say)
+        if say is not None:  # a solve on a fine mesh can take minutes
+            say(f"refinement: solving on the mesh {list(new)} from the last motion ...")
+        t0 = time.perf_counter()
+        on_mesh = replace(base, mesh=new)
+        problem = gait_problem(gait, *span, on_mesh, params.collision)
+        built = time.perf_counter() - t0
+        x0 = pack_guess(problem.transcription, resample(traj, params, new), model_for(params),
+                        params.limits, params.collision)
+
+        def key_of(start, on_mesh=on_mesh):
+            return refined_key(params, gait, on_mesh, span, schedule, start)
+
+        result = _solve_kept(problem, store, key_of, schedule, params, gait, x0,
+                             opts.objective)
+        record = {"mesh": list(new), "start": "the last motion", "status": result.status,
+                  "valid": result.valid, "J": result.cost, "iterations": result.iterations,
+                  "build_time_s": built, "solve_time_s": result.solve_time}
+        if not result.valid:  # a chattering motion is a poor start: the baseline's instead
+            rounds.append(record)
+            if say is not None:
+                say(f"refinement: {result.status} on the mesh {list(new)} from the last "
+                    f"motion; solving again from the consistent baseline ...")
+            result = _solve_kept(problem, store, key_of, schedule, params, gait, None,
+                                 opts.objective)
+            record = {**record, "start": "the consistent baseline", "status": result.status,
+                      "valid": result.valid, "J": result.cost, "iterations": result.iterations,
+                      "solve_time_s": result.solve_time}
         if not result.valid:
             rounds.append(record)
             return Refined(False, result, traj, res, mesh, rounds,
