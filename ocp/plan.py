@@ -15,7 +15,8 @@
    relative to its lowest held site, together with the robot, options, duration
    and code (`transition_key`).  They are kept on disk (`TransitionCache`, one
    atomic JSON per transition), so they are reused across rungs and across runs.
-   An interrupted or timed-out solve is never kept.
+   An interrupted or timed-out solve is never kept.  Each record says whether the
+   edge's motion is resolved between its samples (`climbot.model.resolution`).
 3. **The search** is Dijkstra's algorithm from the home stance to the first
    stance popped whose held sites are all at the height or above.  Ties are
    broken by the stance's text, so plans are deterministic.  The edges of an
@@ -23,6 +24,14 @@
    processes.  A* would need a lower bound on the cost still to go.  The
    cheapest cycle's cost per metre is no such bound for a partial climb, so none
    is claimed.
+   A coarse N's edges chatter, and chattering buys J: at N = 20 the cheapest path to
+   0.3 m took b from 1:0 to 1:0.2 in one step, a transition that at N = 40 does not
+   converge.  So the search is lazy about resolution: when the cheapest path has an
+   edge whose motion is not resolved, that edge alone is solved again on 2N, 4N, ...
+   intervals (`EDGE_REFINEMENTS`) until it is, its cost replaced by that J (or the edge
+   dropped), and Dijkstra runs again on the cached costs, until the cheapest path's
+   edges are all resolved.  Where chattering only lowers an edge's J, as it does here,
+   the path is the cheapest of resolved edges.
 4. **The sequence.**  The chosen transitions become an open gait
    (`build_gait(closed=False)`).  It is optimised as one OCP, with free switch
    poses, and its passive joints are searched as `climbot optimise` does
@@ -49,13 +58,18 @@ from climbot.io.markdown import markdown_table
 from climbot.model.closure import UnreachableError
 from climbot.model.collision import inside_polygon
 from climbot.model.params import Params, params_to_dict
-from climbot.runtime.caps import check_count
+from climbot.model.resolution import resolution
+from climbot.runtime.caps import MAX_N, check_count
 from climbot.runtime.errors import InputError, SolveFailed
 from climbot.runtime.pool import run_parallel
 from climbot.runtime.progress import Progress
 from climbot.runtime.store import RecordStore, atomic_write_text, record_key
 from climbot.sim.baseline import PlanningError
 from ocp.problem import OCPOptions, gait_problem
+
+
+EDGE_REFINEMENTS = 3
+"""Doublings of N at most for a path edge whose motion is not resolved (N to 8N)."""
 
 
 class UnreachableHeight(UnreachableError):
@@ -115,6 +129,8 @@ class GraphPlan:
         cache_hits: transition costs loaded from the cache.
         failed: transitions whose OCP gave no valid solution (edges dropped).
         search_time_s: wall seconds of the graph search.
+        refined: the path edges solved again on finer meshes because their motion was not
+            resolved between the samples: each one's meshes, coarse and final J.
     """
 
     transitions: list
@@ -127,12 +143,14 @@ class GraphPlan:
     cache_hits: int
     failed: list = field(default_factory=list)
     search_time_s: float = 0.0
+    refined: list = field(default_factory=list)
 
     def as_dict(self) -> dict:
         return {"cost_lower_bound": self.cost, "goal": str(self.goal),
                 "states_expanded": self.expanded, "stances_in_graph": self.stances,
                 "transitions_solved": self.solved, "cache_hits": self.cache_hits,
                 "transitions_failed": self.failed, "search_time_s": self.search_time_s,
+                "edges_refined": self.refined,
                 "transitions": [{"limb": t.limb, "from": str(t.release) if t.release else None,
                                  "to": str(t.target), "grasping": t.grasping,
                                  "edge_J": c} for t, c in zip(self.transitions, self.costs)]}
@@ -236,8 +254,9 @@ def transition_key(params: Params, opts: OCPOptions, rel: Transition, duration: 
 
 
 def _check_transition(record: dict, arrays) -> None:
-    if not (isinstance(record.get("J"), (int, float)) and isinstance(record.get("valid"), bool)):
-        raise ValueError("no J or valid flag")
+    if not (isinstance(record.get("J"), (int, float)) and isinstance(record.get("valid"), bool)
+            and isinstance(record.get("resolved"), bool)):
+        raise ValueError("no J, valid or resolved flag")
 
 
 class TransitionCache:
@@ -262,9 +281,11 @@ class TransitionCache:
 
 
 def _solve_transition(task: dict) -> dict:
-    """Worker: the J of one relative transition (plain data back).  The guess is planned
-    in the coordinates of the second grasping motor's partition, else of the first's;
-    where neither closes the chain all along, the edge has no guess and is dropped."""
+    """Worker: the J of one relative transition on `task["opts"]`' N (plain data back),
+    and whether its motion is resolved between the samples (`climbot.model.resolution`:
+    "resolved", its largest miss "q_miss", m or rad).  The guess is planned in the
+    coordinates of the second grasping motor's partition, else of the first's; where
+    neither closes the chain all along, the edge has no guess and is dropped."""
     params, opts = task["params"], task["opts"]
     for gait in task["gaits"]:
         try:
@@ -276,10 +297,14 @@ def _solve_transition(task: dict) -> dict:
     else:
         return {"transition": task["label"], "J": float("nan"), "valid": False,
                 "status": "no_initial_guess", "iterations": 0, "solve_time_s": 0.0,
-                "solver": None, "message": why}
+                "solver": None, "message": why, "N": opts.N, "resolved": False,
+                "q_miss": None}
+    check = resolution(res.trajectory, params) if res.valid else None
     return {"transition": task["label"], "J": res.cost, "valid": res.valid,
             "status": res.status, "iterations": res.iterations,
-            "solve_time_s": res.solve_time, "solver": res.solver.as_dict() if res.solver else None}
+            "solve_time_s": res.solve_time, "solver": res.solver.as_dict() if res.solver else None,
+            "N": opts.N, "resolved": bool(check and check["resolved"]),
+            "q_miss": None if check is None else check["q_miss"]}
 
 
 class _EdgeCosts:
@@ -293,6 +318,7 @@ class _EdgeCosts:
         self.costs: dict = {}
         self.solved = self.hits = 0
         self.failed: list = []
+        self.refined: list = []  # the path edges solved again on finer meshes
         self.catalogue = None  # the progress Task of the transitions solved
 
     def of(self, t) -> dict:
@@ -342,6 +368,45 @@ class _EdgeCosts:
                 self.catalogue.advance(line=False)
         return True
 
+    def resolve(self, path, say) -> None:
+        """Solve each edge of `path` whose motion is not resolved between its samples again
+        on 2N, 4N, ... intervals (at most EDGE_REFINEMENTS doublings and MAX_N), in this
+        process: its cost becomes the first resolved solve's J, and the edge is dropped
+        when none is.  The record replaces the coarse one in the cache."""
+        base = replace(self.opts, backend="sx") if self.opts.backend == "auto" else self.opts
+        for t in path:
+            rel, _ = t.relative()
+            coarse = self.costs[rel]
+            if coarse["resolved"] or not coarse["valid"]:
+                continue
+            gaits = [transition_gait(self.params, self.reach, rel, self.popts.duration, r)
+                     for r in (1, 0)]
+            n, record, tried = self.opts.N, coarse, []
+            for _ in range(EDGE_REFINEMENTS):
+                n = min(2 * n, MAX_N)
+                say(f"graph search: {rel} is not resolved between its samples at "
+                    f"N = {record['N']} (miss {record['q_miss']:.1e}): solving it at N = {n} "
+                    f"...")
+                record = _solve_transition({"params": self.params, "label": str(rel),
+                                            "opts": replace(base, N=n), "gaits": gaits})
+                tried.append(n)
+                if not record["valid"] or record["resolved"] or n == MAX_N:
+                    break
+            if record["valid"] and not record["resolved"]:
+                record = {**record, "valid": False,
+                          "status": f"not resolved at N = {record['N']} "
+                                    f"(miss {record['q_miss']:.1e})"}
+            record = {**record, "coarse": {k: coarse[k] for k in ("N", "J", "q_miss")}}
+            self.cache.put(transition_key(self.params, self.opts, rel, self.popts.duration),
+                           record)
+            self.costs[rel] = record
+            self.refined.append({"transition": str(rel), "N": tried, "coarse_J": coarse["J"],
+                                 "coarse_q_miss": coarse["q_miss"], "J": record["J"],
+                                 "valid": record["valid"], "status": record["status"]})
+            if not record["valid"]:
+                self.failed.append({"transition": record["transition"],
+                                    "status": record["status"]})
+
     def uncached(self, graph: dict) -> int:
         """How many of the graph's relative transitions have no cost in the cache: the
         most the search can have to solve (it stops at the first stance at the height)."""
@@ -379,24 +444,31 @@ def search_graph(params: Params, opts: OCPOptions, popts: PlanOptions,
     # inside a batch would miss the gaps between them
     edges.catalogue = say.task("transition catalogue", to_solve, workers, "transition",
                                window=1 << 20, bound=True)
+    seen: set = set()
     try:
-        stance, done = _dijkstra(graph, edges, popts, stances, say)
+        while True:  # until the cheapest path's edges are all resolved between the samples
+            stance, done = _dijkstra(graph, edges, popts, stances, say, seen)
+            path, costs_on = _path_to(done["back"], stance)
+            if all(edges.of(t)["resolved"] for t in path):
+                break
+            edges.resolve(path, say)
     finally:
         stances.close()
         edges.catalogue.close()
-    path, costs_on = _path_to(done["back"], stance)
     if edges.failed:
         first = ", ".join(f"{f['transition']} ({f['status']})" for f in edges.failed[:3])
         say(f"graph search: {len(edges.failed)} transition(s) failed, their edges dropped "
             f"(all listed in plan.md): {first}{', ...' if len(edges.failed) > 3 else ''}")
     return GraphPlan(path, costs_on, done["dist"][stance], stance, len(done["stances"]),
                      len(graph), edges.solved, edges.hits, edges.failed,
-                     time.perf_counter() - t0)
+                     time.perf_counter() - t0, edges.refined)
 
 
-def _dijkstra(graph: dict, edges: "_EdgeCosts", popts: PlanOptions, stances, say):
+def _dijkstra(graph: dict, edges: "_EdgeCosts", popts: PlanOptions, stances, say,
+              seen: set):
     """(the goal stance, {"dist", "back", "stances"}): Dijkstra from home to the first
-    stance popped at the height (module doc); `stances` counts the expansions.
+    stance popped at the height (module doc); `stances` counts the expansions not in
+    `seen` (an earlier search's), which it adds to.
 
     Raises:
         NoPlan: every path to the height has a transition whose OCP failed.
@@ -412,7 +484,9 @@ def _dijkstra(graph: dict, edges: "_EdgeCosts", popts: PlanOptions, stances, say
         done.add(stance)
         if stance.reaches(popts.to_height):
             break
-        stances.advance(line=False)
+        if stance not in seen:
+            seen.add(stance)
+            stances.advance(line=False)
         if edges.cost_edges(graph[stance]):
             cat = edges.catalogue
             say(f"graph search: expanded {len(done)} of at most {len(graph)} stances "
@@ -587,6 +661,15 @@ def plan_markdown(summary: dict, graph_plan: GraphPlan, popts: PlanOptions) -> s
         f"Graph search: {p['stances_in_graph']} stances reachable, {p['states_expanded']} "
         f"expanded, {p['transitions_solved']} transitions solved, {p['cache_hits']} from the "
         f"cache, {len(p['transitions_failed'])} failed; {p['search_time_s']:.1f} s.", ""]
+    if p["edges_refined"]:
+        lines += ["Path edges solved again because their motion was not resolved between "
+                  "the samples (on twice the intervals, and again, until it was; an edge "
+                  "that never was is dropped):", "",
+                  *(f"- {r['transition']}: J {r['coarse_J']:.4f} (miss "
+                    f"{r['coarse_q_miss']:.1e}), then at N = "
+                    f"{', '.join(map(str, r['N']))}: "
+                    + (f"J {r['J']:.4f}" if r["valid"] else f"dropped, {r['status']}")
+                    for r in p["edges_refined"]), ""]
     if p["transitions_failed"]:
         lines += ["Failed transitions (their OCPs gave no valid solution, so their edges were "
                   "dropped):", "",
