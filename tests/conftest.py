@@ -287,6 +287,9 @@ def assert_verdicts_match(page, parsed: dict) -> None:
         expect("design status", design["status"] == "ok", design["status"])
         if "reproduced" in design:
             expect("design reproduced by its fixed-design solve", design["reproduced"])
+        if "flight" in design:  # design --fly
+            flies = [f["flies"] for f in design["flight"].values()]
+            expect("cases flown on MuJoCo", all(flies), f"{sum(flies)} of {len(flies)} fly")
     if (folder / "pareto.json").is_file():
         front = json.loads((folder / "pareto.json").read_text())
         expect("valid points", all(p["valid"] for p in front["points"]))

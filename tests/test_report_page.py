@@ -113,3 +113,21 @@ def test_a_run_whose_record_cannot_be_read_is_named_in_the_index(baseline_comman
     assert main(["report", str(cut.parent)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{cut}: not valid JSON" in err[0], err
+
+
+def test_a_design_page_says_which_cases_fly(baseline_command_files, tmp_path):
+    """A design folder whose design.json records `--fly`'s flights, one that flies and one
+    that does not: the page's verdict counts them, names the one that does not, and
+    fails; with both flying it passes (`check_report_page` matches it to design.json)."""
+    top = tmp_path / "design"
+    for case in ("W=0.4", "W=0.44"):
+        shutil.copytree(baseline_command_files, top / "design" / case)
+    record = {"status": "ok", "flight": {"W=0.4": {"flies": True}, "W=0.44": {"flies": False}}}
+    (top / "design.json").write_text(json.dumps(record))
+    write_report_page(top)
+    verdict = check_report_page(top / PAGE)["verdicts"]["cases flown on MuJoCo"]
+    assert verdict == ("1 of 2 fly (not: W=0.44)", "fail")
+    record["flight"]["W=0.44"]["flies"] = True
+    (top / "design.json").write_text(json.dumps(record))
+    write_report_page(top)
+    assert check_report_page(top / PAGE)["verdicts"]["cases flown on MuJoCo"][1] == "pass"

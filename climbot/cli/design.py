@@ -90,7 +90,7 @@ def run(args) -> int:
 def _fly_cases(args, scenario, out: Path, cases: list[str]) -> int:
     """With --fly, fly each case's design motion (design/<case>/, its flight in
     design/<case>/flight/ and its summary.json) and record the verdicts in design.json's
-    "flight": 0, or 3 when one does not fly."""
+    "flight", and rebuild the design's page: 0, or 3 when one does not fly."""
     if not args.fly:
         return 0
     import json
@@ -104,4 +104,7 @@ def _fly_cases(args, scenario, out: Path, cases: list[str]) -> int:
         print(f"design/{case}: {flight_line(records[case])}")
     path = out / "design.json"
     atomic_write_json(path, {**json.loads(path.read_text()), "flight": records})
+    if (out / "report.html").is_file():  # its index shows each case's verdict, flown now
+        from climbot.io.report_page import write_report_page
+        write_report_page(out)
     return 0 if all(r["flies"] for r in records.values()) else 3

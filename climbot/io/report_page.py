@@ -261,6 +261,13 @@ def _study_verdicts(kind: str, data: dict | None, rows: list[dict]) -> list:
         if "reproduced" in data:
             out.append(("design reproduced by its fixed-design solve",
                         _fmt(data["reproduced"]), _state(bool(data["reproduced"]))))
+        if isinstance(data.get("flight"), dict):  # design --fly: {case: its flight}
+            flies = {case: bool(f["flies"]) for case, f in data["flight"].items()}
+            grounded = [case for case, ok in flies.items() if not ok]
+            out.append(("cases flown on MuJoCo",
+                        f"{len(flies) - len(grounded)} of {len(flies)} fly"
+                        + (f" (not: {', '.join(grounded)})" if grounded else ""),
+                        _state(not grounded)))
     if kind == "pareto" and data is not None:
         points = data.get("points") or []
         valid = sum(1 for p in points if p.get("valid"))
