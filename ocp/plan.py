@@ -384,9 +384,9 @@ class _EdgeCosts:
             n, record, tried = self.opts.N, coarse, []
             for _ in range(EDGE_REFINEMENTS):
                 n = min(2 * n, MAX_N)
-                say(f"graph search: {rel} is not resolved between its samples at "
-                    f"N = {record['N']} (miss {record['q_miss']:.1e}): solving it at N = {n} "
-                    f"...")
+                say(f"graph search: {rel} from ({rel.start}) is not resolved between its "
+                    f"samples at N = {record['N']} (miss {record['q_miss']:.1e}): solving it "
+                    f"at N = {n} ...")
                 record = _solve_transition({"params": self.params, "label": str(rel),
                                             "opts": replace(base, N=n), "gaits": gaits})
                 tried.append(n)
@@ -400,7 +400,8 @@ class _EdgeCosts:
             self.cache.put(transition_key(self.params, self.opts, rel, self.popts.duration),
                            record)
             self.costs[rel] = record
-            self.refined.append({"transition": str(rel), "N": tried, "coarse_J": coarse["J"],
+            self.refined.append({"transition": str(rel), "from": str(rel.start), "N": tried,
+                                 "coarse_J": coarse["J"],
                                  "coarse_q_miss": coarse["q_miss"], "J": record["J"],
                                  "valid": record["valid"], "status": record["status"]})
             if not record["valid"]:
@@ -665,7 +666,7 @@ def plan_markdown(summary: dict, graph_plan: GraphPlan, popts: PlanOptions) -> s
         lines += ["Path edges solved again because their motion was not resolved between "
                   "the samples (on twice the intervals, and again, until it was; an edge "
                   "that never was is dropped):", "",
-                  *(f"- {r['transition']}: J {r['coarse_J']:.4f} (miss "
+                  *(f"- {r['transition']} from ({r['from']}): J {r['coarse_J']:.4f} (miss "
                     f"{r['coarse_q_miss']:.1e}), then at N = "
                     f"{', '.join(map(str, r['N']))}: "
                     + (f"J {r['J']:.4f}" if r["valid"] else f"dropped, {r['status']}")
