@@ -79,14 +79,15 @@ def test_step_solution_respects_grasps_target_limits_and_passive(step1):
 
 
 def test_a_tighter_effort_limit_and_singularity_margin_bind_and_hold(step1):
-    """Step 1's optimum pushes jack b to 110 N and keeps det A[:, (x, y, psi, phi_d)] above
-    0.92 of its start value.  With the jacks limited to 100 N and the margin raised to
-    0.96, the new optimum presses on both bounds and passes neither, at every sample
-    (midpoints included); it costs more than the free optimum."""
+    """Step 1's optimum pushes jack b to 115 N and keeps det A[:, (x, y, psi, phi_d)] above
+    0.955 of its start value (with the default 3 mm stroke margin).  With the jacks limited
+    to 100 N and the margin raised to 0.98, the new optimum presses on both bounds and
+    passes neither, at every sample (midpoints included); it costs more than the free
+    optimum."""
     from ocp.transcription import chain_dets
     _, free = step1
     seg = free.trajectory.segments[0]
-    limit, frac = 100.0, 0.96
+    limit, frac = 100.0, 0.98
     model = model_for(PARAMS)
 
     def det_ratio(s):
@@ -142,13 +143,17 @@ def _interval_replay_error(problem, seg, N):
 
 
 def test_grid_refinement_converges_in_j_and_at_fifth_order_locally(step1):
-    """J changes < 0.1 % from N = 20 to 40 (0.03 % measured); the efforts replayed
-    through climbot's forward dynamics reproduce each interval, with an error shrinking
-    at HS's fifth order."""
+    """J converges at the scheme's order: from N = 40 to 80 it changes by less than an
+    eighth of its change from 20 to 40 (a sixteenth measured, 0.969185, 0.970391,
+    0.970463), and by < 1e-4 of itself; the efforts replayed through climbot's forward
+    dynamics reproduce each interval, with an error shrinking at HS's fifth order."""
     fine_problem, fine = step1
     coarse_problem = problem_for((1,), OCPOptions(N=20))
     coarse = coarse_problem.solve(("tau_e",), PARAMS, GAIT)
-    assert abs(fine.cost - coarse.cost) / fine.cost < 1e-3
+    finer = problem_for((1,), OCPOptions(N=80)).solve(("tau_e",), PARAMS, GAIT)
+    assert coarse.valid and finer.valid
+    assert abs(finer.cost - fine.cost) < abs(fine.cost - coarse.cost) / 8
+    assert abs(finer.cost - fine.cost) / fine.cost < 1e-4
     e20 = _interval_replay_error(coarse_problem, coarse.trajectory.segments[0], 20)
     e40 = _interval_replay_error(fine_problem, fine.trajectory.segments[0], 40)
     assert e40 < 1e-4

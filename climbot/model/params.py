@@ -121,10 +121,10 @@ class Limits:
         margin: how far every planned motion stays inside each stroke (m) and motor
             range (rad); the flown robot passes a planned pose by its tracking error, so
             a plan at a stop drives the hardware into it.  Home has its jacks at
-            `d_home` = d_min + margin.  Default 0, the paper's robot (home on the stops);
-            0.003 (3 mm, 3 mrad, some ten times the adaptive controller's worst joint
-            error on the mismatched MuJoCo plant) keeps the main job's flight off every
-            stop (docs/model.md), and is not yet the default.
+            `d_home` = d_min + margin.  Default 0.003 (3 mm, 3 mrad, some twenty times
+            the adaptive controller's worst joint error on the mismatched MuJoCo plant,
+            0.14 mm), which keeps the main job's flight off every stop; 0 is the paper's
+            robot, home on the stops (docs/model.md).
 
     The speeds and rates are constraints of every OCP, the rates along the efforts'
     interpolant between the samples (`ocp.transcription`).  Their defaults are those of a
@@ -145,7 +145,7 @@ class Limits:
     motor_speed_max: float = 10.0
     jack_force_rate_max: float = 3000.0
     motor_torque_rate_max: float = 300.0
-    margin: float = 0.0
+    margin: float = 0.003
 
     def __post_init__(self) -> None:
         _check_nonnegative(self, "d_min")
