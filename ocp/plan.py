@@ -24,14 +24,14 @@
    processes.  A* would need a lower bound on the cost still to go.  The
    cheapest cycle's cost per metre is no such bound for a partial climb, so none
    is claimed.
-   A coarse N's edges chatter, and chattering buys J: at N = 20 the cheapest path to
-   0.3 m took b from 1:0 to 1:0.2 in one step, a transition that at N = 40 does not
-   converge.  So the search is lazy about resolution: when the cheapest path has an
-   edge whose motion is not resolved, that edge alone is solved again on 2N, 4N, ...
-   intervals (`EDGE_REFINEMENTS`) until it is, its cost replaced by that J (or the edge
-   dropped), and Dijkstra runs again on the cached costs, until the cheapest path's
-   edges are all resolved.  Where chattering only lowers an edge's J, as it does here,
-   the path is the cheapest of resolved edges.
+   A coarse N's edges chatter, and chattering buys J: at N = 20 the cheapest path to 0.3
+   m took b from 1:0 to 1:0.2 in one step, an edge of J 0.507 at N = 20 (missing its
+   next sample by 3.9e-2) and 25.6 resolved at N = 80. So the search is lazy about
+   resolution: when the cheapest path has an edge whose motion is not resolved, that
+   edge alone is solved again on 2N, 4N, ... intervals (`EDGE_REFINEMENTS`) until it is,
+   its cost replaced by that J (or the edge dropped), and Dijkstra runs again on the
+   cached costs, until the cheapest path's edges are all resolved. Where chattering only
+   lowers an edge's J, as it does here, the path is the cheapest of resolved edges.
 4. **The sequence.**  The chosen transitions become an open gait
    (`build_gait(closed=False)`).  It is optimised as one OCP, with free switch
    poses, and its passive joints are searched as `climbot optimise` does
