@@ -264,3 +264,40 @@ def test_a_designed_stroke_keeps_the_margin_below_its_stop():
     d = np.concatenate([s.q[:, 3:6] for s in result.trajectories[0].segments])
     assert d.max() == pytest.approx(d_max - margin, abs=1e-7)
     assert d.min() >= params.limits.d_min + margin - 1e-9
+
+
+@pytest.mark.parametrize("coarse, resolved, counts", [
+    (4.150, 4.168, False),  # cheaper on the coarse mesh, dearer resolved (as measured)
+    (4.150, 4.140, True),   # cheaper both ways
+    (4.154, None, False),   # not cheaper on the coarse mesh: never resolved
+    (4.150, "unresolved", False),
+    (4.150, "crossing", False),
+])
+def test_a_better_motion_counts_only_resolved(monkeypatch, coarse, resolved, counts):
+    """The design's check starts another round only from a motion whose *resolved* J is
+    below the design's resolved J: a motion cheaper on the coarse mesh that resolution
+    makes dearer (round 2 at the default margin: 0.003 below on N = 40, 0.018 above
+    resolved) does not count, nor one that does not resolve or whose limbs cross."""
+    from ocp.design import study
+    calls = []
+
+    class Clear:
+        def crossing(self):
+            return resolved == "crossing"
+
+    class Motion:
+        cost = resolved if isinstance(resolved, float) else coarse
+
+    def resolved_motion(res, here, case, schedule, opts, out, say, clear=None):
+        calls.append(schedule)
+        return Motion(), {"resolved": resolved != "unresolved"}, Clear(), None
+
+    monkeypatch.setattr(study, "_resolved_motion", resolved_motion)
+    other = (coarse, ("tau_d",) * 5, object(), "search")
+    said = []
+    J, better = study._better_motion(other, 4.1540, 4.154232, Params(), None, OPTS, None,
+                                     said.append)  # Params(): the collision model on
+    assert better is counts
+    assert calls == ([] if resolved is None else [("tau_d",) * 5])
+    assert J == (coarse if resolved is None else
+                 resolved if isinstance(resolved, float) else float("inf"))

@@ -33,9 +33,10 @@ from ocp.search import gait_to_dict, run_search
 
 MAX_ROUNDS = 5
 """Design solves at most.  Another follows while the design's robot has a better motion
-than the design's own (from the schedule search at the design, or from IPOPT restarted
-at the design's motion), or while the fixed-design solve differs (its singularity
-margins are the design's robot's, the solve's were the previous robot's)."""
+than the design's own, both compared resolved between the samples (from the schedule
+search at the design, or from IPOPT restarted at the design's motion), or while the
+fixed-design solve differs (its singularity margins are the design's robot's, the
+solve's were the previous robot's)."""
 BETTER_TOL = 1e-4
 """A motion of the design's robot counts as better when it lowers the objective by more
 than this fraction (a min-max objective's restarts differ by less, in flat optima)."""
@@ -240,8 +241,7 @@ def _set_aside(summary: dict) -> str:
 def _next_starts(result: DesignResult, checks: list, current: list, say):
     """The next round's starts and cases: a better motion that a check found for a case
     (with its schedule), else the fixed-design solves' motions."""
-    better = [i for i, ch in enumerate(checks)  # any case: each helps
-              if ch["other_J"] < ch["resolve_J"] * (1 - BETTER_TOL)]
+    better = [i for i, ch in enumerate(checks) if ch["better_motion"]]  # any case helps
     if better:
         say("better motions of the design's robot for "
             + ", ".join(f"{current[i].name} (from the {checks[i]['other_from']}, J = "
@@ -332,16 +332,9 @@ def _check(problem: DesignProblem, result: DesignResult, out: Path, workers: int
         home = _home_difference(prob, res.x, here, c.gait)
         clear = clearances(model_for(here), res.trajectory, here.collision)
         crossing = bool(here.collision.enabled and clear.crossing())
-        between = resolution(res.trajectory, here)
-        motion, refined = res, None
-        if res.valid and not crossing and not between["resolved"]:
-            refined = refine(here, c.gait, opts, span, c.schedule, res.trajectory,
-                             say=say.child(f"{c.name}, the design's motion: "),
-                             store=RecordStore(out / "refined", "refined solve", say))
-            if refined.resolved:
-                again = clearances(model_for(here), refined.trajectory, here.collision)
-                if not (here.collision.enabled and again.crossing()):
-                    motion, between, clear = refined.result, refined.resolution, again
+        motion, between, clear, refined = _resolved_motion(
+            res, here, c, c.schedule, opts, out, say.child(f"{c.name}, the design's motion: "),
+            clear)
         _clear_case(out / "design" / c.name)
         # limbs through each other, or efforts that do not make the motion, never are
         written = bool(res.valid and not crossing and between["resolved"])
@@ -357,11 +350,14 @@ def _check(problem: DesignProblem, result: DesignResult, out: Path, workers: int
             alt = std.solve(tuple(best["schedule"]), here, c.gait,
                             None if fixed is not None else found.seed_x)
             if alt.valid:
-                others.append((alt.cost, tuple(best["schedule"]), alt.x, "search"))
+                others.append((alt.cost, tuple(best["schedule"]), alt, "search"))
         restart = std.solve(c.schedule, here, c.gait, result.x[i])  # IPOPT re-centred
         if restart.valid:
-            others.append((restart.cost, c.schedule, restart.x, "restart"))
+            others.append((restart.cost, c.schedule, restart, "restart"))
         other = min(others, key=lambda o: o[0]) if others else (math.inf, None, None, "")
+        other_resolved, better_motion = _better_motion(
+            other, res.cost, motion.cost if written else res.cost, here, c, opts, out,
+            say.child(f"{c.name}, the better motion: "))
         at_bound = space.at_bound(here)
         held = space.binds(here)
         diff = abs(res.cost - result.J[i])
@@ -380,7 +376,8 @@ def _check(problem: DesignProblem, result: DesignResult, out: Path, workers: int
             "research_J": best["J"] if best else math.inf,
             "restart_J": restart.cost if restart.valid else math.inf,
             "other_J": other[0], "other_schedule": list(other[1] or ()),
-            "other_from": other[3], "other_x": other[2],
+            "other_from": other[3], "other_x": None if other[2] is None else other[2].x,
+            "other_resolved_J": other_resolved, "better_motion": better_motion,
             "resolve_x": res.x if res.valid else None})
         say(f"{c.name}: fixed-design J = {res.cost:.8f} (design {result.J[i]:.8f}, "
             f"|diff| {diff:.1e}, {res.iterations} it; home poses within {home:.1e} m); "
@@ -390,6 +387,51 @@ def _check(problem: DesignProblem, result: DesignResult, out: Path, workers: int
             + f"; search at the design: {schedule_label(best['schedule']) if best else '-'} "
               f"J = {best['J'] if best else math.nan:.6f}")
     return checks
+
+
+def _resolved_motion(res, here: Params, case: Case, schedule: tuple, opts: OCPOptions,
+                     out: Path, say, clear=None):
+    """A solved motion of the robot `here`, refined (`ocp.refine`, kept in out/refined/)
+    when its efforts do not make it between the samples: (the motion to use, its
+    resolution record, its clearances, the `Refined` or None).  The motion is `res`
+    unless a refinement resolved it without crossing limbs; `res`'s resolution then
+    says whether it may be written.  `clear`: `res`'s clearances, when known."""
+    if clear is None:
+        clear = clearances(model_for(here), res.trajectory, here.collision)
+    between = resolution(res.trajectory, here)
+    crossing = bool(here.collision.enabled and clear.crossing())
+    if not res.valid or crossing or between["resolved"]:
+        return res, between, clear, None
+    span = (0, len(case.gait.steps) - 1)
+    refined = refine(here, case.gait, opts, span, schedule, res.trajectory, say=say,
+                     store=RecordStore(out / "refined", "refined solve", say))
+    if refined.resolved:
+        again = clearances(model_for(here), refined.trajectory, here.collision)
+        if not (here.collision.enabled and again.crossing()):
+            return refined.result, refined.resolution, again, refined
+    return res, between, clear, refined
+
+
+def _better_motion(other: tuple, design_J: float, design_resolved_J: float, here: Params,
+                   case: Case, opts: OCPOptions, out: Path, say) -> tuple[float, bool]:
+    """Whether a check's best other motion (J, schedule, result, from) is better than the
+    design's: (its resolved J, whether that is below `design_resolved_J` by more than
+    BETTER_TOL).  Only a motion below the design's coarse `design_J` by BETTER_TOL is
+    resolved (`_resolved_motion`); any other keeps its coarse J and does not count.  One
+    that crosses limbs or does not resolve has J inf.  The comparison is made resolved
+    because a coarse mesh can make a motion look cheaper by chattering, and a round
+    started from it would be taken back by its resolution."""
+    J, schedule, res, _ = other
+    if res is None or J >= design_J * (1 - BETTER_TOL):
+        return J, False
+    motion, between, clear, _ = _resolved_motion(res, here, case, schedule, opts, out, say)
+    if (here.collision.enabled and clear.crossing()) or not between["resolved"]:
+        say(f"J = {J:.6f} on the coarse mesh does not resolve: not counted as better")
+        return math.inf, False
+    better = bool(motion.cost < design_resolved_J * (1 - BETTER_TOL))
+    say(f"J = {J:.6f} on the coarse mesh, {motion.cost:.6f} resolved, against the "
+        f"design's {design_resolved_J:.6f}: " + ("better" if better else "not better"))
+    return float(motion.cost), better
 
 
 def _home_difference(prob, x: np.ndarray, params: Params, gait: Gait) -> float:
@@ -446,7 +488,8 @@ def assess(result: DesignResult, checks: list[dict], space: DesignSpace, over: s
     """
     pick = (lambda v: float(np.mean(v))) if over == "mean" else (lambda v: float(np.max(v)))
     resolved = pick([ch["resolve_J"] for ch in checks])
-    other = pick([min(ch["resolve_J"], ch["other_J"]) for ch in checks])
+    other = pick([min(ch["resolved_J"] or ch["resolve_J"], ch["other_resolved_J"])
+                  for ch in checks])
     valid = all(ch["resolve_valid"] for ch in checks)
     grads = {n: float(sum(w * ch["gradient"].get(n, math.nan)
                           for w, ch in zip(result.weights, checks))) for n in space.free}
@@ -466,7 +509,7 @@ def assess(result: DesignResult, checks: list[dict], space: DesignSpace, over: s
                      "crossing" if out["crossing"] else
                      "unresolved" if out["unresolved"] else
                      "gradient" if not all(ok.values()) else
-                     "better_motion" if other < resolved * (1 - BETTER_TOL) else "ok")
+                     "better_motion" if any(ch["better_motion"] for ch in checks) else "ok")
     return out
 
 
