@@ -23,7 +23,7 @@ from climbot.io.files import read_trajectory
 from climbot.model.dynamics import model_for
 from climbot.model.params import Params
 from climbot.model.trajectory import Segment, Trajectory
-from climbot.sim.track import TrackOptions, track, with_payload
+from climbot.sim.track import LIMIT_TOLERANCE, TrackOptions, track, with_payload
 from climbot.sim.verify import verify_file
 
 PARAMS = Params()
@@ -306,7 +306,7 @@ def test_the_literal_baseline_leaves_the_strokes_and_track_says_so(tmp_path, cap
             assert summary["reason"].startswith("step 1: d_c leaves the plant's range by")
             assert summary["tracking"]["joint_limit_excess"] > 0.01
         else:
-            assert summary["tracking"]["joint_limit_excess"] <= 1e-3
+            assert summary["tracking"]["joint_limit_excess"] <= LIMIT_TOLERANCE
     capsys.readouterr()
 
 

@@ -55,12 +55,14 @@ from climbot.runtime.progress import Progress
 from climbot.runtime.store import atomic_write_json
 
 ENGINES = ("climbot", "mujoco")
-LIMIT_TOLERANCE = 1e-3
-"""Largest excursion beyond a joint's hardware stop (m or rad) of a run whose limits held.
-A plan keeps `limits.margin` inside the stops, so a flown robot that tracks it stays
-inside them; one planned with margin 0 rides the stops, and its flown robot passes them
-by its tracking error, 1e-7 to 1e-4 here.  A reference that leaves a range by more (the
-literal baseline: 0.1 m) is reported as limits_exceeded.  The excess is always reported."""
+LIMIT_TOLERANCE = 1e-6
+"""Largest excursion beyond a joint's hardware stop (m or rad) of a run whose limits held:
+rounding, not an allowance.  A plan keeps `limits.margin` (default 3 mm, 3 mrad) inside
+the stops, so a flown robot that tracks it stays inside them.  One planned with margin 0
+rides the stops, its flown robot passes them by its tracking error (0.13 and 0.14 mm
+measured on MuJoCo), and it is reported as limits_exceeded, as the hardware would hit
+its stop; so is a reference that leaves a range (the literal baseline: 0.1 m).  The
+excess is always reported."""
 
 
 @dataclass(frozen=True)
