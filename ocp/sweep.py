@@ -238,6 +238,7 @@ def solve_point(task: dict) -> dict:
                 "reason": "no valid solve: " + ", ".join(sorted(set(statuses)))}
     from climbot.io.reports import run_summary, write_run
     pick, refined = trusted_refined(found, params, gait, opts, (0, len(gait.steps) - 1))
+    elapsed = time.perf_counter() - t0  # the refinement included: the point's own time
     if pick.record is None:
         why = (f"limbs overlap between the samples ({pick.crossing[0]['label']}: smallest "
                f"limb-limb distance {pick.crossing[0]['min_limb_limb_m']:.4f} m)"

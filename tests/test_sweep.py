@@ -1,5 +1,6 @@
 """Sweeps: failures are data, records resume, Dask gives the local pool's results."""
 
+import csv
 import json
 
 import pytest
@@ -201,6 +202,14 @@ def test_the_command_succeeds_when_only_some_points_failed(tmp_path, capsys):
     assert main(["sweep", "--W", "0.38,0.7", "--N", "20", "--schedules", "paper",
                  "--out", str(tmp_path)]) == 0
     assert "1 of 2 points solved" in capsys.readouterr().out
+    # the solved point's time is its own, refinement included (the ETA's durations)
+    row = next(r for r in csv.DictReader((tmp_path / "sweep.csv").open())
+               if r["status"] == "ok")
+    summary = json.loads((tmp_path / "points" / row["key"] / "summary.json").read_text())
+    refined = summary.get("refinement") or {"rounds": []}
+    spent = sum(r.get("build_time_s", 0.0) + r.get("solve_time_s", 0.0)
+                for r in refined["rounds"])
+    assert float(row["solve_time_s"]) >= spent > 0, (row["solve_time_s"], refined)
 
 
 def test_a_truncated_record_is_set_aside_and_solved_again(swept):
