@@ -61,7 +61,7 @@ from climbot.model.params import Params, params_to_dict
 from climbot.model.resolution import resolution
 from climbot.runtime.caps import MAX_N, check_count
 from climbot.runtime.errors import InputError, SolveFailed
-from climbot.runtime.pool import run_parallel
+from climbot.runtime.pool import concurrency, dask_client, run_parallel
 from climbot.runtime.progress import Progress
 from climbot.runtime.store import RecordStore, atomic_write_text, record_key
 from climbot.sim.baseline import PlanningError
@@ -349,7 +349,7 @@ class _EdgeCosts:
             return False
         tasks = list(todo.values())
         by_key = {task["key"]: rel for rel, task in todo.items()}
-        if self.workers > 1 and len(tasks) > 1:
+        if self.workers > 1 and len(tasks) > 1 and dask_client() is None:
             # Each stance's batch runs on a new pool of forked workers: built here, each
             # structure's NLP is built once for the whole search instead of once per
             # worker and batch (at N = 40, 2.6 s interpreted or 20 s compiled, against
@@ -443,7 +443,8 @@ def search_graph(params: Params, opts: OCPOptions, popts: PlanOptions,
     # its rate is the mean since the search began: the transitions come in batches, one
     # per expanded stance and each on a new pool, and a window of recent completions
     # inside a batch would miss the gaps between them
-    edges.catalogue = say.task("transition catalogue", to_solve, workers, "transition",
+    edges.catalogue = say.task("transition catalogue", to_solve, concurrency(workers),
+                               "transition",
                                window=1 << 20, bound=True)
     seen: set = set()
     try:

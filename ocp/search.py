@@ -49,7 +49,7 @@ from climbot.model.kinematics import EFFORTS
 from climbot.model.params import Params, params_to_dict
 from climbot.model.trajectory import Segment, Trajectory, integral
 from climbot.runtime.errors import InputError
-from climbot.runtime.pool import run_parallel
+from climbot.runtime.pool import concurrency, run_parallel
 from climbot.runtime.progress import Progress
 from climbot.runtime.store import RecordStore, record_key
 from ocp.problem import OCPOptions, gait_problem
@@ -224,7 +224,7 @@ class Search:
                      f"{self.folder}")
         x0 = None if self.x_relax is None else self.x_relax.tolist()
         tasks = [self._task(s, x0, want_x) for s in todo]
-        with self.say.task(phase, len(tasks), self.workers, "candidate") as bar:
+        with self.say.task(phase, len(tasks), concurrency(self.workers), "candidate") as bar:
             for task, (record, payload) in run_parallel(_solve_one, tasks, self.workers):
                 self._store(tuple(task["schedule"]), record, _traj_from(payload))
                 self.last_x = payload["x"]

@@ -53,7 +53,7 @@ from climbot.model.density import follow_lengths
 from climbot.model.kinematics import EFFORTS
 from climbot.runtime.caps import check_count
 from climbot.runtime.errors import InputError
-from climbot.runtime.pool import THREAD_VARIABLES, run_parallel
+from climbot.runtime.pool import THREAD_VARIABLES, connect, run_parallel
 from climbot.runtime.progress import Progress
 from climbot.runtime.store import (UNREADABLE, RecordStore, atomic_save_npy, atomic_write_text,
                                    content_key, record_key, set_aside)
@@ -332,37 +332,6 @@ def waves(shape: tuple[int, ...]) -> tuple[list[list[int]], dict[int, int | None
             neighbour[i] = None if not earlier else min(
                 earlier, key=lambda j: (max(abs(a - b) for a, b in zip(cells[i], cells[j])), j))
     return order, neighbour
-
-
-def connect(scheduler: str, timeout: float | None = None):
-    """A Dask client of the scheduler at `scheduler` (tcp://host:port), waiting at most
-    `timeout` seconds for it (default: $CLIMBOT_DASK_TIMEOUT, else 10).
-
-    Raises:
-        ScenarioError: `distributed` is not installed (with the install command), or the
-            scheduler does not answer within `timeout` seconds.
-    """
-    if timeout is None:
-        text = os.environ.get("CLIMBOT_DASK_TIMEOUT", "10")
-        try:
-            timeout = float(text)
-        except ValueError:
-            timeout = math.nan
-        if not (math.isfinite(timeout) and timeout > 0):
-            raise ScenarioError(f"CLIMBOT_DASK_TIMEOUT = {text!r} is invalid: give the "
-                                f"seconds to wait for a scheduler, > 0 (default 10)")
-    try:
-        from distributed import Client
-    except ImportError:
-        raise ScenarioError("--scheduler needs Dask's distributed package: pip install "
-                            "'climbot[dask]' (or run without --scheduler on a local pool)"
-                            ) from None
-    try:
-        return Client(scheduler, timeout=f"{timeout}s")
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise ScenarioError(f"--scheduler {scheduler}: no Dask scheduler answered within "
-                            f"{timeout:g} s ({type(exc).__name__}); give the address of a "
-                            f"running one, tcp://host:port") from None
 
 
 def sweep_csv(records: list[dict], axes: list[str], columns=None) -> str:

@@ -104,7 +104,7 @@ def main(argv=None) -> int:
 
 def _run(args, parser) -> int:
     try:
-        code = args.run(args)
+        code = _on_pool(args)
     except InputError as exc:  # only the project's own: anything else is a bug, with traceback
         sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
         print(f"climbot {args.command}: error: {shown(exc, sub.choices[args.command])}",
@@ -124,6 +124,18 @@ def _run(args, parser) -> int:
     if interrupts.requested() and code != 0:  # a run that gave up because it was stopped
         return _interrupted(args.command)
     return code
+
+
+def _on_pool(args) -> int:
+    """The command, on the Dask cluster its --scheduler names (connected before any
+    work), else on the local pool."""
+    address = args.__dict__.pop("pool_scheduler", None)
+    if not address:
+        return args.run(args)
+    from climbot.runtime.pool import connect, on_dask
+    client = connect(address)
+    with client, on_dask(client):
+        return args.run(args)
 
 
 def _interrupted(command: str) -> int:

@@ -101,8 +101,16 @@ def collisions_arg(parser: argparse.ArgumentParser, text: str = COLLISIONS_HELP)
     parser.add_argument("--collisions", default=None, choices=("on", "off"), help=text)
 
 
-def workers_arg(parser: argparse.ArgumentParser, text: str) -> None:
+def workers_arg(parser: argparse.ArgumentParser, text: str, scheduler: bool = False) -> None:
+    """--workers, and with `scheduler` --scheduler: the command's solves on a Dask
+    cluster (`climbot.runtime.pool.on_dask`, set up by `climbot.cli._run`)."""
     parser.add_argument("--workers", type=int, default=1, help=text)
+    if scheduler:
+        parser.add_argument("--scheduler", dest="pool_scheduler", default=None,
+                            metavar="ADDRESS",
+                            help="address of a Dask distributed scheduler (tcp://host:port): "
+                                 "the independent solves go to its workers instead of "
+                                 "--workers local processes")
 
 
 def policy_arg(parser: argparse.ArgumentParser, text: str) -> None:

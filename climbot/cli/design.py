@@ -38,7 +38,7 @@ def add_parser(sub) -> None:
     objective_args(p)
     n_arg(p)
     collisions_arg(p, "the collision model (default: the scenario's, on)")
-    workers_arg(p, "processes for the searches")
+    workers_arg(p, "processes for the searches", scheduler=True)
     p.add_argument("--no-pictures", action="store_true", help="do not draw design.png")
     fly_arg(p)
     out_arg(p, "results/design")

@@ -32,7 +32,7 @@ def add_parser(sub) -> None:
     policy_arg(p, "schedule search: neighbourhood (the default: relaxation, rounding, "
                   "one-step flips), enumerate (every schedule) or rounding (the "
                   "relaxation and its rounding only)")
-    workers_arg(p, "processes for the candidate solves")
+    workers_arg(p, "processes for the candidate solves", scheduler=True)
     p.add_argument("--step", type=int, default=None, help="solve this step alone (1-based)")
     p.add_argument("--passive", default=None,
                    help="with --step: fix its passive effort (e.g. tau_e, or none)")

@@ -30,7 +30,7 @@ def add_parser(sub) -> None:
                    help="a fixed-time optimised trajectory.csv to mark (e.g. the main job's)")
     n_arg(p)
     collisions_arg(p, "keep the limbs apart (default on)")
-    workers_arg(p, "processes for the search")
+    workers_arg(p, "processes for the search", scheduler=True)
     out_arg(p, "results/pareto")
     p.set_defaults(run=run)
 

@@ -27,7 +27,7 @@ def add_parser(sub) -> None:
     p.add_argument("--cache", default=None,
                    help="transition cost cache folder (default: the climbot cache's "
                         "transitions/; 'none' keeps costs in memory only)")
-    workers_arg(p, "processes for the solves")
+    workers_arg(p, "processes for the solves", scheduler=True)
     n_arg(p)
     collisions_arg(p)
     policy_arg(p, "the sequence's passive-joint search: neighbourhood (default), "

@@ -129,7 +129,8 @@ def _announce(args, scenario, axes: dict, size: int, track) -> None:
 
 def run(args) -> int:
     from ocp.problem import OCPOptions
-    from ocp.sweep import SweepOptions, connect, grid_points, run_sweep
+    from climbot.runtime.pool import connect
+    from ocp.sweep import SweepOptions, grid_points, run_sweep
     from ocp.transcription import resolve_backend
     check_workers(args.workers)
     _kind_flags(args, lambda name: "--" + name.replace("_", "-"))

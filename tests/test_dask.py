@@ -1,0 +1,121 @@
+"""The batch commands on a Dask cluster (`--scheduler`, `climbot.runtime.pool.on_dask`):
+the same records as the local pool, every task on the cluster's workers, and a lost
+worker reported, never a partial result passed off as one.  The clusters run on
+loopback, two worker processes of one thread each."""
+
+import json
+import os
+
+import pytest
+
+from climbot.cli import main
+from climbot.runtime.errors import SolveFailed
+from climbot.runtime.pool import THREAD_VARIABLES, concurrency, on_dask, run_parallel
+
+distributed = pytest.importorskip("distributed")
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address="127.0.0.1:0") as c:
+        yield c
+
+
+def _where(task):
+    return task, os.getpid(), {var: os.environ.get(var) for var in THREAD_VARIABLES}
+
+
+def _kill_worker(task):
+    os._exit(9)
+
+
+def test_inside_on_dask_every_task_runs_on_the_clusters_workers(cluster):
+    """Even one task, or one worker asked for: on_dask sends it to the cluster, whose
+    processes are not this one; the cluster's threads are the concurrency."""
+    with distributed.Client(cluster.scheduler_address) as client:
+        pids = set(client.run(os.getpid).values())
+        with on_dask(client):
+            assert concurrency(1) == 2
+            for workers, tasks in ((1, [1]), (2, [1, 2, 3, 4])):
+                out = [result for _, result in run_parallel(_where, tasks, workers)]
+                assert sorted(t for t, _, _ in out) == tasks
+                assert {pid for _, pid, _ in out} <= pids and os.getpid() not in pids
+                # the workers inherit this process's variables; those unset become 1
+                assert all(env == {v: os.environ.get(v) or "1" for v in THREAD_VARIABLES}
+                           for _, _, env in out)
+        assert concurrency(3) == 3  # outside the block: the local pool again
+        assert list(run_parallel(_where, [5], 1))[0][1][1] == os.getpid()
+
+
+def test_a_task_whose_workers_all_die_is_a_failure_not_a_result(cluster):
+    """A task that kills each worker it runs on: Dask gives up (KilledWorker) and
+    run_parallel raises SolveFailed, saying so; the cluster comes back for what follows."""
+    with distributed.Client(cluster.scheduler_address) as client, on_dask(client):
+        with pytest.raises(SolveFailed, match="Dask lost every worker"):
+            list(run_parallel(_kill_worker, [1], 1))
+        client.wait_for_workers(2, timeout=60)
+        assert [t for t, _ in run_parallel(_where, [7], 1)] == [7]
+
+
+def _candidates(folder):
+    summary = json.loads((folder / "summary.json").read_text())
+    return summary["best"], sorted((c["label"], c["status"], c["J"], c["iterations"])
+                                   for c in summary["candidates"])
+
+
+def test_optimise_on_dask_gives_the_local_pools_result(cluster, tmp_path, capsys):
+    """The same step-1 search (every schedule, N = 6) on two local workers and on the
+    cluster: the same best schedule, and every candidate's status, J and iterations equal
+    to the last bit."""
+    argv = ["optimise", "--step", "1", "--N", "6", "--policy", "enumerate",
+            "--collisions", "off", "--no-animation", "--no-fly"]
+    assert main(argv + ["--workers", "2", "--out", str(tmp_path / "local")]) == 0
+    assert main(argv + ["--scheduler", cluster.scheduler_address,
+                        "--out", str(tmp_path / "dask")]) == 0
+    capsys.readouterr()
+    best_local, local = _candidates(tmp_path / "local")
+    best_dask, remote = _candidates(tmp_path / "dask")
+    assert len(local) == 2 and remote == local  # tau_d and tau_e
+    assert best_dask["schedule"] == best_local["schedule"]
+    assert best_dask["J"] == best_local["J"]
+
+
+def test_the_planners_transitions_on_dask_are_the_local_pools(cluster, tmp_path):
+    """The planner's catalogue: home's transitions solved on two local workers and on the
+    cluster give the same records (status, J, iterations, resolution) to the last bit.
+    (The whole `plan` at a coarse N spends minutes re-solving its path's edges in this
+    process, which is the same code either way.)"""
+    from dataclasses import replace
+    from climbot.gait.stance import HOME, Reach
+    from climbot.model.params import Params
+    from ocp.plan import PlanOptions, TransitionCache, _EdgeCosts, reachable_graph
+    from ocp.problem import OCPOptions
+    params = Params(collision=replace(Params().collision, enabled=False))
+    popts, reach, opts = PlanOptions(0.1), Reach(params), OCPOptions(N=6, backend="sx")
+    moves = reachable_graph(params, popts, reach)[HOME]
+
+    def catalogue(folder, client=None):
+        edges = _EdgeCosts(params, opts, popts, TransitionCache(folder), reach, 2)
+        with on_dask(client):
+            assert edges.cost_edges(moves)
+        return {str(rel): {k: r[k] for k in ("status", "J", "iterations", "resolved",
+                                              "q_miss")}
+                for rel, r in edges.costs.items()}
+
+    local = catalogue(tmp_path / "local")
+    with distributed.Client(cluster.scheduler_address) as client:
+        remote = catalogue(tmp_path / "dask", client)
+    assert len(local) >= 2 and remote == local
+
+
+def test_an_unreachable_scheduler_is_one_line_exit_2(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("CLIMBOT_DASK_TIMEOUT", "1")
+    for command in (["optimise", "--step", "1"], ["plan", "--to-height", "0.1"],
+                    ["pareto", "--x", "peak", "--y", "effort"],
+                    ["design", "--free", "robot.L2"]):
+        out = tmp_path / command[0]
+        assert main(command + ["--scheduler", "tcp://127.0.0.1:1", "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--scheduler tcp://127.0.0.1:1: no Dask scheduler" in err[0]
+        assert not out.exists()
