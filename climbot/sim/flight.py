@@ -6,10 +6,10 @@ The plant is the model's robot with its pistons `[fly] piston_factor` times as h
 by MuJoCo (its grasps switched by eq_active); the controller is `climbot track`'s
 default, the adaptive law, at 1 kHz.  The motion flies when every grasp target is
 reached within the capture distance (1 mm) with no collision, no gripper past what it
-holds and no joint past its hardware stop by more than 1 mm (`climbot track`'s status
-`ok`; with `limits.margin` > 0 the plan keeps inside the stops, and the flight records by
-how much a joint passed one) and no effort saturated longer than one control period in
-all.
+holds and no joint past its hardware stop (`climbot track`'s status `ok`, which allows
+1e-6 m or rad of rounding: `LIMIT_TOLERANCE`; with `limits.margin` > 0 the plan keeps
+inside the stops, and the flight records by how much a joint passed one) and no effort
+saturated longer than one control period in all.
 """
 
 from __future__ import annotations
