@@ -483,12 +483,15 @@ def assess(result: DesignResult, checks: list[dict], space: DesignSpace, over: s
     "unresolved" (a case's efforts do not produce its motion between the samples:
     `climbot.model.resolution`), "gradient" (a gradient neither near zero nor pointing out
     of a bound, or the stroke
-    rule), "better_motion" (the design's robot has a motion better than the design's by
-    more than BETTER_TOL, and the rounds ran out).
+    rule), "better_motion" (the design's robot has a motion whose resolved J is below the
+    design's resolved J by more than BETTER_TOL, and the rounds ran out).  Its
+    "better_objective" is the mean, or the worst, of the cases' least resolved J: the
+    design's own, or a better motion's that counts (`_better_motion`).
     """
     pick = (lambda v: float(np.mean(v))) if over == "mean" else (lambda v: float(np.max(v)))
     resolved = pick([ch["resolve_J"] for ch in checks])
-    other = pick([min(ch["resolved_J"] or ch["resolve_J"], ch["other_resolved_J"])
+    other = pick([min(ch["resolved_J"] or ch["resolve_J"],
+                      ch["other_resolved_J"] if ch["better_motion"] else math.inf)
                   for ch in checks])
     valid = all(ch["resolve_valid"] for ch in checks)
     grads = {n: float(sum(w * ch["gradient"].get(n, math.nan)
