@@ -337,3 +337,23 @@ def test_fly_flies_the_written_cycle_on_mujoco_and_records_it(cycle, tmp_path):
     page = (run / "report.html").read_text()
     assert "DOES NOT FLY" in page and "PASSED" not in page
     check_report_page(run / "report.html")
+
+
+@pytest.mark.parametrize("past", [2e-4, -2e-4])
+def test_a_stop_passed_by_a_fraction_of_a_millimetre_fails_the_flight(cycle, past):
+    """Step 1 of the optimised cycle flown on a plant whose stroke ends `past` m short of
+    the plan's deepest jack (plant = model otherwise): 0.2 mm past the stop is
+    limits_exceeded, as the hardware would hit it (the 1 mm once allowed would have
+    called it a climb); 0.2 mm inside it flies."""
+    from dataclasses import replace
+    plan = Trajectory(read_trajectory(cycle).segments[:1])
+    deepest = float(plan.segments[0].q[:, 3:6].max())
+    plant = replace(PARAMS, limits=replace(PARAMS.limits, d_max=deepest - past))
+    result = track(plan, PARAMS, plant, _fast())
+    excess = result.steps[0]["joint_limit_excess"]
+    if past > 0:
+        assert result.status == "limits_exceeded", result.reason
+        assert LIMIT_TOLERANCE < excess < 1e-3, excess
+    else:
+        assert result.status == "ok", result.reason
+        assert excess <= LIMIT_TOLERANCE
