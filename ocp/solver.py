@@ -27,9 +27,16 @@ from pathlib import Path
 
 import casadi as ca
 
+MUMPS_OPTIONS = {"ipopt.mumps_pivot_order": 0, "ipopt.mumps_permuting_scaling": 0,
+                 "ipopt.mumps_scaling": 0}
+"""MUMPS with the AMD ordering and without its own scalings (IPOPT scales the NLP).
+MUMPS's automatic choices (order 7, scalings 7 and 77) took about twice as long per
+iteration on the cycle at N = 40 for the same iterates (docs/performance.md, "The
+linear solver")."""
+
 DEFAULT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                    "ipopt.tol": 1e-8, "ipopt.constr_viol_tol": 1e-10, "ipopt.max_iter": 1000,
-                   "ipopt.linear_solver": "mumps"}
+                   "ipopt.linear_solver": "mumps", **MUMPS_OPTIONS}
 """IPOPT's options for every climbot OCP (callers add to them, never remove)."""
 
 

@@ -230,10 +230,14 @@ def test_the_reduced_form_has_half_the_variables_and_the_same_solution():
     assert c.valid
     assert c.cost == pytest.approx(b.cost, rel=1e-7)
     sa, sb = c.trajectory.segments[0], b.trajectory.segments[0]
-    for name in ("q", "qd", "qdd", "u"):  # to the solver's tolerance, relative to each
+    # The same motion to the solver's tolerance, relative to each quantity's scale. J
+    # agrees to 1e-7, but the optimum is flat in some directions, and the re-solve moves
+    # along them: by 1.3e-5 of qdd's scale with MUMPS's AMD ordering (ocp.solver), by 6e-8
+    # with its automatic one. A wrong elimination moves them by percent.
+    for name in ("q", "qd", "qdd", "u"):
         scale = np.abs(getattr(sb, name)).max()
         diff = np.abs(getattr(sa, name) - getattr(sb, name)).max()
-        assert diff <= 1e-5 * max(1.0, scale), (name, diff, scale)
+        assert diff <= 5e-5 * max(1.0, scale), (name, diff, scale)
 
 
 def test_the_neighbourhood_starts_from_the_reference_schedule_if_the_relaxation_fails(
