@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from conftest import assert_picture
 from matplotlib.image import AxesImage
+from matplotlib.lines import Line2D
 
 import climbot.io.plots as plots
 from climbot.io.style import LIMB_COLOURS
@@ -265,28 +266,40 @@ def test_the_truss_explains_its_numbers_and_fits_the_paths(cycle, tmp_path):
 
 def test_the_animation_colours_each_limb_apart_from_the_chassis(cycle, tmp_path,
                                                                 monkeypatch):
-    from matplotlib.animation import FuncAnimation
-    frames = []
+    from matplotlib.figure import Figure
+    from PIL import Image
+    drawn = []  # every artist a frame draws over the still background, in order
+    original = Figure.draw_artist
 
-    class Recording(FuncAnimation):
-        def save(self, path, writer=None, **kw):
-            fig = self._fig
-            for n in (0, len(list(self.new_frame_seq())) - 1):
-                self._func(n)
-                fig.canvas.draw()
-                ax = fig.axes[0]
-                grips = [line for line in ax.lines if line.get_marker() in ("s", "o")
-                         and len(line.get_xdata()) == 1]
-                frames.append({"labels": (ax.get_xlabel(), ax.get_ylabel()),
-                               "holding": [g.get_marker() == "s" for g in grips[-3:]],
-                               "limbs": [line.get_color() for line in ax.lines
-                                         if line.get_linewidth() == 4][:3],
-                               "ylim": ax.get_ylim()})
-            plt.close(fig)
-            path.write_bytes(b"GIF89a")
-    monkeypatch.setattr("matplotlib.animation.FuncAnimation", Recording)
+    def recording(fig, artist):
+        if isinstance(artist, Line2D):
+            drawn.append({"marker": artist.get_marker(), "width": artist.get_linewidth(),
+                          "colour": artist.get_color(), "points": len(artist.get_xdata())})
+        elif isinstance(artist, plt.Text):
+            drawn.append({"text": artist.get_text(),
+                          "labels": (artist.axes.get_xlabel(), artist.axes.get_ylabel()),
+                          "ylim": artist.axes.get_ylim()})
+        return original(fig, artist)
+    monkeypatch.setattr(Figure, "draw_artist", recording)
     plots.animate_cycle(Trajectory(cycle.segments[:3]), Params(), tmp_path / "cycle.gif",
                         frames_per_step=3)
+    per_frame = [i for i, d in enumerate(drawn) if "text" in d]
+    assert len(per_frame) == 9  # three frames in each of three steps
+    frames = []
+    for end in (per_frame[0], per_frame[-1]):
+        lines = drawn[end - 6:end]
+        frames.append({"labels": drawn[end]["labels"], "ylim": drawn[end]["ylim"],
+                       "limbs": [d["colour"] for d in lines if d["width"] == 4],
+                       "holding": [d["marker"] == "s" for d in lines
+                                   if d["points"] == 1 and d["marker"] in ("s", "o")]})
+    assert drawn[per_frame[0]]["text"].startswith("step 1: a, b hold")
+    with Image.open(tmp_path / "cycle.gif") as gif:
+        assert gif.n_frames == 9 and gif.info["loop"] == 0
+        stills = []
+        for n in (0, 8):
+            gif.seek(n)
+            stills.append(np.asarray(gif.convert("RGB"), float))
+    assert np.abs(stills[0] - stills[1]).max() > 100  # the robot moves between them
     first, last = frames
     assert first["labels"] == ("x (m)", "y (m)")
     assert first["limbs"] == [LIMB_COLOURS[k] for k in "abc"]
