@@ -137,6 +137,22 @@ def test_worst_case_design_over_two_trusses_bounds_every_case():
     assert result.objective == pytest.approx(max(result.J), abs=1e-7)
     assert result.objective < max(r.cost for _, r in cases)
     assert all(p.robot.L2 == pytest.approx(result.design["robot.L2"]) for p in result.params)
+    # the design is stated to DESIGN_DECIMALS, and so are the robots solved at it
+    design = np.array([result.design[n] for n in space.free])
+    assert np.array_equal(space.stated(design), design)
+    assert all(p.robot.L2 == result.design["robot.L2"] for p in result.params)
+
+
+def test_designs_a_rounding_apart_key_the_same_records():
+    """IPOPT's designs of two rounds differ in their last digits (3e-12 m measured): stated,
+    they are one robot, so the searches at the design load each other's candidates."""
+    from ocp.search import candidate_key
+    design = np.array([0.0912345678912, 0.0987654321])
+    keys = {candidate_key(SPACE.apply(FREE, SPACE.stated(design + shift)), GAIT, OPTS,
+                          (0, 4), PAPER_PASSIVE) for shift in (0.0, 3e-12, -3e-12)}
+    assert len(keys) == 1
+    further = SPACE.apply(FREE, SPACE.stated(design + 2e-9))
+    assert candidate_key(further, GAIT, OPTS, (0, 4), PAPER_PASSIVE) not in keys
 
 
 @pytest.mark.slow

@@ -223,7 +223,7 @@ class DesignProblem:
                          np.max(np.maximum(G - ubg, 0.0), initial=0.0),
                          np.max(np.maximum(lbx - X, 0.0), initial=0.0),
                          np.max(np.maximum(X - ubx, 0.0), initial=0.0)))
-        design = X[self.y_slice] * self.scale
+        design = self.space.stated(X[self.y_slice] * self.scale)
         lam_y = lam_x[self.y_slice] / self.scale
         J = np.asarray(self.costs(X, P)).ravel().tolist()
         params, trajs, xs, lams, worst_dyn = self._cases_at(X, lam_x, lam_g, design, preps)

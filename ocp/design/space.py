@@ -22,6 +22,14 @@ DESIGN_PARAMETERS = {"robot.b": (0.1, 0.4), "robot.L1": (0.05, 0.2),
 """What may be free, with the default bounds, m."""
 OVER = ("mean", "worst")
 MASSES = ("follow", "fixed")
+DESIGN_DECIMALS = 9
+"""A solved design's parameters are rounded to this many decimals (1e-9 m, kg) before
+anything is solved or stored at it (`DesignSpace.stated`).  Two rounds whose designs
+differ by less (IPOPT's iterates differ in their last digits: 3e-12 m was measured) then
+key the same records, so the searches at the design load their candidates instead of
+solving them again; J moves by about |dJ/dθ|·5e-10, a thousandth of the fixed-design
+solve's REPRODUCE_TOL."""
+
 @dataclass(frozen=True)
 class DesignSpace:
     """The free parameters and their bounds.
@@ -84,6 +92,11 @@ class DesignSpace:
         spans = [given.get(n, DESIGN_PARAMETERS.get(n, (1.0, 2.0))) for n in names]
         return cls(names, tuple(s[0] for s in spans), tuple(s[1] for s in spans), masses,
                    stroke_rule)
+
+    def stated(self, values) -> np.ndarray:
+        """A solved design's values rounded to DESIGN_DECIMALS: the design that is then
+        solved, checked and stored (m, kg)."""
+        return np.round(np.asarray(values, float), DESIGN_DECIMALS)
 
     def values(self, params: Params) -> np.ndarray:
         """The free parameters' values in `params`, m."""
