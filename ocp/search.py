@@ -38,7 +38,7 @@ rerun loads what exists and solves only the rest.
 from __future__ import annotations
 
 import itertools
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -106,8 +106,9 @@ def _check_candidate(record: dict, arrays) -> None:
 
 
 def _save(store: RecordStore, key: str, record: dict, traj: Trajectory, x=None) -> None:
-    """A candidate's record and trajectory, with its decision vector x when given: the
-    relaxation's, which seeds the other solves of a resumed search."""
+    """A candidate's record and trajectory, with its decision vector x when given (the
+    relaxation's seeds the other solves of a resumed search; a candidate's starts a
+    caller's next solve of it, `SearchResult.xs`)."""
     arrays, meta = pack(traj)
     if x is not None:
         arrays["x"] = np.asarray(x)
@@ -133,8 +134,7 @@ def _solve_one(task: dict) -> tuple[dict, dict]:
     x0 = None if task["x0"] is None else np.asarray(task["x0"])
     res = problem.solve(tuple(task["schedule"]), params, gait, x0, objective=opts.objective)
     arrays, meta = pack(res.trajectory)
-    return _record(res, task["schedule"]), {"arrays": arrays, "meta": meta,
-                                             "x": res.x if task.get("want_x") else None}
+    return _record(res, task["schedule"]), {"arrays": arrays, "meta": meta, "x": res.x}
 
 
 def _traj_from(payload: dict) -> Trajectory:
@@ -158,6 +158,7 @@ class Search:
         self.folder = Path(folder) if folder is not None else None
         self.workers = workers
         self.results: dict[tuple, tuple[dict, Trajectory]] = {}
+        self.xs: dict[tuple, np.ndarray] = {}  # the decision vectors known, by schedule
         self.solved, self.loaded = 0, 0
         self.say = Progress(progress)
         self.steps = gait.steps[span[0]:span[1] + 1]
@@ -175,27 +176,34 @@ class Search:
 
     def _store(self, schedule, record, traj, x=None) -> None:
         self.results[schedule] = (record, traj)
+        if x is not None:
+            self.xs[schedule] = np.asarray(x)
         _save(self.store, self._key(schedule), record, traj, x)
 
-    def _task(self, schedule, x0, want_x=False) -> dict:
+    def _loaded(self, schedule, hit) -> None:
+        self.results[schedule] = hit[:2]
+        if hit[2] is not None:
+            self.xs[schedule] = np.asarray(hit[2])
+        self.loaded += 1
+
+    def _task(self, schedule, x0) -> dict:
         return {"params": self.params, "gait": self.gait, "opts": self.opts,
-                "span": self.span, "schedule": schedule, "x0": x0, "want_x": want_x}
+                "span": self.span, "schedule": schedule, "x0": x0}
 
     def solve_relaxation(self, need_x: bool) -> dict:
         """All six active in every step, from the baseline; its x seeds every other solve."""
         all_active = tuple("" for _ in self.steps)
         hit = self._cached(all_active)
         if hit is not None and (not need_x or hit[2] is not None or not hit[0]["valid"]):
-            self.results[all_active] = hit[:2]
+            self._loaded(all_active, hit)
             self.relaxation = hit[0]
             if hit[0]["valid"]:
                 self.x_relax = hit[2]
-            self.loaded += 1
             self.say(f"relaxation (all active): loaded, J = {hit[0]['J']:.5f}")
             return hit[0]
         self.say("relaxation (all six efforts active in every step): building and solving ...")
         seed = None if self.seed is None else self.seed.tolist()
-        record, payload = _solve_one(self._task(all_active, seed, want_x=True))
+        record, payload = _solve_one(self._task(all_active, seed))
         self.solved += 1
         self._store(all_active, record, _traj_from(payload), payload["x"])
         self.relaxation = record
@@ -205,7 +213,7 @@ class Search:
                  f"{record['iterations']} iterations, {record['solve_time_s']:.2f} s")
         return record
 
-    def solve_batch(self, schedules: list[tuple], want_x: bool = False,
+    def solve_batch(self, schedules: list[tuple],
                     phase: str = "candidates") -> list[dict]:
         """Records of `schedules` (loaded, or solved warm from the relaxation); `phase`
         names the batch in the progress."""
@@ -215,18 +223,18 @@ class Search:
                 continue
             hit = self._cached(s)
             if hit is not None:
-                self.results[s] = hit[:2]
-                self.loaded += 1
+                self._loaded(s, hit)
             else:
                 todo.append(s)
         if len(todo) < len(schedules):
             self.say(f"{len(schedules) - len(todo)} of {len(schedules)} candidates loaded from "
                      f"{self.folder}")
         x0 = None if self.x_relax is None else self.x_relax.tolist()
-        tasks = [self._task(s, x0, want_x) for s in todo]
+        tasks = [self._task(s, x0) for s in todo]
         with self.say.task(phase, len(tasks), concurrency(self.workers), "candidate") as bar:
             for task, (record, payload) in run_parallel(_solve_one, tasks, self.workers):
-                self._store(tuple(task["schedule"]), record, _traj_from(payload))
+                self._store(tuple(task["schedule"]), record, _traj_from(payload),
+                            payload["x"])
                 self.last_x = payload["x"]
                 self.solved += 1
                 flag = "  (not valid)" if not record["valid"] else ""
@@ -271,6 +279,9 @@ class SearchResult:
         solves, loaded: candidates solved in this run, and loaded from the records.
         seed_x: the decision vector that seeds a neighbour's search (the relaxation's,
             or the fixed schedule's), or None.
+        xs: schedule -> decision vector of each valid candidate whose x is known (every
+            one solved; a loaded one whose record holds it): a caller continues from a
+            candidate's own optimum instead of solving it again.
     """
 
     candidates: list
@@ -282,6 +293,7 @@ class SearchResult:
     solves: int
     loaded: int
     seed_x: object = None
+    xs: dict = field(default_factory=dict)
 
     @property
     def status(self) -> str:
@@ -361,7 +373,7 @@ def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
     if fixed is not None:
         order = [tuple(fixed)]
         search.x_relax = search.seed
-        search.solve_batch(order, want_x=True)
+        search.solve_batch(order)
     elif policy == "enumerate":
         order = _enumerate(search, opts.design_space)
     else:
@@ -379,7 +391,9 @@ def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
         trajectories={tuple(r["schedule"]): search.results[s][1]
                       for s, r in zip(order, records) if r["valid"]},
         policy="fixed" if fixed is not None else policy, solves=search.solved,
-        loaded=search.loaded, seed_x=search.x_relax if fixed is None else search.last_x)
+        loaded=search.loaded, seed_x=search.x_relax if fixed is None else search.last_x,
+        xs={tuple(r["schedule"]): search.xs[s] for s, r in zip(order, records)
+            if r["valid"] and s in search.xs})
 
 
 def _enumerate(search: Search, design_space: str) -> list[tuple]:

@@ -316,6 +316,12 @@ def test_search_resumes_from_its_records(tmp_path):
     assert len(files) == 2  # one record and its trajectory arrays
     second = run_search(PARAMS, GAIT, opts, (0, 0), tmp_path, fixed=("tau_e",), progress=None)
     assert second.solves == 0 and second.loaded == 1
+    # the candidate's decision vector comes back, solved or loaded: its own optimum
+    x = first.xs[("tau_e",)]
+    assert np.array_equal(second.xs[("tau_e",)], x)
+    prob = gait_problem(GAIT, 0, 0, opts, PARAMS.collision)
+    f, _ = prob.transcription.nlp_function(x, prob.p(PARAMS, GAIT))
+    assert float(f) == pytest.approx(first.best["J"], rel=1e-12)
     for suffix, cut in ((".npz", 100), (".json", 40)):  # truncated by a crash or a full disk
         path = next(tmp_path.glob(f"*{suffix}"))
         path.write_bytes(path.read_bytes()[:cut])

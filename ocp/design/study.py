@@ -204,20 +204,26 @@ def _starts(cases, opts: OCPOptions, out: Path, schedule, workers: int, say):
         sched = start.schedule
         found = run_search(params, gait, opts, span, out / "start" / name / "candidates",
                            workers, fixed=schedule, progress=None)
-        seed = None if schedule is not None else found.seed_x
-        res = gait_problem(gait, *span, opts, params.collision).solve(sched, params, gait,
-                                                                        seed)
-        if not res.valid:
-            raise DesignFailed(f"{name}: the starting robot's schedule {schedule_label(sched)}"
-                               f" did not solve again ({res.status})")
+        x = found.xs.get(tuple(sched))
+        if x is not None:
+            how = "the design starts from its solution"
+        else:  # its record predates the stored decision vectors
+            seed = None if schedule is not None else found.seed_x
+            res = gait_problem(gait, *span, opts, params.collision).solve(sched, params,
+                                                                            gait, seed)
+            if not res.valid:
+                raise DesignFailed(f"{name}: the starting robot's schedule "
+                                   f"{schedule_label(sched)} did not solve again "
+                                   f"({res.status})")
+            x = res.x
+            how = f"solved again from the relaxation as the design's start: J = {res.cost:.6f}"
         chosen = start.summary["best"]  # the search's best whose limbs keep apart
         start_cases.append(Case(name, params, gait, sched))
-        starts.append(res.x)
+        starts.append(x)
         start_J.append(chosen["J"])
         say(f"{name}: the starting robot's optimum: J = {chosen['J']:.6f} with "
             f"{schedule_label(sched)}, the schedule the design keeps"
-            + _set_aside(start.summary) + f"; solved again from the relaxation as the "
-            f"design's start: J = {res.cost:.6f}")
+            + _set_aside(start.summary) + f"; {how}")
     return start_cases, starts, start_J
 
 
@@ -346,9 +352,12 @@ def _check(problem: DesignProblem, result: DesignResult, out: Path, workers: int
         best = found.best
         std = gait_problem(c.gait, *span, opts, here.collision)
         others = []  # (J, schedule, x, where from): motions of this robot that may be better
-        if best is not None:
+        if best is not None and not _cheaper_coarse(best["J"], res.cost):
+            # no better motion (`_better_motion` reads its J alone): nothing to solve
+            others.append((best["J"], tuple(best["schedule"]), None, "search"))
+        elif best is not None:  # a motion to refine: its result, from its own optimum
             alt = std.solve(tuple(best["schedule"]), here, c.gait,
-                            None if fixed is not None else found.seed_x)
+                            found.xs.get(tuple(best["schedule"]), found.seed_x))
             if alt.valid:
                 others.append((alt.cost, tuple(best["schedule"]), alt, "search"))
         restart = std.solve(c.schedule, here, c.gait, result.x[i])  # IPOPT re-centred
@@ -412,6 +421,12 @@ def _resolved_motion(res, here: Params, case: Case, schedule: tuple, opts: OCPOp
     return res, between, clear, refined
 
 
+def _cheaper_coarse(J: float, design_J: float) -> bool:
+    """Whether a motion's coarse-mesh J is below the design's by BETTER_TOL: the motions
+    that `_better_motion` goes on to resolve."""
+    return bool(J < design_J * (1 - BETTER_TOL))
+
+
 def _better_motion(other: tuple, design_J: float, design_resolved_J: float, here: Params,
                    case: Case, opts: OCPOptions, out: Path, say) -> tuple[float, bool]:
     """Whether a check's best other motion (J, schedule, result, from) is better than the
@@ -422,7 +437,7 @@ def _better_motion(other: tuple, design_J: float, design_resolved_J: float, here
     because a coarse mesh can make a motion look cheaper by chattering, and a round
     started from it would be taken back by its resolution."""
     J, schedule, res, _ = other
-    if res is None or J >= design_J * (1 - BETTER_TOL):
+    if res is None or not _cheaper_coarse(J, design_J):
         return J, False
     motion, between, clear, _ = _resolved_motion(res, here, case, schedule, opts, out, say)
     if (here.collision.enabled and clear.crossing()) or not between["resolved"]:
