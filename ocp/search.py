@@ -9,9 +9,10 @@ effort is a bound), so a search costs solves, not builds.  Two policies:
     (∫ (u/u_ref)² dt) becomes passive.  Then improve by one-step flips: solve
     every schedule that differs from the incumbent in one step, and the
     schedule that makes every improving flip at once (the first per step),
-    move to the best if it is better, and repeat until no flip improves.  Every solve is
-    warm-started from the relaxation, so the result does not depend on
-    order, worker count or timing.  Should the relaxation fail, it starts from
+    move to the best if it is better, and repeat until no flip improves.  The rounding
+    and its flips go out as one batch (round 1 solves them whatever the rounding
+    gives), which keeps every worker busy.  Every solve is warm-started from the
+    relaxation, so the result does not depend on order, worker count or timing.  Should the relaxation fail, it starts from
     the gait's reference schedule instead, from the baseline guesses.
   * "enumerate": every combination of each step's candidates.  Exact over the
     design space; 2^5 = 32 schedules for the paper's cycle.  On the paper's
@@ -217,20 +218,22 @@ class Search:
                     phase: str = "candidates") -> list[dict]:
         """Records of `schedules` (loaded, or solved warm from the relaxation); `phase`
         names the batch in the progress."""
-        todo = []
+        todo, loaded = [], 0
         for s in schedules:
             if s in self.results:
                 continue
             hit = self._cached(s)
             if hit is not None:
                 self._loaded(s, hit)
+                loaded += 1
             else:
                 todo.append(s)
-        if len(todo) < len(schedules):
-            self.say(f"{len(schedules) - len(todo)} of {len(schedules)} candidates loaded from "
-                     f"{self.folder}")
+        if loaded:
+            self.say(f"{loaded} of {len(schedules)} candidates loaded from {self.folder}")
         x0 = None if self.x_relax is None else self.x_relax.tolist()
         tasks = [self._task(s, x0) for s in todo]
+        if not tasks:
+            return [self.results[s][0] for s in schedules]
         with self.say.task(phase, len(tasks), concurrency(self.workers), "candidate") as bar:
             for task, (record, payload) in run_parallel(_solve_one, tasks, self.workers):
                 self._store(tuple(task["schedule"]), record, _traj_from(payload),
@@ -429,7 +432,11 @@ def _local_search(search: Search, design_space: str, policy: str) -> list[tuple]
         search.say(f"the relaxation failed ({search.relaxation['status']}): starting "
                    f"from the reference schedule {schedule_label(incumbent)}")
     order = [incumbent]
-    search.solve_batch([incumbent], phase="candidates (the starting schedule)")
+    if policy == "neighbourhood":  # round 1 solves its flips whatever the start gives
+        search.solve_batch([incumbent] + _flips(per_step, incumbent, order),
+                           phase="candidates (the starting schedule and its one-step flips)")
+    else:
+        search.solve_batch([incumbent], phase="candidates (the starting schedule)")
     rounds = 0
     while policy == "neighbourhood":
         rounds += 1
@@ -443,14 +450,20 @@ def _local_search(search: Search, design_space: str, policy: str) -> list[tuple]
     return order
 
 
+def _flips(per_step: list, incumbent: tuple, order: list) -> list[tuple]:
+    """The incumbent's one-step flips not yet in order (all active in every step is the
+    relaxation, never a flip)."""
+    flips = [incumbent[:k] + (c,) + incumbent[k + 1:]
+             for k, cands in enumerate(per_step) for c in cands
+             if c != incumbent[k] and (c or any(incumbent[:k] + incumbent[k + 1:]))]
+    return [f for f in flips if f not in order]
+
+
 def _flip_round(search: Search, per_step: list, incumbent: tuple, order: list,
                 number: int = 1) -> tuple | None:
     """Solve every one-step flip of the incumbent not yet taken (appending to order), and
     their merge when several steps gain; the new incumbent, or None where none gains."""
-    flips = [incumbent[:k] + (c,) + incumbent[k + 1:]
-             for k, cands in enumerate(per_step) for c in cands
-             if c != incumbent[k] and (c or any(incumbent[:k] + incumbent[k + 1:]))]
-    flips = [f for f in flips if f not in order]
+    flips = _flips(per_step, incumbent, order)
     if not flips:
         return None
     order += flips
