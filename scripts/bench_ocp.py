@@ -1,7 +1,7 @@
 """Benchmark: climbot against rockit, whole process, side by side; and climbot's transcriptions.
 
     python scripts/bench_ocp.py [--repeat 3] [--json FILE] [--skip-rockit] [--skip-forms]
-                                [--skip-cycle]
+                                [--skip-cycle] [--collisions off|on]
 
 Part 1, the peer (issue 10).  In alternating subprocesses, `--repeat` times each:
   * step 1: `climbot optimise --step 1 --passive tau_e --collisions off` against
@@ -44,6 +44,10 @@ BEST_SCHEDULE = "tau_d,tau_e,tau_d,tau_d,tau_d"
 """The best schedule of the default truss (collisions off), by enumeration."""
 
 
+COLLISIONS = "off"
+"""climbot's --collisions in part 1 (--collisions)."""
+
+
 def run(cmd: list[str], env: dict) -> tuple[float, str]:
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
@@ -55,7 +59,7 @@ def run(cmd: list[str], env: dict) -> tuple[float, str]:
 
 def climbot(args: list[str], env: dict) -> dict:
     with tempfile.TemporaryDirectory() as out:
-        wall, _ = run(["climbot", "optimise", "--collisions", "off", "--no-animation",
+        wall, _ = run(["climbot", "optimise", "--collisions", COLLISIONS, "--no-animation",
                        "--no-fly", "--out", out, *args], env)
         summary = json.loads((Path(out) / "summary.json").read_text())
     best = summary["best"]
@@ -164,7 +168,7 @@ SKIP_ROCKIT = False
 
 
 def main(argv=None) -> int:
-    global SKIP_ROCKIT
+    global SKIP_ROCKIT, COLLISIONS
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", type=Path, default=None)
@@ -172,8 +176,12 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-forms", action="store_true")
     ap.add_argument("--skip-peer", action="store_true")
     ap.add_argument("--skip-cycle", action="store_true", help="step 1 only")
+    ap.add_argument("--collisions", choices=("off", "on"), default="off",
+                    help="climbot's collision model: off, as rockit's model (the matched "
+                         "problem), or on, climbot's default (its separating lines: more "
+                         "than rockit solves)")
     args = ap.parse_args(argv)
-    SKIP_ROCKIT = args.skip_rockit
+    SKIP_ROCKIT, COLLISIONS = args.skip_rockit, args.collisions
     result = {}
     if not args.skip_peer:
         result["peer"] = peer(args.repeat, not args.skip_cycle)
