@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from climbot.gait.schedules import PAPER_PASSIVE, schedule_label, schedules_for
@@ -13,13 +13,36 @@ from climbot.model.params import Params
 from climbot.model.trajectory import Trajectory
 from climbot.runtime.errors import InputError, SolveFailed
 from climbot.runtime.progress import Progress
-from climbot.runtime.store import RecordStore, atomic_write_json, atomic_write_text
+from climbot.runtime.store import RecordStore, atomic_write_json, atomic_write_text, record_key
 from climbot.sim.baseline import BaselineOptions, plan_baseline
 from ocp.problem import OCPOptions
 from ocp.refine import trusted_refined
 from ocp.search import SearchResult, gait_to_dict, run_search
 
 PICTURES = ("efforts.png", "cycle.gif")
+
+
+def cached_baseline(params: Params, opts: BaselineOptions, gait: Gait) -> Trajectory:
+    """`plan_baseline(params, opts, gait)`, kept on disk under the compiled libraries'
+    cache (climbot.runtime.compiled.cache_dir()/baselines), keyed by its arguments and the
+    code: a deterministic function of both, which the comparison with the paper's plan
+    needs on every run (about 1 s of a step-1 run's 2.4 s, in 6,600 casadi calls)."""
+    from climbot.model.params import params_to_dict
+    from climbot.runtime.compiled import cache_dir
+    from ocp.search import pack, unpack
+    store = RecordStore(cache_dir() / "baselines", "baseline")
+    key = record_key("baseline", params=params_to_dict(params), opts=asdict(opts),
+                     gait=gait_to_dict(gait), poses=gait.poses)
+    hit = store.load(key)
+    if hit is not None and hit[1] is not None:
+        try:
+            return unpack(hit[1], hit[0]["segments"])
+        except (KeyError, TypeError, ValueError):
+            store.discard(key, "does not hold a whole trajectory")
+    traj = plan_baseline(params, opts, gait)
+    arrays, meta = pack(traj)
+    store.save(key, {"segments": meta}, arrays)
+    return traj
 
 
 def pictures_for(choice: str, step: int | None, animate: bool = True) -> tuple[str, ...]:
@@ -77,7 +100,7 @@ class OptimiseResult:
         base_gait = self.gait.base()
         paper = is_paper_cycle(self.gait)
         variants = ("literal", "consistent") if paper else ("consistent",)
-        baselines = {v: plan_baseline(self.params, BaselineOptions(variant=v), base_gait)
+        baselines = {v: cached_baseline(self.params, BaselineOptions(variant=v), base_gait)
                      for v in variants}
         if paper:
             rows = comparison_rows(self.params, baselines, self.trajectory, list(self.steps),

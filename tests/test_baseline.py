@@ -1,6 +1,7 @@
 """The paper's cycle: quintic planner, pseudo-inverse, computed torque, both variants."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -156,3 +157,36 @@ def test_other_trusses_work_the_same_way():
     traj = plan_baseline(params, BaselineOptions("consistent", 51))
     assert traj.info["closure_error"]["chassis_position_m"] < 1e-12
     assert len(paper_gait(params).steps) == 5
+
+
+def test_the_comparisons_baseline_is_kept_on_disk_and_loads_as_planned(tmp_path, monkeypatch):
+    """`ocp.optimisation.cached_baseline`: the first call plans and stores the baseline,
+    the second loads the same arrays bit for bit without planning, another robot plans
+    its own, and a damaged record is set aside and planned again."""
+    import ocp.optimisation as optimisation
+    from climbot.sim.baseline import plan_baseline
+    monkeypatch.setenv("CLIMBOT_CACHE", str(tmp_path))
+    params, opts = Params(), BaselineOptions(variant="consistent")
+    gait = paper_gait(params)
+    planned = []
+
+    def counting(*args):
+        planned.append(args[0])
+        return plan_baseline(*args)
+    monkeypatch.setattr(optimisation, "plan_baseline", counting)
+    first = optimisation.cached_baseline(params, opts, gait)
+    second = optimisation.cached_baseline(params, opts, gait)
+    assert len(planned) == 1
+    for a, b in zip(first.segments, second.segments):
+        assert (a.step, a.grasping, a.passive) == (b.step, b.grasping, b.passive)
+        for name in ("t", "q", "qd", "qdd", "u"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    heavier = replace(params, robot=replace(params.robot, m_piston=3.0))
+    other = optimisation.cached_baseline(heavier, opts, paper_gait(heavier))
+    assert len(planned) == 2
+    assert not np.array_equal(other.segments[0].u, first.segments[0].u)
+    npz = next((tmp_path / "baselines").glob("*.npz"))
+    npz.write_bytes(npz.read_bytes()[:100])
+    optimisation.cached_baseline(params, opts, gait)
+    optimisation.cached_baseline(heavier, opts, paper_gait(heavier))
+    assert len(planned) == 3  # the damaged one planned again, the other loaded
