@@ -2,6 +2,7 @@
 
     python scripts/bench_ocp.py [--repeat 3] [--json FILE] [--skip-rockit] [--skip-forms]
                                 [--skip-cycle] [--collisions off|on]
+                                [--rockit-mumps automatic|climbot]
 
 Part 1, the peer (issue 10).  In alternating subprocesses, `--repeat` times each:
   * step 1: `climbot optimise --step 1 --passive tau_e --collisions off` against
@@ -46,6 +47,8 @@ BEST_SCHEDULE = "tau_d,tau_e,tau_d,tau_d,tau_d"
 
 COLLISIONS = "off"
 """climbot's --collisions in part 1 (--collisions)."""
+ROCKIT_MUMPS = "automatic"
+"""rockit's MUMPS settings (--rockit-mumps)."""
 
 
 def run(cmd: list[str], env: dict) -> tuple[float, str]:
@@ -72,7 +75,8 @@ def climbot(args: list[str], env: dict) -> dict:
 
 
 def rockit(problem: str, env: dict) -> dict:
-    wall, out = run([sys.executable, str(HERE / "rockit_peer.py"), problem], env)
+    wall, out = run([sys.executable, str(HERE / "rockit_peer.py"), problem, "--mumps",
+                     ROCKIT_MUMPS], env)
     res = json.loads(out.strip().splitlines()[-1])
     res["process_s"] = wall
     return res
@@ -168,7 +172,7 @@ SKIP_ROCKIT = False
 
 
 def main(argv=None) -> int:
-    global SKIP_ROCKIT, COLLISIONS
+    global SKIP_ROCKIT, COLLISIONS, ROCKIT_MUMPS
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", type=Path, default=None)
@@ -180,8 +184,12 @@ def main(argv=None) -> int:
                     help="climbot's collision model: off, as rockit's model (the matched "
                          "problem), or on, climbot's default (its separating lines: more "
                          "than rockit solves)")
+    ap.add_argument("--rockit-mumps", choices=("automatic", "climbot"), default="automatic",
+                    help="rockit's MUMPS settings: IPOPT's defaults, or climbot's "
+                         "(ocp.solver.MUMPS_OPTIONS), to compare the formulations alone")
     args = ap.parse_args(argv)
     SKIP_ROCKIT, COLLISIONS = args.skip_rockit, args.collisions
+    ROCKIT_MUMPS = args.rockit_mumps
     result = {}
     if not args.skip_peer:
         result["peer"] = peer(args.repeat, not args.skip_cycle)

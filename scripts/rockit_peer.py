@@ -96,7 +96,7 @@ def add_stage(ocp, stage, params, gait, k, passive, N, guess, margin_frac):
     return q, v, model
 
 
-def solve(problem: str, N: int, schedule: tuple) -> dict:
+def solve(problem: str, N: int, schedule: tuple, mumps: str = "automatic") -> dict:
     from rockit import Ocp
     params = Params(collision=CollisionModel(enabled=False))
     gait = paper_gait(params)
@@ -130,9 +130,11 @@ def solve(problem: str, N: int, schedule: tuple) -> dict:
                        == approach_angle(params, gait))
     else:
         ocp.subject_to(stage.at_tf(q) == configs[len(gait.steps)])
+    from ocp.solver import MUMPS_OPTIONS
     ocp.solver("ipopt", {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                          "ipopt.tol": 1e-8, "ipopt.linear_solver": "mumps", "expand": True,
-                         "error_on_fail": False})
+                         "error_on_fail": False,
+                         **(MUMPS_OPTIONS if mumps == "climbot" else {})})
     t0 = time.perf_counter()
     sol = ocp.solve()
     solve_s = time.perf_counter() - t0
@@ -151,11 +153,14 @@ def main(argv=None) -> int:
     ap.add_argument("problem", choices=("step", "cycle"))
     ap.add_argument("--N", type=int, default=40)
     ap.add_argument("--schedule", default=",".join(BEST_SCHEDULE))
+    ap.add_argument("--mumps", choices=("automatic", "climbot"), default="automatic",
+                    help="MUMPS's own ordering and scalings (IPOPT's defaults), or climbot's "
+                         "(ocp.solver.MUMPS_OPTIONS)")
     args = ap.parse_args(argv)
     schedule = tuple(s.strip() for s in args.schedule.split(","))
     if args.problem == "step":
         schedule = ("tau_e",) + schedule[1:]
-    print(json.dumps(solve(args.problem, args.N, schedule)))
+    print(json.dumps(solve(args.problem, args.N, schedule, args.mumps)))
     return 0
 
 
