@@ -81,6 +81,37 @@ def test_optimise_on_dask_gives_the_local_pools_result(cluster, tmp_path, capsys
     assert best_dask["J"] == best_local["J"]
 
 
+@pytest.mark.slow
+def test_pareto_on_dask_gives_the_local_pools_front(cluster, tmp_path, capsys):
+    """pareto's schedule search (N = 8, the cycle) on two local workers and on the
+    cluster: the same candidates to the last bit, so the same schedule and front; every
+    candidate but the relaxation (solved here) solved on the cluster."""
+    argv = ["pareto", "--points", "2", "--N", "8", "--collisions", "off"]
+
+    def solved_on_cluster():
+        prefix = cluster.scheduler.task_prefixes.get("on_dask_worker")  # dask drops the "_"
+        return 0 if prefix is None else prefix.state_counts["memory"]  # tasks done
+    assert main(argv + ["--workers", "2", "--out", str(tmp_path / "local")]) == 0
+    before = solved_on_cluster()
+    assert main(argv + ["--scheduler", cluster.scheduler_address,
+                        "--out", str(tmp_path / "dask")]) == 0
+    on_cluster = solved_on_cluster() - before
+    capsys.readouterr()
+
+    def front(folder):
+        summary = json.loads((folder / "pareto.json").read_text())
+        records = sorted((r["label"], r["status"], r["J"], r["iterations"]) for r in (
+            json.loads(p.read_text()) for p in (folder / "candidates").glob("*.json")))
+        points = [{k: v for k, v in p.items() if not k.endswith("time_s")}  # wall times
+                  for p in summary["points"]]
+        return summary["schedule"], points, records
+
+    local, remote = front(tmp_path / "local"), front(tmp_path / "dask")
+    assert len(local[2]) >= 5 and remote[2] == local[2]
+    assert remote[:2] == local[:2]
+    assert on_cluster == len(remote[2]) - 1
+
+
 def test_the_planners_transitions_on_dask_are_the_local_pools(cluster, tmp_path):
     """The planner's catalogue: home's transitions solved on two local workers and on the
     cluster give the same records (status, J, iterations, resolution) to the last bit.
