@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from climbot.gait.schedules import PAPER_PASSIVE, schedule_label, schedules_for
@@ -25,23 +25,33 @@ PICTURES = ("efforts.png", "cycle.gif")
 def cached_baseline(params: Params, opts: BaselineOptions, gait: Gait) -> Trajectory:
     """`plan_baseline(params, opts, gait)`, kept on disk under the compiled libraries'
     cache (climbot.runtime.compiled.cache_dir()/baselines), keyed by its arguments and the
-    code: a deterministic function of both, which the comparison with the paper's plan
-    needs on every run (about 1 s of a step-1 run's 2.4 s, in 6,600 casadi calls)."""
+    code (its arrays and its info, the same as planned): a deterministic function of
+    both, which the comparison with the paper's plan needs on every run (about 1 s of a
+    step-1 run's 2.4 s, in 6,600 casadi calls)."""
     from climbot.model.params import params_to_dict
     from climbot.runtime.compiled import cache_dir
     from ocp.search import pack, unpack
     store = RecordStore(cache_dir() / "baselines", "baseline")
     key = record_key("baseline", params=params_to_dict(params), opts=asdict(opts),
-                     gait=gait_to_dict(gait), poses=gait.poses)
+                     gait=gait_to_dict(gait), poses=gait.poses, truss=str(gait.truss),
+                     ends_cycle=[st.ends_cycle for st in gait.steps])
     hit = store.load(key)
     if hit is not None and hit[1] is not None:
         try:
-            return unpack(hit[1], hit[0]["segments"])
+            record, arrays = hit
+            loaded = unpack(arrays, record["segments"])
+            return Trajectory(tuple(replace(seg, info=info) for seg, info in
+                                    zip(loaded.segments, record["segment_info"], strict=True)),
+                              record["info"])
         except (KeyError, TypeError, ValueError):
             store.discard(key, "does not hold a whole trajectory")
     traj = plan_baseline(params, opts, gait)
     arrays, meta = pack(traj)
-    store.save(key, {"segments": meta}, arrays)
+    try:
+        store.save(key, {"segments": meta, "info": traj.info,
+                         "segment_info": [seg.info for seg in traj.segments]}, arrays)
+    except (OSError, TypeError, ValueError):  # a cache that cannot be written costs time only
+        pass
     return traj
 
 

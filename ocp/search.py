@@ -12,8 +12,9 @@ effort is a bound), so a search costs solves, not builds.  Two policies:
     move to the best if it is better, and repeat until no flip improves.  The rounding
     and its flips go out as one batch (round 1 solves them whatever the rounding
     gives), which keeps every worker busy.  Every solve is warm-started from the
-    relaxation, so the result does not depend on order, worker count or timing.  Should the relaxation fail, it starts from
-    the gait's reference schedule instead, from the baseline guesses.
+    relaxation, so the result does not depend on order, worker count or timing.
+    Should the relaxation fail, it starts from the gait's reference schedule instead,
+    from the baseline guesses.
   * "enumerate": every combination of each step's candidates.  Exact over the
     design space; 2^5 = 32 schedules for the paper's cycle.  On the paper's
     cycle the neighbourhood finds the schedule that enumeration finds

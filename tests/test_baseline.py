@@ -177,8 +177,9 @@ def test_the_comparisons_baseline_is_kept_on_disk_and_loads_as_planned(tmp_path,
     first = optimisation.cached_baseline(params, opts, gait)
     second = optimisation.cached_baseline(params, opts, gait)
     assert len(planned) == 1
-    for a, b in zip(first.segments, second.segments):
-        assert (a.step, a.grasping, a.passive) == (b.step, b.grasping, b.passive)
+    assert second.info == first.info and first.info
+    for a, b in zip(first.segments, second.segments, strict=True):
+        assert (a.step, a.grasping, a.passive, a.info) == (b.step, b.grasping, b.passive, b.info)
         for name in ("t", "q", "qd", "qdd", "u"):
             assert np.array_equal(getattr(a, name), getattr(b, name)), name
     heavier = replace(params, robot=replace(params.robot, m_piston=3.0))

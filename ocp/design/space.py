@@ -25,10 +25,11 @@ MASSES = ("follow", "fixed")
 DESIGN_DECIMALS = 9
 """A solved design's parameters are rounded to this many decimals (1e-9 m, kg) before
 anything is solved or stored at it (`DesignSpace.stated`).  Two rounds whose designs
-differ by less (IPOPT's iterates differ in their last digits: 3e-12 m was measured) then
-key the same records, so the searches at the design load their candidates instead of
-solving them again; J moves by about |dJ/dθ|·5e-10, a thousandth of the fixed-design
-solve's REPRODUCE_TOL."""
+differ by much less (IPOPT's iterates differ in their last digits: 3e-12 m was measured)
+then key the same records, unless a value straddles a rounding boundary (for 3e-12
+apart, about 3e-3 of the time per parameter), so the searches at the design load their
+candidates instead of solving them again; J moves by about |dJ/dθ|·5e-10, a thousandth
+of the fixed-design solve's REPRODUCE_TOL."""
 
 @dataclass(frozen=True)
 class DesignSpace:

@@ -207,7 +207,7 @@ def _starts(cases, opts: OCPOptions, out: Path, schedule, workers: int, say):
         x = found.xs.get(tuple(sched))
         if x is not None:
             how = "the design starts from its solution"
-        else:  # its record predates the stored decision vectors
+        else:  # defensive: every record this code stores holds its x
             seed = None if schedule is not None else found.seed_x
             res = gait_problem(gait, *span, opts, params.collision).solve(sched, params,
                                                                             gait, seed)
