@@ -317,3 +317,28 @@ def test_a_better_motion_counts_only_resolved(monkeypatch, coarse, resolved, cou
     assert calls == ([] if resolved is None else [("tau_d",) * 5])
     assert J == (coarse if resolved is None else
                  resolved if isinstance(resolved, float) else float("inf"))
+
+
+def test_the_design_starts_from_the_searchs_own_solution(tmp_path, monkeypatch):
+    """The start phase takes the chosen schedule's decision vector from the search
+    (`SearchResult.xs`) instead of solving it again: with the re-solve made to fail, it
+    still returns a start whose f is the J of the search's record of that schedule (the
+    coarse optimum, which the old re-solve reproduced; the starting J it reports is the
+    written motion's, refined)."""
+    from ocp.search import run_search
+    from climbot.runtime.progress import Progress
+    from ocp.design import study
+
+    def no_solve(*args, **kw):
+        raise AssertionError("the start phase solved its schedule again")
+    monkeypatch.setattr(study, "gait_problem", no_solve)
+    cases, starts, start_J = study._starts([("W=0.4", FREE, GAIT)], OPTS, tmp_path,
+                                           PAPER_PASSIVE, 1, Progress(None))
+    assert cases[0].schedule == PAPER_PASSIVE and np.isfinite(start_J[0])
+    monkeypatch.undo()
+    found = run_search(FREE, GAIT, OPTS, (0, 4), tmp_path / "start" / "W=0.4" / "candidates",
+                       fixed=PAPER_PASSIVE, progress=None)
+    assert found.solves == 0 and found.best["valid"]  # loaded: the record the start used
+    prob = gait_problem(GAIT, 0, 4, OPTS, FREE.collision)
+    f, _ = prob.transcription.nlp_function(starts[0], prob.p(FREE, GAIT))
+    assert float(f) == pytest.approx(found.best["J"], rel=1e-12)

@@ -308,6 +308,20 @@ def test_a_failed_solve_is_recorded_not_passed_off(tmp_path):
         assert record["valid"] is False and record["constraint_violation"] > 0
 
 
+def test_the_rounding_and_its_flips_are_one_batch(tmp_path):
+    """The neighbourhood search sends the rounded relaxation and its one-step flips out
+    together (round 1 solves them whatever the rounding gives): one batch of both, and
+    no later batch of round 1's flips."""
+    import io
+    stream = io.StringIO()
+    found = run_search(PARAMS, GAIT, OCPOptions(N=10, backend="sx"), (1, 1), tmp_path,
+                       progress=stream)
+    said = stream.getvalue()
+    assert len(found.candidates) == 2 and found.solves == 3  # with the relaxation
+    assert said.count("(the starting schedule and its one-step flips)") == 2, said
+    assert "search round 1: one-step flips" not in said, said
+
+
 def test_search_resumes_from_its_records(tmp_path):
     opts = OCPOptions(N=40)
     first = run_search(PARAMS, GAIT, opts, (0, 0), tmp_path, fixed=("tau_e",), progress=None)
