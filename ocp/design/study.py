@@ -204,26 +204,14 @@ def _starts(cases, opts: OCPOptions, out: Path, schedule, workers: int, say):
         sched = start.schedule
         found = run_search(params, gait, opts, span, out / "start" / name / "candidates",
                            workers, fixed=schedule, progress=None)
-        x = found.xs.get(tuple(sched))
-        if x is not None:
-            how = "the design starts from its solution"
-        else:  # defensive: every record this code stores holds its x
-            seed = None if schedule is not None else found.seed_x
-            res = gait_problem(gait, *span, opts, params.collision).solve(sched, params,
-                                                                            gait, seed)
-            if not res.valid:
-                raise DesignFailed(f"{name}: the starting robot's schedule "
-                                   f"{schedule_label(sched)} did not solve again "
-                                   f"({res.status})")
-            x = res.x
-            how = f"solved again from the relaxation as the design's start: J = {res.cost:.6f}"
+        x = found.xs[tuple(sched)]  # the chosen schedule is valid: its record holds x
         chosen = start.summary["best"]  # the search's best whose limbs keep apart
         start_cases.append(Case(name, params, gait, sched))
         starts.append(x)
         start_J.append(chosen["J"])
         say(f"{name}: the starting robot's optimum: J = {chosen['J']:.6f} with "
             f"{schedule_label(sched)}, the schedule the design keeps"
-            + _set_aside(start.summary) + f"; {how}")
+            + _set_aside(start.summary) + "; the design starts from its solution")
     return start_cases, starts, start_J
 
 
