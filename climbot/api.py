@@ -79,30 +79,32 @@ def optimise(scenario: Scenario, out, *, step: int | None = None, schedule=None,
 
 
 def plan_options(scenario: Scenario, to_height: float, unusable: str = "",
-                 large: bool = False, **rules):
+                 large: bool = False, start: str = "edges", **rules):
     """The `ocp.plan.PlanOptions` of a climb to `to_height` m, checked against the
     scenario's truss (`ocp.plan.check_goal`): the scenario's [plan] unusable sites and
     rules, with `unusable` ("POLE:HEIGHT,...") and the `rules` given (max_rise, c_window,
-    max_offset; None keeps the scenario's) on top."""
+    max_offset; None keeps the scenario's) on top; `start` is the sequence's initial
+    guess (`PlanOptions.start`)."""
     from climbot.gait.stance import parse_sites
     from ocp.plan import PlanOptions, check_goal
     h = scenario.params.truss.h
     settings = scenario.plan.with_flags(**rules)
     popts = PlanOptions(to_height, settings.sites(h) | parse_sites(unusable or "", h),
-                        settings.rules(), scenario.step_duration, large)
+                        settings.rules(), scenario.step_duration, large, start)
     check_goal(popts, scenario.params.truss)
     return popts
 
 
 def plan_climb(scenario: Scenario, to_height: float, out, *, unusable: str = "",
                cache=None, workers: int = 1, policy: str | None = None, progress=True,
-               pictures: tuple = (), large: bool = False):
+               pictures: tuple = (), large: bool = False, start: str = "edges"):
     """A climb to `to_height` m planned (which gripper moves where) and optimised.
 
     Args:
         unusable: sites no gripper may hold, "POLE:HEIGHT,..." (beside the scenario's).
         cache: a folder for the transition costs (None: memory only).
         pictures: of "efforts.png", "truss.png", "climb.gif".
+        start: the sequence's initial guess, "edges" or "baseline" (`PlanOptions.start`).
 
     Returns an `ocp.plan.PlanResult`.
 
@@ -111,7 +113,7 @@ def plan_climb(scenario: Scenario, to_height: float, out, *, unusable: str = "",
     """
     from ocp.plan import plan_climb as plan
     return plan(scenario.params, ocp_options(scenario), plan_options(scenario, to_height,
-                                                                     unusable, large),
+                                                                     unusable, large, start),
                 Path(out), None if cache is None else Path(cache), workers, policy,
                 progress, tuple(pictures))
 

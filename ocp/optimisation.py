@@ -143,8 +143,8 @@ class OptimiseResult:
 
 def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int | None = None,
              schedule: tuple | None = None, workers: int = 1, policy: str | None = None,
-             progress=True, pictures: tuple[str, ...] = PICTURES, extra: dict | None = None
-             ) -> OptimiseResult:
+             progress=True, pictures: tuple[str, ...] = PICTURES, extra: dict | None = None,
+             seed=None, start: str | None = None) -> OptimiseResult:
     """Optimise one step or the whole gait, check it, and write its files to out.
 
     Args:
@@ -157,6 +157,8 @@ def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int 
         pictures: which of PICTURES to draw (`pictures_for`); matplotlib is imported
             only when one is.
         extra: more entries for summary.json (a planner's search statistics).
+        seed, start: the relaxation's initial decision vector instead of the baseline's,
+            and its name in the candidates' keys (`ocp.search.run_search`).
 
     Raises:
         NoValidSolution: no candidate gave a valid solution (the candidates'
@@ -175,7 +177,7 @@ def optimise(params: Params, gait: Gait, opts: OCPOptions, out: Path, step: int 
     span = (step - 1, step - 1) if step is not None else (0, n - 1)
     say = Progress(progress)
     found = run_search(params, gait, opts, span, out / "candidates", workers, policy,
-                       fixed=schedule, progress=say)
+                       fixed=schedule, progress=say, seed=seed, start=start)
     steps = tuple(st.index for st in gait.steps[span[0]:span[1] + 1])
     summary_extra = {
         "steps_optimised": list(steps), "cycles": gait.cycles, "gait": gait_to_dict(gait),

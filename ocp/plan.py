@@ -34,7 +34,8 @@
    lowers an edge's J, as it does here, the path is the cheapest of resolved edges.
 4. **The sequence.**  The chosen transitions become an open gait
    (`build_gait(closed=False)`).  It is optimised as one OCP, with free switch
-   poses, and its passive joints are searched as `climbot optimise` does
+   poses, started from the path's edge motions (`stitched_start`; `PlanOptions.start`),
+   and its passive joints are searched as `climbot optimise` does
    (`ocp.optimisation.optimise`, which writes the docs/model.md files).  `plan.md`,
    `truss.png` and `climb.gif` are written beside them.
 """
@@ -71,6 +72,16 @@ from ocp.problem import OCPOptions, gait_problem
 EDGE_REFINEMENTS = 3
 """Doublings of N at most for a path edge whose motion is not resolved (N to 8N)."""
 
+SEQUENCE_STARTS = ("edges", "baseline")
+"""Initial guesses of the sequence OCP (`PlanOptions.start`), the default first."""
+
+STARTS_TEXT = {"edges": "the path's edge motions", "baseline": "the baseline"}
+
+EDGE_MOTION = ("q", "v", "a", "u", "lam")
+"""The arrays of an edge's motion kept with its record: at its 2N+1 collocation points,
+canonical q (m, rad), its rates v and a, efforts u (N, N·m) and grasp reactions lam (N),
+with the transition lowered to its lowest held site (`Transition.relative`)."""
+
 
 class UnreachableHeight(UnreachableError):
     """No stance that the rules and the unusable sites allow reaches the height."""
@@ -90,6 +101,9 @@ class PlanOptions:
         rules: the transitions considered (climbot.gait.stance.PlanRules).
         duration: seconds per step.
         large: allow a climb of more rungs than `climbot.runtime.caps.CAPS` does.
+        start: where the sequence OCP starts (its relaxation's initial guess): "edges",
+            the path's edge motions from the catalogue, stitched; or "baseline", the
+            consistent baseline through the stances' poses (`SEQUENCE_STARTS`).
     """
 
     to_height: float
@@ -97,6 +111,7 @@ class PlanOptions:
     rules: PlanRules = PlanRules()
     duration: float = 1.0
     large: bool = False
+    start: str = "edges"
 
     def __post_init__(self):
         h = self.to_height
@@ -112,6 +127,9 @@ class PlanOptions:
             raise InputError(f"duration = {self.duration!r} s is invalid: it must be > 0")
         if not isinstance(self.large, bool):
             raise InputError(f"large = {self.large!r} is invalid: give True or False")
+        if self.start not in SEQUENCE_STARTS:
+            raise InputError(f"start = {self.start!r} is invalid: use one of "
+                             f"{', '.join(SEQUENCE_STARTS)}", "start")
 
 
 @dataclass
@@ -257,15 +275,25 @@ def _check_transition(record: dict, arrays) -> None:
     if not (isinstance(record.get("J"), (int, float)) and isinstance(record.get("valid"), bool)
             and isinstance(record.get("resolved"), bool)):
         raise ValueError("no J, valid or resolved flag")
+    if record["valid"]:
+        missing = [name for name in EDGE_MOTION if arrays is None or name not in arrays]
+        if missing:
+            raise ValueError(f"a valid edge without its motion ({', '.join(missing)})")
+        rows = {len(arrays[name]) for name in EDGE_MOTION}
+        if len(rows) != 1 or rows.pop() != 2 * record["N"] + 1:
+            raise ValueError(f"the edge's motion is not at its 2N+1 = {2 * record['N'] + 1} "
+                             f"points")
 
 
 class TransitionCache:
-    """Transition costs, in memory and in a RecordStore (folder None: memory only)."""
+    """Transition costs, in memory and in a RecordStore (folder None: memory only), each
+    with its edge's motion (`EDGE_MOTION`) when it is valid."""
 
     def __init__(self, folder: Path | None, warn=None):
         self.folder = None if folder is None else Path(folder)
         self.store = RecordStore(self.folder, "transition", warn)
         self.memory: dict = {}
+        self.motions: dict = {}
 
     def get(self, key: str) -> dict | None:
         if key not in self.memory:
@@ -275,16 +303,28 @@ class TransitionCache:
             self.memory[key] = hit[0]
         return self.memory[key]
 
-    def put(self, key: str, record: dict) -> None:
+    def put(self, key: str, record: dict, motion: dict | None = None) -> None:
         self.memory[key] = record
-        self.store.save(key, record)
+        if motion is not None:
+            self.motions[key] = motion
+        self.store.save(key, record, motion)
+
+    def motion(self, key: str) -> dict | None:
+        """The edge's motion (`EDGE_MOTION` arrays), or None where none is kept."""
+        if key not in self.motions:
+            hit = self.store.load(key, _check_transition)
+            if hit is None or not hit[0]["valid"]:
+                return None
+            self.motions[key] = {name: hit[1][name] for name in EDGE_MOTION}
+        return self.motions[key]
 
 
-def _solve_transition(task: dict) -> dict:
-    """Worker: the J of one relative transition on `task["opts"]`' N (plain data back),
-    and whether its motion is resolved between the samples (`climbot.model.resolution`:
-    "resolved", its largest miss "q_miss", m or rad).  The guess is planned in the
-    coordinates of the second grasping motor's partition, else of the first's; where
+def _solve_transition(task: dict) -> tuple[dict, dict | None]:
+    """Worker: the record of one relative transition on `task["opts"]`' N (plain data):
+    its J, and whether its motion is resolved between the samples
+    (`climbot.model.resolution`: "resolved", its largest miss "q_miss", m or rad); and,
+    when it is valid, its motion (`EDGE_MOTION`), else None.  The guess is planned in
+    the coordinates of the second grasping motor's partition, else of the first's; where
     neither closes the chain all along, the edge has no guess and is dropped."""
     params, opts = task["params"], task["opts"]
     for gait in task["gaits"]:
@@ -298,13 +338,17 @@ def _solve_transition(task: dict) -> dict:
         return {"transition": task["label"], "J": float("nan"), "valid": False,
                 "status": "no_initial_guess", "iterations": 0, "solve_time_s": 0.0,
                 "solver": None, "message": why, "N": opts.N, "resolved": False,
-                "q_miss": None}
+                "q_miss": None}, None
     check = resolution(res.trajectory, params) if res.valid else None
+    motion = None
+    if res.valid:
+        values = problem.values(res.x, params, gait)
+        motion = {name: np.asarray(getattr(values, name)[0]) for name in EDGE_MOTION}
     return {"transition": task["label"], "J": res.cost, "valid": res.valid,
             "status": res.status, "iterations": res.iterations,
             "solve_time_s": res.solve_time, "solver": res.solver.as_dict() if res.solver else None,
             "N": opts.N, "resolved": bool(check and check["resolved"]),
-            "q_miss": None if check is None else check["q_miss"]}
+            "q_miss": None if check is None else check["q_miss"]}, motion
 
 
 class _EdgeCosts:
@@ -357,8 +401,8 @@ class _EdgeCosts:
             for task in tasks:
                 gait_problem(task["gaits"][0], 0, 0, self.opts, self.params.collision,
                              free_start=True)
-        for task, record in run_parallel(_solve_transition, tasks, self.workers):
-            self.cache.put(task["key"], record)
+        for task, (record, motion) in run_parallel(_solve_transition, tasks, self.workers):
+            self.cache.put(task["key"], record, motion)
             self.costs[by_key[task["key"]]] = record
             self.solved += 1
             if not record["valid"]:
@@ -387,8 +431,9 @@ class _EdgeCosts:
                 say(f"graph search: {rel} from ({rel.start}) is not resolved between its "
                     f"samples at N = {record['N']} (miss {record['q_miss']:.1e}): solving it "
                     f"at N = {n} ...")
-                record = _solve_transition({"params": self.params, "label": str(rel),
-                                            "opts": replace(base, N=n), "gaits": gaits})
+                record, motion = _solve_transition({"params": self.params, "label": str(rel),
+                                                    "opts": replace(base, N=n),
+                                                    "gaits": gaits})
                 tried.append(n)
                 if not record["valid"] or record["resolved"] or n == MAX_N:
                     break
@@ -398,7 +443,7 @@ class _EdgeCosts:
                                     f"(miss {record['q_miss']:.1e})"}
             record = {**record, "coarse": {k: coarse[k] for k in ("N", "J", "q_miss")}}
             self.cache.put(transition_key(self.params, self.opts, rel, self.popts.duration),
-                           record)
+                           record, motion if record["valid"] else None)
             self.costs[rel] = record
             self.refined.append({"transition": str(rel), "from": str(rel.start), "N": tried,
                                  "coarse_J": coarse["J"],
@@ -538,6 +583,34 @@ def plan_gait(params: Params, plan: GraphPlan, duration: float) -> Gait:
     return replace(gait, poses=tuple(tuple(reach.pose(s).tolist()) for s in stances))
 
 
+def stitched_start(params: Params, opts: OCPOptions, popts: PlanOptions, plan: GraphPlan,
+                   cache: TransitionCache, gait: Gait) -> np.ndarray | None:
+    """The sequence OCP's decision vector from its path's edge motions: each edge's, raised
+    by its lowest held site's height (chassis y, m), resampled onto the sequence's 2N+1
+    points of its step where the edge was resolved on another N, end to end (a switch
+    point takes the later step's value).  None when an edge's motion is not kept.
+
+    The edges' ends are free and their efforts all active, so the stitched motion is not
+    continuous at the switches; IPOPT starts from it as from any infeasible guess."""
+    from ocp.solution import Guess
+    problem = gait_problem(gait, 0, len(gait.steps) - 1, opts, params.collision)
+    guess = Guess([], [], [], [], [])
+    for t, n in zip(plan.transitions, problem.transcription.Ns):
+        rel, base = t.relative()
+        motion = cache.motion(transition_key(params, opts, rel, popts.duration))
+        if motion is None:
+            return None
+        for name in EDGE_MOTION:
+            values = np.asarray(motion[name], float)
+            s = np.linspace(0.0, 1.0, len(values))
+            values = np.column_stack([np.interp(np.linspace(0.0, 1.0, 2 * n + 1), s, col)
+                                      for col in values.T])
+            if name == "q":
+                values[:, 1] += base
+            getattr(guess, name).append(values)
+    return problem.pack(guess, params)
+
+
 PLAN_PICTURES = ("efforts.png", "truss.png", "climb.gif")
 
 
@@ -618,19 +691,26 @@ def plan_climb(params: Params, opts: OCPOptions, popts: PlanOptions, out: Path,
     check_goal(popts, params.truss)
     out = Path(out)
     say = Progress(progress)
-    graph_plan = search_graph(params, opts, popts, TransitionCache(cache_folder, say),
-                              workers, progress)
+    cache = TransitionCache(cache_folder, say)
+    graph_plan = search_graph(params, opts, popts, cache, workers, progress)
     say(f"plan: {len(graph_plan.transitions)} steps to ({graph_plan.goal}), edge costs sum to "
         f"{graph_plan.cost:.4f}; {graph_plan.expanded} stances expanded, "
         f"{graph_plan.solved} transitions solved, {graph_plan.cache_hits} cache hits")
     gait = plan_gait(params, graph_plan, popts.duration)
+    start, seed = popts.start, None
+    if start == "edges":
+        seed = stitched_start(params, opts, popts, graph_plan, cache, gait)
+        if seed is None:  # every valid record holds its motion (_check_transition)
+            say("plan: a path edge's motion is not in the transition cache: the sequence "
+                "starts from the baseline")
+            start = "baseline"
     extra = {"plan": {**graph_plan.as_dict(), "to_height": popts.to_height,
                       "unusable": sorted(str(s) for s in popts.unusable),
-                      "rules": asdict(popts.rules)}}
+                      "rules": asdict(popts.rules), "sequence_start": start}}
     optimised = optimise(params, gait, opts, out, workers=workers, policy=policy,
                          progress=say.child("sequence: "),
                          pictures=tuple(p for p in pictures if p == "efforts.png"),
-                         extra=extra)
+                         extra=extra, seed=seed, start=None if seed is None else start)
     result = PlanResult(graph_plan, optimised, popts, params, gait, tuple(pictures))
     result.write(out)
     return result
@@ -654,9 +734,10 @@ def plan_markdown(summary: dict, graph_plan: GraphPlan, popts: PlanOptions) -> s
         f"Goal stance: {p['goal']}. Unusable sites: "
         f"{', '.join(p['unusable']) or 'none'}.", "",
         table, "",
-        f"Sequence J = {summary['cycle']['J']:.6f} (one OCP, free switch poses, passive "
-        f"joints searched: {summary['search']['policy']}, {summary['search']['solves']} "
-        f"solves; IPOPT {best['status']}).",
+        f"Sequence J = {summary['cycle']['J']:.6f} (one OCP, free switch poses, started from "
+        f"{STARTS_TEXT[p['sequence_start']]}, passive joints searched: "
+        f"{summary['search']['policy']}, {summary['search']['solves']} solves; IPOPT "
+        f"{best['status']}).",
         f"The edge costs sum to {p['cost_lower_bound']:.6f}: each transition alone with both "
         f"ends free and all six efforts active, a lower bound on the sequence's J up to "
         f"local optimality.",

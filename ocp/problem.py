@@ -300,9 +300,24 @@ class GaitProblem:
 
     def _motion(self, x: np.ndarray, params: Params, gait: Gait, objective) -> Guess:
         """The configurations of a decision vector, as a Guess (q only)."""
+        return replace(self.values(x, params, gait, objective), v=[], a=[], u=[], lam=[])
+
+    def values(self, x: np.ndarray, params: Params, gait: Gait,
+               objective: Objective | None = None) -> Guess:
+        """A decision vector's values at each phase's 2N+1 points, as a Guess: q, v, a
+        (m, rad and their rates, canonical), u (N, N·m) and the grasp reactions (N)."""
         tr = self.transcription
-        qs = [q for q, *_ in tr.unpack(np.asarray(x, float), self.p(params, gait, objective))]
-        return Guess(qs, [], [], [], [])
+        ratings = np.array(params.limits.ratings())
+        per_phase = tr.unpack(np.asarray(x, float), self.p(params, gait, objective))
+        return Guess([q for q, *_ in per_phase], [v for _, v, *_ in per_phase],
+                     [a for _, _, a, *_ in per_phase], [w * ratings for *_, w, _ in per_phase],
+                     [r for *_, r in per_phase])
+
+    def pack(self, guess: Guess, params: Params) -> np.ndarray:
+        """The decision vector of a guess of this problem's phases (each (2N+1, ·) array
+        in the units of `values`), its separating lines set from its configurations."""
+        return pack_guess(self.transcription, guess, model_for(params), params.limits,
+                          params.collision)
 
     # --------------------------------------------------------------- solve
     def solve(self, passive: tuple, params: Params, gait: Gait,

@@ -69,10 +69,12 @@ def gait_to_dict(gait: Gait) -> dict:
 
 
 def candidate_key(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
-                  schedule: tuple) -> str:
+                  schedule: tuple, start: str | None = None) -> str:
+    """The record key of a schedule's solve; `start` names a search's own initial guess
+    (a planner's stitched edges), where it is not the baseline's."""
     return record_key("candidate", params=params_to_dict(params), gait=gait_to_dict(gait),
                       poses=gait.poses, opts=asdict(opts), span=list(span),
-                      schedule=list(schedule))
+                      schedule=list(schedule), **({"start": start} if start else {}))
 
 
 def _record(result, schedule) -> dict:
@@ -168,10 +170,12 @@ class Search:
         self.x_relax = None
         self.relaxation = None
         self.seed = None
+        self.start = None  # names the seed in the records' keys (run_search's `start`)
         self.last_x = None
 
     def _key(self, schedule) -> str:
-        return candidate_key(self.params, self.gait, self.opts, self.span, schedule)
+        return candidate_key(self.params, self.gait, self.opts, self.span, schedule,
+                             self.start)
 
     def _cached(self, schedule):
         return _load(self.store, self._key(schedule))
@@ -193,7 +197,8 @@ class Search:
                 "span": self.span, "schedule": schedule, "x0": x0}
 
     def solve_relaxation(self, need_x: bool) -> dict:
-        """All six active in every step, from the baseline; its x seeds every other solve."""
+        """All six active in every step, from the baseline or the seed; its x seeds every
+        other solve."""
         all_active = tuple("" for _ in self.steps)
         hit = self._cached(all_active)
         if hit is not None and (not need_x or hit[2] is not None or not hit[0]["valid"]):
@@ -203,8 +208,10 @@ class Search:
                 self.x_relax = hit[2]
             self.say(f"relaxation (all active): loaded, J = {hit[0]['J']:.5f}")
             return hit[0]
-        self.say("relaxation (all six efforts active in every step): building and solving ...")
         seed = None if self.seed is None else self.seed.tolist()
+        origin = "the baseline" if seed is None else f"the {self.start or 'given'} start"
+        self.say(f"relaxation (all six efforts active in every step): building and solving "
+                 f"from {origin} ...")
         record, payload = _solve_one(self._task(all_active, seed))
         self.solved += 1
         self._store(all_active, record, _traj_from(payload), payload["x"])
@@ -352,7 +359,8 @@ def trusted(found: SearchResult, params: Params) -> Trusted:
 
 def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
                folder: Path | None, workers: int = 1, policy: str | None = None,
-               fixed: tuple | None = None, progress=True, seed=None) -> SearchResult:
+               fixed: tuple | None = None, progress=True, seed=None,
+               start: str | None = None) -> SearchResult:
     """The search policy: every command that chooses passive schedules calls this.
 
     Args:
@@ -364,6 +372,9 @@ def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
         progress: see `climbot.runtime.progress.Progress`.
         seed: a decision vector to start the relaxation (or the fixed schedule) from,
             instead of the consistent baseline (a sweep's continuation).
+        start: a name for the seed, keyed with every candidate's record, where the seed
+            is not determined by what the key holds already (a plan's stitched edges);
+            None where it is (a sweep keys its own points).
 
     Long because: the one search every study calls: the problem and the span, then
     one keyword per choice a caller makes.
@@ -374,6 +385,7 @@ def run_search(params: Params, gait: Gait, opts: OCPOptions, span: tuple,
         raise InputError(f"policy = {policy!r} is invalid: use one of {', '.join(POLICIES)}")
     search = Search(params, gait, opts, span, folder, workers, progress)
     search.seed = None if seed is None else np.asarray(seed)
+    search.start = start
     if fixed is not None:
         order = [tuple(fixed)]
         search.x_relax = search.seed

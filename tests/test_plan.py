@@ -346,3 +346,85 @@ def test_the_rounding_policy_solves_the_relaxation_and_its_rounding_only():
     assert found.solves == 2 and found.policy == "rounding"
     assert len(found.candidates) == 1 and found.best["valid"]
     assert found.best["J"] >= found.relaxation["J"] - 1e-9
+
+
+def test_the_sequence_starts_from_its_edges_motions_raised_to_their_rungs():
+    """`stitched_start` puts each path edge's motion, lowered to its own rung in the
+    catalogue, back at its height on the sequence's points: the sequence's first guess
+    is then each edge's optimum, not the baseline.  The path rises (its later edges are
+    stored lowered by a rung or more), and one edge was resolved on 2N: it is resampled
+    onto the N of the others."""
+    from dataclasses import fields
+
+    from ocp.plan import (EDGE_MOTION, GraphPlan, plan_gait, stitched_start, transition_gait,
+                          transition_key)
+    from ocp.problem import baseline_guess, gait_problem
+    from ocp.solution import Guess
+    from climbot.sim.baseline import PlanningError
+    opts, popts, reach = OCPOptions(N=6), PlanOptions(0.2), Reach(PARAMS)
+    graph = reachable_graph(PARAMS, PlanOptions(0.2), reach)
+    path, stance = [], HOME  # up the graph, always to the stance whose lowest site is highest
+    while not stance.reaches(0.2):
+        t = max(graph[stance], key=lambda t: (t.end.base, sum(s.height for s in
+                                                              t.end.held().values()), str(t)))
+        path.append(t)
+        stance = t.end
+    bases = [t.relative()[1] for t in path]
+    assert max(bases) >= H - 1e-9
+    cache, motions = TransitionCache(None), []
+    for k, t in enumerate(path):
+        rel, _ = t.relative()
+        n = 2 * opts.N if k == 1 else opts.N
+        for ref in (1, 0):
+            try:
+                g = baseline_guess(PARAMS, transition_gait(PARAMS, reach, rel, 1.0, ref), 0,
+                                   0, ("",), n)
+                break
+            except PlanningError:
+                continue
+        motion = {name: getattr(g, name)[0] for name in EDGE_MOTION}
+        motions.append(motion)
+        cache.put(transition_key(PARAMS, opts, rel, 1.0), {"J": 1.0, "valid": True,
+                                                         "resolved": True, "N": n}, motion)
+    plan = GraphPlan(path, [1.0] * len(path), float(len(path)), stance, 0, len(graph), 0, 0)
+    gait = plan_gait(PARAMS, plan, 1.0)
+    seed = stitched_start(PARAMS, opts, popts, plan, cache, gait)
+    got = gait_problem(gait, 0, len(path) - 1, opts, PARAMS.collision).values(seed, PARAMS, gait)
+    assert {f.name for f in fields(Guess)} == set(EDGE_MOTION)
+    for k, (t, motion) in enumerate(zip(path, motions)):
+        stride = len(motion["q"]) // (2 * opts.N)
+        last = len(path) - 1
+        points = slice(0, None if k == last else -1)  # a switch point is the next edge's
+        for name in EDGE_MOTION:
+            want = np.array(motion[name][::stride])
+            if name == "q":
+                want[:, 1] += bases[k]
+            np.testing.assert_allclose(getattr(got, name)[k][points], want[points],
+                                       atol=1e-9, err_msg=f"edge {k + 1} ({t}): {name}")
+
+
+def test_a_valid_edge_record_without_its_motion_is_set_aside_not_trusted(tmp_path):
+    """The sequence starts from its edges' motions, so a valid transition record is whole
+    only with its motion at its 2N+1 points; one without (or on other points) is set
+    aside and solved again.  A failed edge needs none.  The sequence's candidates started
+    from the edges are keyed apart from those started from the baseline."""
+    from ocp.plan import EDGE_MOTION
+    from ocp.search import candidate_key
+    from climbot.gait.steps import paper_gait
+    warned = []
+    cache = TransitionCache(tmp_path, warned.append)
+    good = {name: np.zeros((13, cols)) for name, cols in zip(EDGE_MOTION, (9, 9, 9, 6, 4))}
+    record = {"J": 1.0, "valid": True, "resolved": True, "N": 6}
+    cache.put("whole", record, good)
+    cache.put("bare", record)
+    cache.put("short", record, {**good, "u": np.zeros((12, 6))})
+    cache.put("failed", {**record, "valid": False})
+    fresh = TransitionCache(tmp_path, warned.append)
+    assert fresh.get("whole") == record and fresh.motion("whole")["lam"].shape == (13, 4)
+    assert fresh.get("failed") is not None and fresh.motion("failed") is None
+    assert fresh.get("bare") is None and fresh.get("short") is None
+    assert len(warned) == 2 and all("set aside" in w for w in warned)
+    gait = paper_gait(PARAMS)
+    keys = {candidate_key(PARAMS, gait, OCPOptions(), (0, 4), ("",) * 5, start)
+            for start in (None, "edges")}
+    assert len(keys) == 2

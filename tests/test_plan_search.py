@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import math
 
+import numpy as np
 import pytest
 
 import ocp.plan as plan
@@ -37,6 +38,15 @@ def synthetic(label: str, salt: str, N: int = 6, coarse: bool = False) -> dict:
             "valid": valid, "status": "Solve_Succeeded" if valid else "Infeasible",
             "iterations": 0, "solve_time_s": 0.0, "solver": None, "N": N,
             "resolved": resolved, "q_miss": 1e-6 if resolved else 1e-2}
+
+
+def synthetic_solve(label: str, salt: str, N: int = 6, coarse: bool = False):
+    """What _solve_transition returns for that record: it, and a motion of zeros at the
+    2N+1 points where it is valid."""
+    rec = synthetic(label, salt, N, coarse)
+    motion = ({name: np.zeros((2 * N + 1, cols)) for name, cols in
+               zip(plan.EDGE_MOTION, (9, 9, 9, 6, 4))} if rec["valid"] else None)
+    return rec, motion
 
 
 def exhaustive(graph: dict, cost, height: float) -> float:
@@ -69,7 +79,8 @@ def graph():
 
 @pytest.mark.parametrize("salt", ["a", "b", "c", "d"])
 def test_the_search_finds_the_exhaustive_optimum(monkeypatch, tmp_path, graph, salt):
-    monkeypatch.setattr(plan, "_solve_transition", lambda task: synthetic(task["label"], salt))
+    monkeypatch.setattr(plan, "_solve_transition", lambda task: synthetic_solve(task["label"],
+                                                                              salt))
     monkeypatch.setattr(plan, "transition_gait", lambda *args: None)  # no OCP: no guess
     monkeypatch.setattr(plan, "reachable_graph", lambda *args: graph)
     height = HEIGHT
@@ -101,7 +112,7 @@ def test_a_path_edge_that_chatters_is_solved_again_until_the_path_is_resolved(
 
     def solve(task):
         solves.append((task["label"], task["opts"].N))
-        return synthetic(task["label"], salt, task["opts"].N, coarse=True)
+        return synthetic_solve(task["label"], salt, task["opts"].N, coarse=True)
     monkeypatch.setattr(plan, "_solve_transition", solve)
     monkeypatch.setattr(plan, "transition_gait", lambda *args: None)
     monkeypatch.setattr(plan, "reachable_graph", lambda *args: graph)

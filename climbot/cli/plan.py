@@ -32,6 +32,10 @@ def add_parser(sub) -> None:
     collisions_arg(p)
     policy_arg(p, "the sequence's passive-joint search: neighbourhood (default), "
                   "enumerate, or rounding (two solves, for long climbs)")
+    p.add_argument("--start", default="edges", choices=("edges", "baseline"),
+                   help="the sequence OCP's initial guess: the path's edge motions from the "
+                        "catalogue, stitched (default), or the baseline through the stances' "
+                        "poses")
     p.add_argument("--max-rise", type=int, default=None,
                    help="rungs gripper a or b may rise in one step (default 2, or [plan])")
     p.add_argument("--c-window", type=int, default=None,
@@ -55,7 +59,7 @@ def run(args) -> int:
     opts = ocp_options(scenario)
     popts = plan_options(scenario, args.to_height, args.unusable, args.large,
                          max_rise=args.max_rise, c_window=args.c_window,
-                         max_offset=args.max_offset)
+                         max_offset=args.max_offset, start=args.start)
     check_workers(args.workers)
     check_fly(args)
     writable_folder(args.out)
