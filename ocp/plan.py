@@ -2,7 +2,8 @@
 
 1. **The stance graph** (`climbot.gait.stance`).  Nodes are stances, with the chassis
    pose free.  Edges are transitions that `PlanRules` allow onto usable sites,
-   where both stances have a pose within the limits (`Reach`).  Before any OCP
+   where both stances have a pose within the limits and, under a planar collision
+   model, one whose limbs do not cross (`Reach`).  Before any OCP
    is solved, a breadth-first pass over this graph checks that some stance
    reaches the height.  If none does, `UnreachableHeight` names the highest stance
    that can be reached and the unusable site above it.
@@ -149,6 +150,8 @@ class GraphPlan:
         search_time_s: wall seconds of the graph search.
         refined: the path edges solved again on finer meshes because their motion was not
             resolved between the samples: each one's meshes, coarse and final J.
+        pruned: relative transitions dropped before any OCP because one of their stances
+            is crossed (`climbot.gait.stance.Reach.crossed`).
     """
 
     transitions: list
@@ -162,13 +165,14 @@ class GraphPlan:
     failed: list = field(default_factory=list)
     search_time_s: float = 0.0
     refined: list = field(default_factory=list)
+    pruned: int = 0
 
     def as_dict(self) -> dict:
         return {"cost_lower_bound": self.cost, "goal": str(self.goal),
                 "states_expanded": self.expanded, "stances_in_graph": self.stances,
                 "transitions_solved": self.solved, "cache_hits": self.cache_hits,
                 "transitions_failed": self.failed, "search_time_s": self.search_time_s,
-                "edges_refined": self.refined,
+                "edges_refined": self.refined, "transitions_pruned": self.pruned,
                 "transitions": [{"limb": t.limb, "from": str(t.release) if t.release else None,
                                  "to": str(t.target), "grasping": t.grasping,
                                  "edge_J": c} for t, c in zip(self.transitions, self.costs)]}
@@ -478,7 +482,9 @@ def search_graph(params: Params, opts: OCPOptions, popts: PlanOptions,
     say(f"plan to {popts.to_height:g} m (N = {opts.N}, collisions "
         f"{'on' if params.collision.enabled else 'off'}, unusable "
         f"{', '.join(map(str, sorted(popts.unusable))) or 'none'}, {workers} worker(s)): "
-        f"{len(graph)} stances reachable, {sum(map(len, graph.values()))} transitions")
+        f"{len(graph)} stances reachable, {sum(map(len, graph.values()))} transitions; "
+        f"{len(reach.pruned)} relative transitions dropped before any OCP, their limbs "
+        f"crossing at a stance")
     edges = _EdgeCosts(params, opts, popts, cache, reach, workers)
     to_solve = edges.uncached(graph)
     say(f"graph search: at most {len(graph)} stances to expand (the reachable graph) and "
@@ -508,7 +514,7 @@ def search_graph(params: Params, opts: OCPOptions, popts: PlanOptions,
             f"(all listed in plan.md): {first}{', ...' if len(edges.failed) > 3 else ''}")
     return GraphPlan(path, costs_on, done["dist"][stance], stance, len(done["stances"]),
                      len(graph), edges.solved, edges.hits, edges.failed,
-                     time.perf_counter() - t0, edges.refined)
+                     time.perf_counter() - t0, edges.refined, len(reach.pruned))
 
 
 def _dijkstra(graph: dict, edges: "_EdgeCosts", popts: PlanOptions, stances, say,
@@ -743,7 +749,9 @@ def plan_markdown(summary: dict, graph_plan: GraphPlan, popts: PlanOptions) -> s
         f"local optimality.",
         f"Graph search: {p['stances_in_graph']} stances reachable, {p['states_expanded']} "
         f"expanded, {p['transitions_solved']} transitions solved, {p['cache_hits']} from the "
-        f"cache, {len(p['transitions_failed'])} failed; {p['search_time_s']:.1f} s.", ""]
+        f"cache, {len(p['transitions_failed'])} failed; {p['search_time_s']:.1f} s. "
+        f"{p['transitions_pruned']} transitions were dropped before any OCP: at one of "
+        f"their stances two limbs cross in every pose found.", ""]
     if p["edges_refined"]:
         lines += ["Path edges solved again because their motion was not resolved between "
                   "the samples (on twice the intervals, and again, until it was; an edge "

@@ -428,3 +428,86 @@ def test_a_valid_edge_record_without_its_motion_is_set_aside_not_trusted(tmp_pat
     keys = {candidate_key(PARAMS, gait, OCPOptions(), (0, 4), ("",) * 5, start)
             for start in (None, "edges")}
     assert len(keys) == 2
+
+
+def _poses_within_limits(params, stance, step=0.01, turn_deg=2.0):
+    """Every chassis pose (x, y, psi) of a grid that holds the stance's three sites within
+    the strokes and motor ranges, with each limb's axis (vertex, gripper): the limbs are
+    straight, so the chassis pose fixes them.  Geometry of its own (docs/model.md), not
+    climbot's model functions."""
+    from climbot.model.params import VERTEX_ANGLES
+    rob, lim = params.robot, params.limits
+    W = params.truss.W
+    x, y, psi = np.meshgrid(np.arange(-0.3, W + 0.3, step), np.arange(-0.4, 0.6, step),
+                            np.arange(-np.pi, np.pi, np.radians(turn_deg)), indexing="ij")
+    x, y, psi = x.ravel(), y.ravel(), psi.ravel()
+    ok = np.ones(x.shape, bool)
+    axes = {}
+    for k in "abc":
+        alpha = VERTEX_ANGLES[k]
+        r = rob.b / np.sqrt(3.0)
+        vx, vy = x + r * np.cos(psi + alpha), y + r * np.sin(psi + alpha)
+        gx, gy = stance.site(k).position(params.truss)
+        length = np.hypot(gx - vx, gy - vy)
+        d_lo, d_hi = lim.stroke(margin=True)
+        d = length - rob.L1 - rob.L2
+        lo, hi = lim.motor_range(k, margin=True)
+        phi = np.arctan2(gy - vy, gx - vx) - psi
+        phi = lo + np.mod(phi - lo, 2 * np.pi)  # the turn in [lo, lo + 2 pi)
+        ok &= (d >= d_lo) & (d <= d_hi) & (phi <= hi)
+        axes[k] = (np.stack([vx, vy], 1), np.array([gx, gy]))
+    return ok, axes
+
+
+def _cross(p1, p2, q1, q2):
+    """Segments p1-p2 and q1-q2 meet (per row; p2, q2 may be one point)."""
+    def side(a, b, c):
+        return np.sign((b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1])
+                       - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0]))
+    p2, q2 = np.broadcast_to(p2, p1.shape), np.broadcast_to(q2, q1.shape)
+    return ((side(p1, p2, q1) != side(p1, p2, q2)) & (side(q1, q2, p1) != side(q1, q2, p2)))
+
+
+def test_a_stance_whose_limbs_must_cross_is_dropped_before_any_ocp(monkeypatch):
+    """c below b on b's own pole, with a on the other pole: in every chassis pose that holds
+    the three sites within the limits, c's limb crosses a's or b's (a grid of 1 cm and 2
+    degrees over the poses, independent of `Reach`).  Under the planar collision model no
+    OCP can reach it, so `Reach` calls it crossed and the graph drops the transitions into
+    it; with collisions off they stay.  A stance with limbs apart in some pose is kept:
+    the grid finds one whose limbs keep the collision gap."""
+    from dataclasses import replace as dc_replace
+
+    from climbot.model.collision import segment_distance
+    crossed = Stance(s("0:0"), s("1:0.1"), s("1:0"))
+    apart = Stance(s("0:0"), s("1:0.1"), s("0:0.2"))
+    for stance, must_cross in ((crossed, True), (apart, False)):
+        ok, axes = _poses_within_limits(PARAMS, stance)
+        assert ok.sum() > 100, stance  # the grid holds the stance in many poses
+        meets = np.zeros(ok.shape, bool)
+        for i, j in (("a", "b"), ("a", "c"), ("b", "c")):
+            meets |= _cross(axes[i][0], axes[i][1], axes[j][0], axes[j][1])
+        if must_cross:
+            assert not np.any(ok & ~meets)
+        else:
+            free = np.flatnonzero(ok & ~meets)
+            gaps = [min(segment_distance(axes[i][0][n], axes[i][1], axes[j][0][n],
+                                         axes[j][1])[0]
+                        for i, j in (("a", "b"), ("a", "c"), ("b", "c"))) for n in free]
+            assert max(gaps) >= PARAMS.collision.limb_gap
+        assert Reach(PARAMS).crossed(stance) == must_cross
+    into = Transition(Stance(s("0:0"), s("1:0.1"), s("0:0.1")), "c", s("1:0"))
+    assert into.end == crossed
+    reach = Reach(PARAMS)
+    assert not reach.feasible(into) and reach.pruned == {into.relative()[0]}
+    assert not reach.feasible(Transition(crossed, "c", s("0:0.1")))
+    loose = Params(collision=dc_replace(PARAMS.collision, enabled=False))
+    assert Reach(loose).feasible(into)
+    graph = reachable_graph(PARAMS, PlanOptions(0.2), Reach(PARAMS))
+    assert crossed not in graph and all(not Reach(PARAMS).crossed(st) for st in graph)
+    assert into.start in graph and into not in graph[into.start]
+    # crossed means crossed in every pose found: one pose with the limbs apart keeps it
+    calls = iter(range(100))
+    monkeypatch.setattr(Reach, "_clearance", lambda self, q: 0.0 if next(calls) else 0.1)
+    assert not Reach(PARAMS).crossed(apart)
+    monkeypatch.setattr(Reach, "_clearance", lambda self, q: 0.0)
+    assert Reach(PARAMS).crossed(apart)

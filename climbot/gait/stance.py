@@ -18,8 +18,9 @@ alone.  With the chassis pose free in a stance, a body move changes no stance:
 the switch poses of the sequence OCP absorb it.
 
 `Reach` decides with IPOPT (`climbot.gait.steps`'s nearest-pose problem) whether a
-stance has a pose within the strokes and motor ranges.  It caches poses by
-relative stance.
+stance has a pose within the strokes and motor ranges, and, under a planar collision
+model, whether in every pose it finds two limbs cross.  It caches poses by relative
+stance.
 """
 
 from __future__ import annotations
@@ -205,6 +206,10 @@ def transitions(stance: Stance, rules: PlanRules, h: float, usable=lambda site: 
     return out
 
 
+CROSSED = 1e-9
+"""m: limb axes closer than this meet (`Reach.crossed`)."""
+
+
 class Reach:
     """Which stances have a pose, and that pose: one per relative stance, cached.
 
@@ -217,6 +222,13 @@ class Reach:
     upright home pose at a's and b's lower site: from one seed alone, the nearest
     pose can hang the chassis below its grippers.
     A stance with c free must have a and b at one height: it is home raised.
+
+    A stance is *crossed* when, in every pose found, two limbs' axes meet (their
+    distance is below `CROSSED`, 1 nm).  Under a planar collision model no limb may
+    pass another, so no OCP reaches or leaves such a stance, and `feasible` drops its
+    transitions before any is solved (`pruned`).  The test is that of the poses found
+    from the seeds, not a proof over every pose; on the default robot and truss it
+    drops 16 of the 18 transitions whose OCPs fail, and none that succeeds.
     """
 
     def __init__(self, params: Params):
@@ -224,25 +236,34 @@ class Reach:
         self._poses: dict = {}
         self._solver = None
         self.calls = 0
+        self.pruned: set = set()  # the relative transitions dropped as crossed
 
     def pose(self, stance: Stance) -> np.ndarray | None:
         """The stance's pose (9,), or None when none lies within the limits."""
         rel, base = stance.relative()
-        if rel not in self._poses:
-            self._poses[rel] = self._solve(rel)
-        q = self._poses[rel]
+        q = self._entry(rel)[0]
         if q is None:
             return None
         q = q.copy()
         q[1] += base
         return q
 
-    def _solve(self, rel: Stance) -> np.ndarray | None:
+    def crossed(self, stance: Stance) -> bool:
+        """Two limbs' axes meet in every pose found for the stance (see the class doc)."""
+        return self._entry(stance.relative()[0])[1]
+
+    def _entry(self, rel: Stance) -> tuple:
+        if rel not in self._poses:
+            self._poses[rel] = self._solve(rel)
+        return self._poses[rel]
+
+    def _solve(self, rel: Stance) -> tuple[np.ndarray | None, bool]:
+        """(the chosen pose or None, whether the stance is crossed)."""
         held = rel.held()
         if "c" not in held:
             if held["a"].height != held["b"].height:
-                return None
-            return home_pose(self.params, lift=held["a"].height)
+                return None, False
+            return home_pose(self.params, lift=held["a"].height), False
         if self._solver is None:
             self._solver = _nearest_pose_solver(self.params)
             self._model = model_for(self.params)
@@ -265,8 +286,12 @@ class Reach:
                 if self._solver.stats()["success"] and viol < 1e-9:
                     q = np.asarray(sol["x"]).ravel()
                     far = float(np.sum(((q - upright) * POSE_SCALE) ** 2))
-                    found.append((self._clearance(q) < gap, round(far, 9), lift, k, q))
-        return min(found, key=lambda f: f[:4])[4] if found else None
+                    clear = self._clearance(q)
+                    found.append((clear < gap, round(far, 9), lift, k, q, clear))
+        if not found:
+            return None, False
+        return (min(found, key=lambda f: f[:4])[4],
+                all(f[5] < CROSSED for f in found))
 
     def _pointed(self, seed: np.ndarray, held: dict, lo, hi) -> np.ndarray:
         """The seed with every limb turned from its vertex towards its site."""
@@ -287,7 +312,15 @@ class Reach:
         return min(segment_distance(*axes[i], *axes[j])[0] for i, j in LIMB_PAIRS)
 
     def feasible(self, t: Transition) -> bool:
-        return self.pose(t.start) is not None and self.pose(t.end) is not None
+        """Both stances have a pose within the limits and, under a planar collision model,
+        neither is crossed (a transition dropped for that is added to `pruned`)."""
+        if self.pose(t.start) is None or self.pose(t.end) is None:
+            return False
+        col = self.params.collision
+        if col.enabled and col.planar and (self.crossed(t.start) or self.crossed(t.end)):
+            self.pruned.add(t.relative()[0])
+            return False
+        return True
 
 
 def highest(stances) -> Stance:
