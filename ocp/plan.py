@@ -73,6 +73,12 @@ from ocp.problem import OCPOptions, gait_problem
 EDGE_REFINEMENTS = 3
 """Doublings of N at most for a path edge whose motion is not resolved (N to 8N)."""
 
+LONG_CLIMB = 6
+"""Steps above which a sequence's passive joints are searched by "rounding" (the
+relaxation and its rounding, two solves) unless a policy is given: each round of the
+default's one-step flips costs a solve per step.  On the 9-step climb to 0.5 m both
+policies chose one schedule, J 11.864084, in 110 s and 223 s warm."""
+
 SEQUENCE_STARTS = ("edges", "baseline")
 """Initial guesses of the sequence OCP (`PlanOptions.start`), the default first."""
 
@@ -679,6 +685,9 @@ def plan_climb(params: Params, opts: OCPOptions, popts: PlanOptions, out: Path,
                progress=True, pictures: tuple[str, ...] = PLAN_PICTURES) -> PlanResult:
     """Plan a climb to `popts.to_height`, optimise it as one OCP, write its files.
 
+    `policy` None searches the sequence's passive joints by `optimise`'s default, or by
+    "rounding" for a climb of more than LONG_CLIMB steps.
+
     Writes into `out`: trajectory.csv and summary.json (docs/model.md; the summary's "plan"
     holds the graph search's counts), candidates/ (the sequence's schedule search),
     plan.md, and the chosen `pictures`.
@@ -713,6 +722,10 @@ def plan_climb(params: Params, opts: OCPOptions, popts: PlanOptions, out: Path,
     extra = {"plan": {**graph_plan.as_dict(), "to_height": popts.to_height,
                       "unusable": sorted(str(s) for s in popts.unusable),
                       "rules": asdict(popts.rules), "sequence_start": start}}
+    if policy is None and len(gait.steps) > LONG_CLIMB:
+        policy = "rounding"
+        say(f"plan: {len(gait.steps)} steps, more than {LONG_CLIMB}: the passive joints are "
+            f"searched by rounding (give --policy neighbourhood for the one-step flips)")
     optimised = optimise(params, gait, opts, out, workers=workers, policy=policy,
                          progress=say.child("sequence: "),
                          pictures=tuple(p for p in pictures if p == "efforts.png"),

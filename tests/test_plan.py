@@ -511,3 +511,32 @@ def test_a_stance_whose_limbs_must_cross_is_dropped_before_any_ocp(monkeypatch):
     assert not Reach(PARAMS).crossed(apart)
     monkeypatch.setattr(Reach, "_clearance", lambda self, q: 0.0)
     assert Reach(PARAMS).crossed(apart)
+
+
+@pytest.mark.parametrize("steps, given, searched", [(7, None, "rounding"), (6, None, None),
+                                                    (7, "neighbourhood", "neighbourhood")])
+def test_a_long_climb_searches_its_passive_joints_by_rounding(monkeypatch, tmp_path, steps,
+                                                             given, searched):
+    """Above LONG_CLIMB steps, a plan given no policy takes the fast one; a given policy
+    is kept."""
+    import ocp.optimisation
+    import ocp.plan as plan
+    graph = reachable_graph(PARAMS, PlanOptions(0.5), Reach(PARAMS))
+    path, stance = [], HOME
+    while len(path) < steps:  # any chain of the graph's edges from home
+        t = min(graph[stance], key=lambda t: (-t.end.base, str(t)))
+        path.append(t)
+        stance = t.end
+    assert plan.LONG_CLIMB == 6
+    monkeypatch.setattr(plan, "search_graph", lambda *args, **kw: plan.GraphPlan(
+        path, [1.0] * steps, float(steps), stance, 0, len(graph), 0, 0))
+    seen = []
+
+    def optimise(params, gait, opts, out, **kw):
+        seen.append((len(gait.steps), kw["policy"]))
+        raise RuntimeError("stop here")
+    monkeypatch.setattr(ocp.optimisation, "optimise", optimise)
+    with pytest.raises(RuntimeError, match="stop here"):
+        plan.plan_climb(PARAMS, OCPOptions(N=4), PlanOptions(0.5, start="baseline"), tmp_path,
+                        None, policy=given, progress=False)
+    assert seen == [(steps, searched)]

@@ -30,8 +30,9 @@ def add_parser(sub) -> None:
     workers_arg(p, "processes for the solves", scheduler=True)
     n_arg(p)
     collisions_arg(p)
-    policy_arg(p, "the sequence's passive-joint search: neighbourhood (default), "
-                  "enumerate, or rounding (two solves, for long climbs)")
+    policy_arg(p, "the sequence's passive-joint search: neighbourhood (the default up to "
+                  "6 steps), enumerate, or rounding (two solves; the default for longer "
+                  "climbs)")
     p.add_argument("--start", default="edges", choices=("edges", "baseline"),
                    help="the sequence OCP's initial guess: the path's edge motions from the "
                         "catalogue, stitched (default), or the baseline through the stances' "
