@@ -79,7 +79,7 @@ def optimise(scenario: Scenario, out, *, step: int | None = None, schedule=None,
 
 
 def plan_options(scenario: Scenario, to_height: float, unusable: str = "",
-                 large: bool = False, start: str = "edges", **rules):
+                 large: bool = False, start: str = "baseline", **rules):
     """The `ocp.plan.PlanOptions` of a climb to `to_height` m, checked against the
     scenario's truss (`ocp.plan.check_goal`): the scenario's [plan] unusable sites and
     rules, with `unusable` ("POLE:HEIGHT,...") and the `rules` given (max_rise, c_window,
@@ -97,14 +97,14 @@ def plan_options(scenario: Scenario, to_height: float, unusable: str = "",
 
 def plan_climb(scenario: Scenario, to_height: float, out, *, unusable: str = "",
                cache=None, workers: int = 1, policy: str | None = None, progress=True,
-               pictures: tuple = (), large: bool = False, start: str = "edges"):
+               pictures: tuple = (), large: bool = False, start: str = "baseline"):
     """A climb to `to_height` m planned (which gripper moves where) and optimised.
 
     Args:
         unusable: sites no gripper may hold, "POLE:HEIGHT,..." (beside the scenario's).
         cache: a folder for the transition costs (None: memory only).
         pictures: of "efforts.png", "truss.png", "climb.gif".
-        start: the sequence's initial guess, "edges" or "baseline" (`PlanOptions.start`).
+        start: the sequence's initial guess, "baseline" or "edges" (`PlanOptions.start`).
 
     Returns an `ocp.plan.PlanResult`.
 

@@ -35,8 +35,8 @@
    lowers an edge's J, as it does here, the path is the cheapest of resolved edges.
 4. **The sequence.**  The chosen transitions become an open gait
    (`build_gait(closed=False)`).  It is optimised as one OCP, with free switch
-   poses, started from the path's edge motions (`stitched_start`; `PlanOptions.start`),
-   and its passive joints are searched as `climbot optimise` does
+   poses, started from the baseline or from the path's edge motions (`stitched_start`;
+   `PlanOptions.start`), and its passive joints are searched as `climbot optimise` does
    (`ocp.optimisation.optimise`, which writes the docs/model.md files).  `plan.md`,
    `truss.png` and `climb.gif` are written beside them.
 """
@@ -79,7 +79,7 @@ relaxation and its rounding, two solves) unless a policy is given: each round of
 default's one-step flips costs a solve per step.  On the 9-step climb to 0.5 m both
 policies chose one schedule, J 11.864084, in 110 s and 223 s warm."""
 
-SEQUENCE_STARTS = ("edges", "baseline")
+SEQUENCE_STARTS = ("baseline", "edges")
 """Initial guesses of the sequence OCP (`PlanOptions.start`), the default first."""
 
 STARTS_TEXT = {"edges": "the path's edge motions", "baseline": "the baseline"}
@@ -108,9 +108,11 @@ class PlanOptions:
         rules: the transitions considered (climbot.gait.stance.PlanRules).
         duration: seconds per step.
         large: allow a climb of more rungs than `climbot.runtime.caps.CAPS` does.
-        start: where the sequence OCP starts (its relaxation's initial guess): "edges",
-            the path's edge motions from the catalogue, stitched; or "baseline", the
-            consistent baseline through the stances' poses (`SEQUENCE_STARTS`).
+        start: where the sequence OCP starts (its relaxation's initial guess):
+            "baseline", the consistent baseline through the stances' poses; or "edges",
+            the path's edge motions from the catalogue, stitched (`SEQUENCE_STARTS`).
+            Both reached the same optimum on the 0.5 and 1.0 m climbs, the baseline
+            in 85 and 84 iterations against 97 and 108 (docs/commands/plan.md).
     """
 
     to_height: float
@@ -118,7 +120,7 @@ class PlanOptions:
     rules: PlanRules = PlanRules()
     duration: float = 1.0
     large: bool = False
-    start: str = "edges"
+    start: str = "baseline"
 
     def __post_init__(self):
         h = self.to_height

@@ -33,10 +33,10 @@ def add_parser(sub) -> None:
     policy_arg(p, "the sequence's passive-joint search: neighbourhood (the default up to "
                   "6 steps), enumerate, or rounding (two solves; the default for longer "
                   "climbs)")
-    p.add_argument("--start", default="edges", choices=("edges", "baseline"),
-                   help="the sequence OCP's initial guess: the path's edge motions from the "
-                        "catalogue, stitched (default), or the baseline through the stances' "
-                        "poses")
+    p.add_argument("--start", default="baseline", choices=("baseline", "edges"),
+                   help="the sequence OCP's initial guess: the baseline through the stances' "
+                        "poses (default), or the path's edge motions from the catalogue, "
+                        "stitched")
     p.add_argument("--max-rise", type=int, default=None,
                    help="rungs gripper a or b may rise in one step (default 2, or [plan])")
     p.add_argument("--c-window", type=int, default=None,
