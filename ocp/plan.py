@@ -68,6 +68,7 @@ from climbot.runtime.progress import Progress
 from climbot.runtime.store import RecordStore, atomic_write_text, record_key
 from climbot.sim.baseline import PlanningError
 from ocp.problem import OCPOptions, gait_problem
+from ocp.refine import refine_backend
 
 
 EDGE_REFINEMENTS = 3
@@ -429,7 +430,6 @@ class _EdgeCosts:
         on 2N, 4N, ... intervals (at most EDGE_REFINEMENTS doublings and MAX_N), in this
         process: its cost becomes the first resolved solve's J, and the edge is dropped
         when none is.  The record replaces the coarse one in the cache."""
-        base = replace(self.opts, backend="sx") if self.opts.backend == "auto" else self.opts
         for t in path:
             rel, _ = t.relative()
             coarse = self.costs[rel]
@@ -444,7 +444,9 @@ class _EdgeCosts:
                     f"samples at N = {record['N']} (miss {record['q_miss']:.1e}): solving it "
                     f"at N = {n} ...")
                 record, motion = _solve_transition({"params": self.params, "label": str(rel),
-                                                    "opts": replace(base, N=n),
+                                                    "opts": replace(
+                                                        self.opts, N=n, backend=refine_backend(
+                                                            self.opts.backend, (n,))),
                                                     "gaits": gaits})
                 tried.append(n)
                 if not record["valid"] or record["resolved"] or n == MAX_N:

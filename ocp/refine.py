@@ -21,9 +21,13 @@ that is not is never written as a result by the commands that call this.
 A refined solve starts from the last motion resampled; should it fail (a coarse motion
 that chatters is a poor start), it is solved again from the consistent baseline.
 
-The refined solves use the interpreted "sx" backend where the options say "auto": each
-mesh is a new NLP, and gcc's build of one (about a minute for a cycle) costs more than
-interpreting its few solves.
+The refined solves are interpreted where the options say "auto" (`refine_backend`):
+each mesh is a new NLP, and gcc's build of one (about a minute for a cycle) costs more
+than interpreting its few solves.  Up to SX_INTERVALS intervals in all they use one
+flat "sx" graph; above, the "mx" graph of mapped point functions, whose memory does
+not grow with the mesh: the 16-step climb to 1.0 m refined on 800 intervals held
+2.71 GB on "sx" (51 s build, 64 s solve) and 0.50 GB on "mx" (4 s, 176 s), at the same
+J to 1e-12.
 
 Each refined solve is kept in the caller's record store, keyed by the problem, the mesh,
 the schedule and its start, so that a rerun loads it (`refined_key`); an interrupted or
@@ -56,6 +60,9 @@ MAX_ROUNDS = 4
 """Refinement rounds at most (each one solve on a new mesh)."""
 REFINED_SCHEDULES = 3
 """Schedules refined at most, in order of J, before a command says none could be."""
+SX_INTERVALS = 300
+"""Intervals in all up to which a refined solve is one flat SX graph (`refine_backend`):
+about 3.4 MB each (1.60 GB at 440, 2.71 GB at 800), so 300 stays near 1 GB."""
 
 
 @dataclass(frozen=True)
@@ -180,6 +187,15 @@ def _solve_kept(problem, store, key_of, schedule, params, gait, x0, objective) -
     return result
 
 
+def refine_backend(backend: str, mesh) -> str:
+    """The backend of a refined solve on `mesh` (intervals per step) where the options
+    name `backend`: "auto" is "sx" up to SX_INTERVALS intervals in all, else "mx"
+    (module doc); any other is kept."""
+    if backend != "auto":
+        return backend
+    return "sx" if sum(mesh) <= SX_INTERVALS else "mx"
+
+
 def refine(params: Params, gait: Gait, opts: OCPOptions, span: tuple, schedule: tuple,
            traj: Trajectory, tolerance: float = TOLERANCE, say=None,
            store: RecordStore | None = None) -> Refined:
@@ -200,7 +216,6 @@ def refine(params: Params, gait: Gait, opts: OCPOptions, span: tuple, schedule: 
     res = resolution(traj, params, tolerance)
     rounds: list = []
     result = None
-    base = replace(opts, backend="sx") if opts.backend == "auto" else opts
     for _ in range(MAX_ROUNDS):
         if res["resolved"]:
             return Refined(True, result, traj, res, mesh, rounds)
@@ -212,7 +227,7 @@ def refine(params: Params, gait: Gait, opts: OCPOptions, span: tuple, schedule: 
         if say is not None:  # a solve on a fine mesh can take minutes
             say(f"refinement: solving on the mesh {list(new)} from the last motion ...")
         t0 = time.perf_counter()
-        on_mesh = replace(base, mesh=new)
+        on_mesh = replace(opts, backend=refine_backend(opts.backend, new), mesh=new)
         problem = gait_problem(gait, *span, on_mesh, params.collision)
         built = time.perf_counter() - t0
         x0 = pack_guess(problem.transcription, resample(traj, params, new), model_for(params),

@@ -196,3 +196,28 @@ def test_a_refined_solve_that_fails_from_the_motion_starts_again_from_the_baseli
     assert second["start"] == "the consistent baseline" and second["valid"]
     assert ref.resolved, ref.reason
 
+
+
+def test_a_large_refined_mesh_is_solved_on_mx_with_the_same_result(cycle, monkeypatch):
+    """Above SX_INTERVALS intervals in all, an "auto" refinement builds the "mx" graph,
+    whose memory does not grow with the mesh, not the flat SX one; both give one motion.
+    Here the bound is lowered below the N = 10 cycle's refined mesh."""
+    import ocp.refine
+    from ocp.refine import refine, refine_backend
+    assert refine_backend("auto", (60,) * 5) == "sx" and refine_backend("auto", (61,) * 5) == "mx"
+    assert refine_backend("compiled", (400,) * 5) == "compiled"
+    built = []
+    real = ocp.refine.gait_problem
+
+    def spy(*args, **kw):
+        problem = real(*args, **kw)
+        built.append(problem.transcription.backend)
+        return problem
+    monkeypatch.setattr(ocp.refine, "gait_problem", spy)
+    flat = refine(PARAMS, GAIT, OCPOptions(N=10), (0, 4), SCHEDULE, cycle)
+    monkeypatch.setattr(ocp.refine, "SX_INTERVALS", 50)
+    mapped = refine(PARAMS, GAIT, OCPOptions(N=10), (0, 4), SCHEDULE, cycle)
+    assert built[:len(flat.rounds)] == ["sx"] * len(flat.rounds)
+    assert built[len(flat.rounds):] == ["mx"] * len(mapped.rounds)
+    assert mapped.resolved and mapped.mesh == flat.mesh
+    assert mapped.result.cost == pytest.approx(flat.result.cost, rel=1e-7)
