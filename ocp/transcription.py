@@ -899,8 +899,9 @@ def _compile_nlp(nlp: dict, compiler: str, folder: Path, library: Path) -> None:
             os.chdir(here)
         source = Path(tmp) / "climbot_nlp.c"
         target = Path(tmp) / library.name
-        proc = subprocess.run([compiler, *NLP_FLAGS, str(source), "-o", str(target), "-lm"],
-                              capture_output=True, text=True)
+        memory = GCC_MEMORY_FLAGS if "gcc" in Path(compiler).name else ()
+        proc = subprocess.run([compiler, *NLP_FLAGS, *memory, str(source), "-o", str(target),
+                               "-lm"], capture_output=True, text=True)
         if proc.returncode != 0:
             raise RuntimeError(f"compiling the NLP failed:\n{proc.stderr[-2000:]}")
         os.replace(target, library)
@@ -908,6 +909,12 @@ def _compile_nlp(nlp: dict, compiler: str, folder: Path, library: Path) -> None:
 
 NLP_FLAGS = ("-O1", "-fPIC", "-shared")
 """Compiler flags of a compiled NLP (part of its cache key)."""
+
+GCC_MEMORY_FLAGS = ("--param", "ggc-min-expand=10", "--param", "ggc-min-heapsize=32768")
+"""gcc's garbage collector run earlier and more often: they change when cc1 frees memory,
+not the code it generates (GCC's manual), so they are not part of the key.  The 16-step
+climb's NLP compiled in 115 s with cc1 at 1.02 GB at most, against 119 s and 1.60 GB
+without them, and solved to the same J in the same 84 iterations."""
 
 BACKENDS = ("auto", "sx", "mx", "compiled")
 

@@ -171,13 +171,22 @@ def test_sx_and_mx_backends_build_the_same_nlp():
 
 @pytest.mark.slow
 def test_the_compiled_backend_solves_the_same_nlp(monkeypatch, tmp_path):
-    """The MX graph's generated C, compiled with gcc, gives the SX backend's solution."""
+    """The MX graph's generated C, compiled with gcc, gives the SX backend's solution.
+    gcc is run with its collector's memory settings, which the cache key leaves out."""
     monkeypatch.setenv("CLIMBOT_CACHE", str(tmp_path))
+    monkeypatch.setenv("CC", "gcc")
     sx = problem_for((1,), OCPOptions(N=10, backend="sx")).solve(("tau_e",), PARAMS, GAIT)
+    commands = []
+    run = collocation.subprocess.run
+    monkeypatch.setattr(collocation.subprocess, "run",
+                        lambda cmd, **kw: commands.append(cmd) or run(cmd, **kw))
     compiled = GaitProblem(GAIT, 0, 0, OCPOptions(N=10, backend="compiled"),
                            PARAMS.collision)
     res = compiled.solve(("tau_e",), PARAMS, GAIT)
+    monkeypatch.setattr(collocation.subprocess, "run", run)
     assert list((tmp_path / "nlp").glob("nlp_*.so"))  # it really was compiled
+    (gcc,) = [cmd for cmd in commands if cmd[0] == "gcc"]
+    assert " ".join(collocation.GCC_MEMORY_FLAGS) in " ".join(gcc)
     assert sx.valid and res.valid
     assert res.cost == pytest.approx(sx.cost, rel=1e-7)
     # the same motion; the separating lines of limbs far apart are free within the gap,
