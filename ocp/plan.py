@@ -68,7 +68,7 @@ from climbot.runtime.progress import Progress
 from climbot.runtime.store import RecordStore, atomic_write_text, record_key
 from climbot.sim.baseline import PlanningError
 from ocp.problem import OCPOptions, gait_problem
-from ocp.refine import refine_backend
+from ocp.refine import interpolate, refine_backend
 
 
 EDGE_REFINEMENTS = 3
@@ -608,7 +608,7 @@ def stitched_start(params: Params, opts: OCPOptions, popts: PlanOptions, plan: G
 
     The edges' ends are free and their efforts all active, so the stitched motion is not
     continuous at the switches; IPOPT starts from it as from any infeasible guess."""
-    from ocp.solution import Guess
+    from ocp.solution import Guess, collocation_times
     problem = gait_problem(gait, 0, len(gait.steps) - 1, opts, params.collision)
     guess = Guess([], [], [], [], [])
     for t, n in zip(plan.transitions, problem.transcription.Ns):
@@ -616,11 +616,10 @@ def stitched_start(params: Params, opts: OCPOptions, popts: PlanOptions, plan: G
         motion = cache.motion(transition_key(params, opts, rel, popts.duration))
         if motion is None:
             return None
+        edge_n = (len(motion["q"]) - 1) // 2
+        at, edge_at = (collocation_times(k, [popts.duration])[0] for k in (n, edge_n))
         for name in EDGE_MOTION:
-            values = np.asarray(motion[name], float)
-            s = np.linspace(0.0, 1.0, len(values))
-            values = np.column_stack([np.interp(np.linspace(0.0, 1.0, 2 * n + 1), s, col)
-                                      for col in values.T])
+            values = interpolate(at, edge_at, np.asarray(motion[name], float))
             if name == "q":
                 values[:, 1] += base
             getattr(guess, name).append(values)

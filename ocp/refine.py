@@ -107,6 +107,11 @@ def next_mesh(mesh: tuple, res: dict, tolerance: float = TOLERANCE) -> tuple:
     return tuple(out)
 
 
+def interpolate(t: np.ndarray, t_from: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Each column of `y` (sampled at `t_from`, s) linearly interpolated at `t` (s)."""
+    return np.column_stack([np.interp(t, t_from, y[:, i]) for i in range(y.shape[1])])
+
+
 def resample(traj: Trajectory, params: Params, mesh: tuple) -> Guess:
     """A warm start on `mesh` from a sampled motion: q, q̇, q̈ and u interpolated linearly
     onto the new collocation points of each step, the grasp reactions those of the
@@ -114,11 +119,7 @@ def resample(traj: Trajectory, params: Params, mesh: tuple) -> Guess:
     g = Guess([], [], [], [], [])
     for seg, n in zip(traj.segments, mesh):
         t = collocation_times(n, [float(seg.t[-1] - seg.t[0])], float(seg.t[0]))[0]
-
-        def interp(y):
-            return np.column_stack([np.interp(t, seg.t, y[:, i]) for i in range(y.shape[1])])
-
-        q, qd, qdd, u = interp(seg.q), interp(seg.qd), interp(seg.qdd), interp(seg.u)
+        q, qd, qdd, u = (interpolate(t, seg.t, y) for y in (seg.q, seg.qd, seg.qdd, seg.u))
         lam = grasp_reactions(replace(seg, t=t, q=q, qd=qd, qdd=qdd, u=u, extra={}), params)
         for name, value in zip(("q", "v", "a", "u", "lam"), (q, qd, qdd, u, lam)):
             getattr(g, name).append(value)
