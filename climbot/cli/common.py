@@ -9,7 +9,7 @@ import os
 
 import numpy as np
 
-from climbot.control.laws import CONTROLLERS
+from climbot.control.laws import TRACK_CONTROLLERS
 from climbot.gait.schedules import DESIGN_SPACES
 from climbot.model.closure import home_pose
 from climbot.model.dynamics import model_for
@@ -126,7 +126,7 @@ def step_time_arg(parser: argparse.ArgumentParser, text: str) -> None:
 
 
 def controller_arg(parser: argparse.ArgumentParser, text: str) -> None:
-    parser.add_argument("--controller", default="adaptive", choices=CONTROLLERS, help=text)
+    parser.add_argument("--controller", default="adaptive", choices=TRACK_CONTROLLERS, help=text)
 
 
 def plant_engine_arg(parser: argparse.ArgumentParser, text: str) -> None:

@@ -16,8 +16,9 @@ def add_parser(sub) -> None:
                               "controller) on a plant robot, climbot's or MuJoCo's")
     p.add_argument("trajectory", help="a docs/model.md trajectory.csv (its summary.json beside it "
                                       "gives the model's parameters)")
-    controller_arg(p, "computed torque with PD, feedback linearisation, or the adaptive "
-                      "controller estimating the load (default)")
+    controller_arg(p, "computed torque with PD, feedback linearisation, the adaptive "
+                      "controller estimating the load (default), or model-predictive control "
+                      "re-planning each step from the measured state (mpc)")
     p.add_argument("--robot", default=None, metavar="SCENARIO",
                    help="scenario of the robot the file was planned for (the controller's "
                         "model); default: the summary.json beside the file")
@@ -32,6 +33,7 @@ def add_parser(sub) -> None:
                         "grasps switched by eq_active")
     p.add_argument("--dt", type=float, default=1e-3,
                    help="control period, s (default 1e-3: a 1 kHz loop)")
+    mpc_args(p)
     large_arg(p, "track control steps")
     p.add_argument("--continue-on-miss", action="store_true",
                    help="after a missed grasp target, close the gripper where it is and fly "
@@ -39,6 +41,28 @@ def add_parser(sub) -> None:
     out_arg(p, "results/track")
     interpreted_arg(p, "do not compile the loop (no C compiler needed; about 8 times slower)")
     p.set_defaults(run=run)
+
+
+def mpc_args(p) -> None:
+    """--mpc-rate, --mpc-horizon, --mpc-solver (`climbot.control.mpc.MpcOptions`)."""
+    from climbot.control.mpc import MPC_SOLVERS, MpcOptions
+    d = MpcOptions()
+    p.add_argument("--mpc-rate", type=float, default=d.rate, metavar="HZ",
+                   help=f"with --controller mpc: solves per second (default {d.rate:g}); "
+                        f"its prediction is tracked at --dt between")
+    p.add_argument("--mpc-horizon", type=int, default=d.horizon, metavar="N",
+                   help=f"with --controller mpc: stages of the prediction, each 1/rate s "
+                        f"(default {d.horizon})")
+    p.add_argument("--mpc-solver", default=d.solver, choices=MPC_SOLVERS,
+                   help="with --controller mpc: rti, one HPIPM QP per solve (default), or "
+                        "ipopt, re-solved to convergence (the reference, slow)")
+
+
+def mpc_options(args):
+    """The MpcOptions of parsed arguments (compiled unless --interpreted)."""
+    from climbot.control.mpc import MpcOptions
+    return MpcOptions(rate=args.mpc_rate, horizon=args.mpc_horizon, solver=args.mpc_solver,
+                      compiled=not getattr(args, "interpreted", False))
 
 
 def _wrench(text: str | None) -> tuple:
@@ -61,7 +85,8 @@ def run(args) -> int:
     opts = TrackOptions(controller=args.controller, engine=args.plant_engine, dt=args.dt,
                         payload=args.payload, wrench=_wrench(args.wrench),
                         continue_on_miss=args.continue_on_miss,
-                        compiled=not args.interpreted, large=args.large)
+                        compiled=not args.interpreted, large=args.large,
+                        mpc=mpc_options(args))
     robot = load(args.robot, "robot").params if args.robot else None
     given = flight_input(Path(args.trajectory), robot, out=args.out)
     traj, model = given.trajectory, given.model
@@ -90,6 +115,12 @@ def _report(summary: dict, result, capture: float) -> None:
     saturated = {n: v for n, v in t["saturated_s"].items() if v > 0}
     print("saturated: " + (", ".join(f"{n} {v:.3f} s" for n, v in saturated.items())
                            if saturated else "never"))
+    mpc = summary.get("mpc")
+    if mpc:
+        print(f"MPC ({mpc['solver']}, {1 / mpc['period_s']:.0f} Hz, {mpc['horizon']} stages): "
+              f"{mpc['solves']} solves, median {mpc['median_ms']:.2f} ms, p95 "
+              f"{mpc['p95_ms']:.2f} ms, max {mpc['max_ms']:.2f} ms; {mpc['overruns']} "
+              f"overran the period")
     print(f"largest grasp reaction {t['largest_reaction_N']:.1f} N; "
           f"{result.simulated:.2f} s flown in {result.wall_time:.3f} s "
           f"({result.real_time_factor:.0f} x real time)")

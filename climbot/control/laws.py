@@ -40,7 +40,10 @@ import numpy as np
 from climbot.runtime.errors import InputError
 
 CONTROLLERS = ("ctm", "fbl", "adaptive")
-"""The laws a climb can be tracked with (`climbot track --controller`), the default first."""
+"""The laws a climb can be tracked with, the default last."""
+TRACK_CONTROLLERS = (*CONTROLLERS, "mpc")
+"""What `climbot track --controller` takes: the laws, and the model-predictive controller
+(`climbot.control.mpc`, with "ctm" as its inner loop)."""
 MANIPULATION_CONTROLLERS = (*CONTROLLERS, "ctm_known")
 """The manipulation phase's laws: these, and computed torque that knows the true load."""
 

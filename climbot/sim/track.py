@@ -38,9 +38,11 @@ from pathlib import Path
 
 import numpy as np
 
-from climbot.control.laws import CONTROLLERS, Gains
+from climbot.control.laws import TRACK_CONTROLLERS, Gains
+from climbot.control.mpc import MpcOptions
 from climbot.control.reference import Reference
-from climbot.control.tracking import (CHUNKS, ESTIMATED, ESTIMATED_MASSES, HOLDS, NA, NREF,
+from climbot.control.tracking import (CHUNKS, ESTIMATED, ESTIMATED_MASSES, HOLDS, NA, NOUT,
+                                      NREF,
                                       StepStructure, control_function, horizon_functions,
                                       pack_constants, step_gains, structure_for)
 from climbot.model.collision import clearances
@@ -113,6 +115,8 @@ class TrackOptions:
             held; or "continuous", the law evaluated at every RK4 stage (the climbot
             plant only; the limit of a fast loop, used to check plant = model).
         mujoco: the MuJoCo plant's settings.
+        mpc: the model-predictive controller's settings (controller "mpc": it re-plans
+            every 1 / mpc.rate seconds, and "ctm" tracks its prediction at dt between).
         large: allow more control periods than `climbot.runtime.caps.CAPS` does.
     """
 
@@ -128,12 +132,21 @@ class TrackOptions:
     compiled: bool = True
     hold: str = "zoh"
     mujoco: MujocoSettings = field(default_factory=MujocoSettings)
+    mpc: MpcOptions = field(default_factory=MpcOptions)
     large: bool = False
 
+    @property
+    def law(self) -> str:
+        """The law the 1 kHz loop runs: the controller's, or "ctm" under the MPC."""
+        return "ctm" if self.controller == "mpc" else self.controller
+
     def __post_init__(self):
-        if self.controller not in CONTROLLERS:
+        if self.controller not in TRACK_CONTROLLERS:
             raise InputError(f"controller = {self.controller!r} is invalid: use one of "
-                             f"{', '.join(CONTROLLERS)}", "controller")
+                             f"{', '.join(TRACK_CONTROLLERS)}", "controller")
+        if self.controller == "mpc" and self.hold != "zoh":
+            raise InputError("hold = 'continuous' is for the laws: the MPC's inner loop is "
+                             "digital (zoh)", "hold")
         if self.engine not in ENGINES:
             raise InputError(f"engine = {self.engine!r} is invalid: use one of "
                              f"{', '.join(ENGINES)}", "engine")
@@ -367,8 +380,9 @@ class TrackResult:
         trajectory: the flown trajectory at the samples (reference columns in extra).
         steps: per-step tracking records (see `summary`).
         status: "ok", "missed_grasp" (a gripper ended beyond `capture` of its target),
-            "limits_exceeded" (a joint left the plant's stroke or motor range) or
-            "diverged" (non-finite state); the summary adds "collision" (limbs overlap).
+            "limits_exceeded" (a joint left the plant's stroke or motor range),
+            "diverged" (non-finite state) or "mpc_failed" (an MPC solve failed: its
+            status is in `reason`); the summary adds "collision" (limbs overlap).
         reason: why the run stopped early ("" when ok).
         wall_time: seconds in the plant loop (the builds excluded).
         simulated: seconds of climb flown.
@@ -391,6 +405,25 @@ class TrackResult:
     @property
     def real_time_factor(self) -> float:
         return self.simulated / self.wall_time if self.wall_time > 0 else float("inf")
+
+    def _mpc_summary(self) -> dict | None:
+        """The MPC's settings and its solves over the run (wall times in ms), or None."""
+        o = self.options
+        if o.controller != "mpc":
+            return None
+        walls = np.concatenate(self.series.get("mpc_ms") or [np.zeros(0)])
+        periods = [s["mpc"]["period_s"] for s in self.steps if "mpc" in s]
+        return {"rate_hz": o.mpc.rate, "horizon": o.mpc.horizon, "solver": o.mpc.solver,
+                "period_s": max(periods) if periods else 1.0 / o.mpc.rate,
+                "solves": int(len(walls)),
+                "median_ms": float(np.median(walls)) if len(walls) else math.nan,
+                "p95_ms": float(np.percentile(walls, 95)) if len(walls) else math.nan,
+                "max_ms": float(walls.max()) if len(walls) else math.nan,
+                "overruns": int(sum(s["mpc"]["overruns"] for s in self.steps if "mpc" in s)),
+                "overrun_policy": "counted; the solve's result is applied in lockstep",
+                "iterations_median": float(np.median(
+                    [s["mpc"]["iterations_median"] for s in self.steps if "mpc" in s]))
+                if periods else math.nan}
 
     def summary(self) -> dict:
         """summary.json: the model page's per-step records with a `tracking` record each."""
@@ -419,7 +452,8 @@ class TrackResult:
             "status": status, "reason": reason,
             "climbed": status == "ok" and all(s["target_reached"] for s in self.steps),
             "wall_time_s": self.wall_time, "simulated_s": self.simulated,
-            "real_time_factor": self.real_time_factor, "clearance": clear.as_dict()}
+            "real_time_factor": self.real_time_factor, "clearance": clear.as_dict(),
+            "mpc": self._mpc_summary()}
         if not self.trajectory.segments:  # the first step diverged: nothing was flown
             return {"command": "track", "params": params_to_dict(self.plant), **extra,
                     "steps": [], "flown": False, "tracking": {
@@ -524,10 +558,13 @@ def prepare(path, model: Params, opts: TrackOptions) -> None:
     for seg in read_trajectory(Path(path)).segments:
         st = structure_for(seg.grasping, seg.passive, seg.q[0], theta)
         if opts.engine == "climbot":
-            horizon_functions(st, opts.controller, opts.hold, opts.compiled)
+            horizon_functions(st, opts.law, opts.hold, opts.compiled)
         elif opts.compiled:
             from climbot.runtime.compiled import compile_function
-            compile_function(control_function(st, opts.controller))
+            compile_function(control_function(st, opts.law))
+        if opts.controller == "mpc":
+            from climbot.control.mpc import prepare_step
+            prepare_step(st, opts.mpc, opts.dt)
 
 
 def periods(t: np.ndarray, dt: float) -> int:
@@ -559,6 +596,68 @@ class _Flown:
     diverged: bool
     grip_p: np.ndarray | None
     grip_r: np.ndarray
+    mpc: "MpcFlight | None" = None
+
+
+class MpcFlight:
+    """One step flown under the MPC: a solve every `periods` control periods from the
+    plant's state, and the "ctm" law tracking its prediction in between.
+
+    The loop runs in lockstep with the plant: simulated time does not wait for a solve,
+    and a solve's result does not depend on its wall time.  A solve slower than the MPC
+    period is counted as an overrun; its result is applied all the same (what a computer
+    fast enough would do), so the count says how far this machine is from real time.  A
+    failed solve stops the step: its status is recorded, never replaced by an older plan.
+    """
+
+    def __init__(self, mpc, periods: int, h: float):
+        self.mpc, self.periods, self.h = mpc, periods, h
+        self.walls: list[float] = []
+        self.iterations: list[int] = []
+        self.failure = ""
+
+    def fly(self, engine, st: StepStructure, c: np.ndarray, ahat: np.ndarray, t0: float,
+            n: int) -> tuple[np.ndarray, np.ndarray]:
+        """n control periods from t0 (s): X (n+1, NX), OUT (n, NOUT), fewer if a solve
+        fails (`failure` says why)."""
+        xs, outs, k = [], [], 0
+        while k < n:
+            q, qd = engine.state()
+            sol = self.mpc.solve(t0 + k * self.h, np.r_[q, qd])
+            self.walls.append(sol.wall)
+            self.iterations.append(sol.iterations)
+            if sol.status != "ok":
+                self.failure = (f"the MPC's solve at t = {t0 + k * self.h:.4f} s failed: "
+                                f"{sol.status}")
+                break
+            chunk = min(self.periods, n - k)
+            refs = self.mpc.prediction(sol, chunk, self.h)
+            X, OUT = engine.run(st, "ctm", refs, c, ahat, self.h)
+            xs.append(X if not xs else X[1:])
+            outs.append(OUT)
+            k += len(OUT)
+            if len(OUT) < chunk or not np.all(np.isfinite(X)):
+                break
+        if not xs:
+            q, qd = engine.state()
+            return np.concatenate([q, qd, ahat])[None, :], np.zeros((0, NOUT))
+        return np.vstack(xs), np.vstack(outs)
+
+    def record(self) -> dict:
+        """The step's solves: count, wall times (median, p95, max, ms), iterations and
+        overruns of the MPC period."""
+        walls = np.asarray(self.walls) * 1e3
+        period = self.periods * self.h
+        return {"solver": self.mpc.opts.solver, "period_s": period,
+                "horizon": self.mpc.n, "solves": len(walls),
+                "median_ms": float(np.median(walls)) if len(walls) else math.nan,
+                "p95_ms": float(np.percentile(walls, 95)) if len(walls) else math.nan,
+                "max_ms": float(walls.max()) if len(walls) else math.nan,
+                "iterations_median": float(np.median(self.iterations)) if self.iterations
+                else math.nan,
+                "iterations_max": int(max(self.iterations)) if self.iterations else 0,
+                "overruns": int(np.sum(walls > period * 1e3)),
+                "failure": self.failure, "_walls_ms": walls}
 
 
 class _Flight:
@@ -570,6 +669,7 @@ class _Flight:
         self.opts = opts
         self.theta_m, self.theta_p = model.robot.vector(), plant.robot.vector()
         self.u_ref = np.array(model.limits.ratings())
+        self.model_limits = model.limits
         self.u_max = np.array(plant.limits.effort_limits())
         self.lower, self.upper = (np.asarray(b) for b in joint_bounds(plant.limits, margin=False))
         self.engine = (ClimbotPlant if opts.engine == "climbot" else MujocoPlant)(plant, opts)
@@ -598,9 +698,15 @@ class _Flight:
                                                              for k in seg.grasping]]
         c = pack_constants(theta_m, self.theta_p, self.u_ref, self.u_max, opts.wrench, kp, kv,
                            kd, gamma, opts.gains, h, sites.ravel(order="F"))
-        self.engine.prepare(st, opts.controller)
-        start = time.perf_counter()
-        X, OUT = self.engine.run(st, opts.controller, refs, c, self.ahat, h)
+        self.engine.prepare(st, opts.law)
+        mpc = None
+        if opts.controller == "mpc":
+            mpc = self._step_mpc(seg, st, ref, h)
+            start = time.perf_counter()
+            X, OUT = mpc.fly(self.engine, st, c, self.ahat, t0, n)
+        else:
+            start = time.perf_counter()
+            X, OUT = self.engine.run(st, opts.controller, refs, c, self.ahat, h)
         self.wall += time.perf_counter() - start
         m = len(OUT)
         diverged = not np.all(np.isfinite(X[:m + 1, :2 * NQ]))
@@ -610,7 +716,15 @@ class _Flight:
         moving = seg.moving or next(k for k in LIMBS if k not in seg.grasping)
         grip_p = None if diverged else _grippers_along(sym, X[:m + 1, :NQ], self.theta_p)
         return _Flown(seg, st, times, h, m, X, OUT, rq, moving, LIMBS.index(moving), diverged,
-                      grip_p, _grippers_along(sym, rq[:m + 1], theta_m))
+                      grip_p, _grippers_along(sym, rq[:m + 1], theta_m), mpc)
+
+    def _step_mpc(self, seg: Segment, st: StepStructure, ref: Reference, h: float):
+        """The step's MPC, built before its first period (its Functions are cached)."""
+        from climbot.control.mpc import MpcStructure, StepMpc
+        periods = max(1, int(round(1.0 / (self.opts.mpc.rate * h))))
+        mpc = StepMpc(MpcStructure(st.pair, st.dependent, st.passive), ref, seg.t, seg.u,
+                      self.theta_m, self.model_limits, self.opts.mpc, period=periods * h)
+        return MpcFlight(mpc, periods, h)
 
     def measures(self, f: _Flown) -> dict:
         """A flown step's tracking record: errors, peaks, saturation, reactions, drift,
@@ -672,12 +786,19 @@ def track(traj: Trajectory, model: Params, plant: Params, opts: TrackOptions,
                "moving": f.moving, "passive": seg.passive, "t_start": float(seg.t[0]),
                "t_end": float(seg.t[0]) + f.m * f.h, "periods": f.m,
                "dependent": f.st.dependent}
-        if f.diverged:
-            status, reason = "diverged", (f"step {seg.step}: the closed loop diverged "
-                                          f"(non-finite state) with dt = {opts.dt:g} s")
+        failure = f.mpc.failure if f.mpc is not None else ""
+        if f.mpc is not None:
+            rec["mpc"] = f.mpc.record()
+            series.setdefault("mpc_ms", []).append(rec["mpc"].pop("_walls_ms"))
+        if f.diverged or (failure and f.m == 0):
+            status, reason = ("mpc_failed", f"step {seg.step}: {failure}") if failure else (
+                "diverged", f"step {seg.step}: the closed loop diverged (non-finite state) "
+                            f"with dt = {opts.dt:g} s")
             records.append({**rec, **_empty_record()})
             break
         rec.update(flight.measures(f))
+        if failure:
+            rec["target_reached"] = False
         err_g, worst = rec.pop("_err_g"), rec.pop("worst_joint")
         records.append(rec)
         series["t"].append(f.times[:f.m])
@@ -688,6 +809,9 @@ def track(traj: Trajectory, model: Params, plant: Params, opts: TrackOptions,
             f"RMS {rec['gripper_rms_m']:.2e} m, max {rec['gripper_max_m']:.2e} m, "
             f"target {'reached' if rec['target_reached'] else 'MISSED'} "
             f"({rec['target_miss_m'] * 1e3:.3f} mm)")
+        if failure:
+            status, reason = "mpc_failed", f"step {seg.step}: {failure}"
+            break
         if rec["joint_limit_excess"] > LIMIT_TOLERANCE and status == "ok":
             status = "limits_exceeded"
             reason = (f"step {seg.step}: {worst} leaves the plant's range by "

@@ -1,0 +1,466 @@
+"""Model-predictive control of one step: re-plan from the measured state at a fixed rate.
+
+The MPC's model is climbot's rigid-grasp dynamics of the model's parameters θ
+(`SymbolicModel.forward_dynamics_function` in the step's partitioned form),
+with the efforts held over each of N stages of length Δ = 1 / rate (zero-order
+hold), integrated by one classical RK4 step per stage.  Its state is the full
+(q, q̇) (18), which the grasps keep on a 10-dimensional manifold; the QP works
+in the step's independent coordinates z = (q_n, q̇_n), the coordinates of its
+five active efforts (`climbot.model.dynamics.independent_indices`), and the
+active efforts u_a (five, or six when none is passive).
+
+Objective over the horizon t_k + jΔ, j = 0..N (times in s, SI units):
+
+    Σ_{j=1..N} ‖(z_j − z_ref,j) / σ_z‖² + w_u Σ_{j=0..N−1} ‖(u_j − u_ref,j) / r‖²
+
+with σ_z = (σ_q, σ_v) per coordinate (m or rad, m/s or rad/s), r the efforts'
+ratings and (z_ref, u_ref) the plan's trajectory (its quintic reference and its
+efforts, linearly interpolated; past the step's end, its end).  Constraints,
+as the OCP's: |u| ≤ the effort limits; the strokes and motor ranges with the
+plan's margin and the speed limits on every joint, the passive (dependent)
+one included, at every node j ≥ 1.
+
+Solvers (`MpcOptions.solver`):
+  * "rti": a real-time iteration.  The previous solution, shifted one stage, is
+    rolled out from the measured state (nonlinear, RK4); the dynamics are
+    linearised along it, z_{j+1} = A_j z_j + B_j u_j with A_j = P Φ_j T_j,
+    B_j = P Γ_j, where Φ_j, Γ_j are RK4's linear map of the Jacobian at the
+    stage's start (its Taylor series to 4th order, exact for linear dynamics),
+    T_j the tangent of the grasp manifold and P the selection of z.  One
+    structure-exploiting QP (HPIPM, Riccati-based interior point) gives the
+    step in u, and the new u is rolled out again for the prediction.
+  * "ipopt": IPOPT solves the same single-shooting NLP to convergence from the
+    shifted solution (limited-memory Hessian): the reference.
+
+Everything is built once per step structure and horizon (lru_cache, and
+compiled with gcc when asked).  Nothing here reads a clock except to record
+each solve's wall time: the result of a solve does not depend on it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from climbot.model.dynamics import symbolic_model
+from climbot.model.kinematics import EFFORT_COORDINATE, EFFORTS, NQ
+from climbot.runtime.errors import InputError
+
+MPC_SOLVERS = ("rti", "ipopt")
+"""How each MPC period is solved: one QP (real-time iteration) or IPOPT to convergence."""
+MAX_RATE = 1000.0
+"""Hz: the MPC rate cannot exceed the 1 kHz inner loop's (it runs once per inner period
+at most)."""
+QP_OPTIONS = {"iter_max": 50, "mode": "balance"}
+"""HPIPM's options: 50 interior-point iterations at most (a QP that needs more is
+reported as a failure).  Its "speed" mode stalled at its iteration limit on one QP of the
+main job's fourth step (0 of 300 iterations enough) that "balance" solves in 7, at the
+same cost per iteration."""
+
+
+@dataclass(frozen=True)
+class MpcOptions:
+    """Options of the model-predictive controller (`climbot track --controller mpc`).
+
+    Attributes:
+        rate: MPC solves per second, Hz; the stage length is 1 / rate, s.
+        horizon: stages N of the prediction (N / rate seconds ahead).
+        solver: "rti" (one HPIPM QP per period) or "ipopt" (re-solved to convergence).
+        sigma_q: position error that costs as much as one rating of effort, m or rad.
+        sigma_v: velocity error of the same cost, m/s or rad/s.
+        effort_weight: w_u, the weight of (u − u_ref) in ratings.
+        compiled: compile the MPC's Functions with gcc (cached on disk).
+    """
+
+    rate: float = 100.0
+    horizon: int = 20
+    solver: str = "rti"
+    sigma_q: float = 1e-4
+    sigma_v: float = 1e-3
+    effort_weight: float = 1.0
+    compiled: bool = True
+
+    def __post_init__(self):
+        if not (isinstance(self.rate, (int, float)) and math.isfinite(self.rate)
+                and 0 < self.rate <= MAX_RATE):
+            raise InputError(f"--mpc-rate {self.rate!r} Hz is invalid: use a rate in "
+                             f"(0, {MAX_RATE:g}] Hz (the inner loop's period bounds it)",
+                             "mpc_rate")
+        if not (isinstance(self.horizon, int) and 2 <= self.horizon <= 200):
+            raise InputError(f"--mpc-horizon {self.horizon!r} is invalid: use an integer "
+                             f"number of stages in [2, 200]", "mpc_horizon")
+        if self.solver not in MPC_SOLVERS:
+            raise InputError(f"--mpc-solver {self.solver!r} is invalid: use one of "
+                             f"{', '.join(MPC_SOLVERS)}", "mpc_solver")
+        for name in ("sigma_q", "sigma_v", "effort_weight"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise InputError(f"MpcOptions.{name} = {value!r} is invalid: it must be > 0")
+
+
+@dataclass(frozen=True)
+class MpcStructure:
+    """What the MPC's Functions of a step depend on: the grasping pair, the effort whose
+    coordinate is dependent (the passive one, or a grasping motor when all are active)
+    and the passive effort ("" for none)."""
+
+    pair: str
+    dependent: str
+    passive: str
+
+    @property
+    def active(self) -> list[int]:
+        """Indices in EFFORTS of the MPC's controls."""
+        return [j for j, n in enumerate(EFFORTS) if n != self.passive]
+
+    @property
+    def independent(self) -> list[int]:
+        """Indices in q of z's positions (the coordinates of the efforts but the
+        dependent one)."""
+        return [EFFORT_COORDINATE[n] for n in EFFORTS if n != self.dependent]
+
+
+def _acceleration(st: MpcStructure):
+    """SX q, qd, u_a, theta and q̈ (9) of the step's rigid-grasp dynamics, no wrench."""
+    sym = symbolic_model()
+    fd = sym.forward_dynamics_function(st.pair, st.dependent)
+    q, qd = ca.SX.sym("q", NQ), ca.SX.sym("qd", NQ)
+    ua, theta = ca.SX.sym("u", len(st.active)), ca.SX.sym("theta", 10)
+    u6 = ca.SX.zeros(len(EFFORTS))
+    for i, j in enumerate(st.active):
+        u6[j] = ua[i]
+    return q, qd, ua, theta, fd(q, qd, u6, ca.DM.zeros(3), theta)
+
+
+def _maybe_compiled(f: ca.Function, compiled: bool) -> ca.Function:
+    if not compiled:
+        return f
+    from climbot.runtime.compiled import compile_function
+    return compile_function(f)
+
+
+def _augmented(st: MpcStructure):
+    """SX x = (q, q̇, u_a) (18 + nu), v = du_a/dt (nu), theta and ẋ = (q̇, q̈, v): the
+    efforts are states and their rates the controls (a first-order hold of the efforts)."""
+    q, qd, ua, theta, qdd = _acceleration(st)
+    v = ca.SX.sym("v", len(st.active))
+    return ca.vertcat(q, qd, ua), v, theta, ca.vertcat(qd, qdd, v), qdd
+
+
+@lru_cache(maxsize=None)
+def step_function(st: MpcStructure, compiled: bool) -> ca.Function:
+    """rk4(x, v, theta, h) -> x_next (18 + nu), qdd (9, at x): one RK4 step of h seconds
+    with the effort rates v held (the efforts ramp linearly)."""
+    x, v, theta, xdot, qdd = _augmented(st)
+    rhs = ca.Function("rhs", [x, v, theta], [xdot, qdd])
+    h = ca.SX.sym("h")
+    k1, a1 = rhs(x, v, theta)
+    k2 = rhs(x + h / 2 * k1, v, theta)[0]
+    k3 = rhs(x + h / 2 * k2, v, theta)[0]
+    k4 = rhs(x + h * k3, v, theta)[0]
+    x_next = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    fn = ca.Function(f"mpc_rk4_{st.pair}_{st.dependent}_{st.passive or 'all'}",
+                     [x, v, theta, h], [x_next, a1], ["x", "v", "theta", "h"],
+                     ["x_next", "qdd"])
+    return _maybe_compiled(fn, compiled)
+
+
+@lru_cache(maxsize=None)
+def rollout_function(st: MpcStructure, n: int, compiled: bool) -> ca.Function:
+    """rollout(x0, V (nu x n), theta, h) -> X (18 + nu x n) at the ends of n RK4 steps,
+    QDD (9 x n) at their starts."""
+    step = step_function(st, False)
+    fn = step.mapaccum(f"{step.name()}_roll{n}", n, [0], [0])
+    return _maybe_compiled(fn, compiled)
+
+
+@lru_cache(maxsize=None)
+def sensitivity_function(st: MpcStructure, n: int, compiled: bool) -> ca.Function:
+    """sens(X (nx x n), V (nu x n), theta, h) -> X_next (nx x n), A (nx x nx·n),
+    B (nx x nu·n), nx = 18 + nu: per stage, the RK4 step from the stage's start and the
+    linear map of (δx, δv) over it, Φ = Σ_{k≤4} (hF)^k / k!, Γ = h Σ_{k≤3} (hF)^k / (k+1)!
+    ∂f/∂v, with F = ∂f/∂x at the stage's start: RK4's exact linear map when f is linear."""
+    x, v, theta, xdot, _ = _augmented(st)
+    h = ca.SX.sym("h")
+    nx = x.shape[0]
+    hf = h * ca.jacobian(xdot, x)
+    p2 = hf @ hf
+    p3 = p2 @ hf
+    phi = ca.SX.eye(nx) + hf + p2 / 2 + p3 / 6 + p3 @ hf / 24
+    gam = h * (ca.SX.eye(nx) + hf / 2 + p2 / 6 + p3 / 24) @ ca.jacobian(xdot, v)
+    x_next = step_function(st, False)(x, v, theta, h)[0]
+    stage = ca.Function("stage", [x, v, theta, h], [x_next, phi, gam])
+    fn = stage.map(f"mpc_sens_{st.pair}_{st.dependent}_{st.passive or 'all'}_{n}", "serial", n,
+                   [2, 3], [])
+    return _maybe_compiled(fn, compiled)
+
+
+@dataclass
+class MpcSolve:
+    """One MPC solve.
+
+    Attributes:
+        X: (N+1, 18 + nu) predicted states (q, q̇, u_a) at the nodes, from the measured one.
+        V: (N, nu) effort rates of the stages, N/s and N·m/s.
+        wall: s spent in the solve (builds excluded).
+        iterations: HPIPM (rti) or IPOPT iterations.
+        status: "ok", or the solver's status when it failed.
+    """
+
+    X: np.ndarray
+    V: np.ndarray
+    wall: float
+    iterations: int
+    status: str
+
+
+class StepMpc:
+    """The MPC of one step: its reference, limits and Functions, and the previous solution
+    it warm-starts from (multiple shooting: the nodes' states and the stages' rates).
+
+    Args:
+        st: the step's structure.
+        reference: the plan's `Reference` of the step (q, q̇, q̈ at any time).
+        plan_t, plan_u: the plan's sample times (s) and six efforts at them.
+        theta: the MPC's robot parameters (the model's), `RobotParams.vector()`.
+        limits: the model's `Limits` (efforts and their rates, strokes with margin, speeds).
+        opts: the MPC's options.
+        period: the stage length, s (default 1 / opts.rate; a tracked run passes the whole
+            number of control periods nearest it).
+    """
+
+    def __init__(self, st: MpcStructure, reference, plan_t, plan_u, theta, limits,
+                 opts: MpcOptions, period: float | None = None):
+        from climbot.model.kinematics import joint_bounds
+        self.st, self.ref, self.opts = st, reference, opts
+        self.theta = np.asarray(theta, float)
+        self.plan_t, self.plan_u = np.asarray(plan_t, float), np.asarray(plan_u, float)
+        act = st.active
+        self.n, self.nu = opts.horizon, len(act)
+        self.nx = 2 * NQ + self.nu
+        self.dt = 1.0 / opts.rate if period is None else float(period)
+        lo, hi = joint_bounds(limits)
+        vmax = limits.speed_limits()
+        free = ~np.isfinite(hi)
+        lo[free], hi[free] = -FREE_BOUND[0], FREE_BOUND[0]
+        vmax = np.where(np.isfinite(vmax), vmax, FREE_BOUND[1])
+        u_max = np.asarray(limits.effort_limits(), float)[act]
+        self.x_lo, self.x_hi = np.r_[lo, -vmax, -u_max], np.r_[hi, vmax, u_max]
+        self.rate_max = np.asarray(limits.rate_limits(), float)[act]
+        rating = np.asarray(limits.ratings(), float)[act]
+        self.sigma = np.r_[np.full(NQ, opts.sigma_q), np.full(NQ, opts.sigma_v),
+                           rating / math.sqrt(opts.effort_weight)]
+        self.rollout = rollout_function(st, self.n, opts.compiled)
+        self.X_prev: np.ndarray | None = None
+        self.V_prev: np.ndarray | None = None
+        if opts.solver == "rti":
+            self.sens = sensitivity_function(st, self.n, opts.compiled)
+            self._qp, self._layout = _qp_solver(self.n, self.nx, self.nu)
+            self._a_scale = self.sigma[None, None, :] / self.sigma[None, :, None]
+            self._b_scale = self.rate_max[None, None, :] / self.sigma[None, :, None]
+        else:
+            self._nlp = _nlp_solver(st, self.n)
+
+    def targets(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """x_ref (N+1, 18 + nu) at the nodes from t (s), the plan's q, q̇ and active efforts
+        (linearly interpolated), and the nodes' weights: 1 up to the step's end, 0 past it
+        (a shrinking horizon: the grasp switches there), TERMINAL_WEIGHT at the node
+        nearest the end."""
+        times = t + self.dt * np.arange(self.n + 1)
+        q, qd, _ = self.ref.at(times)
+        u = np.stack([np.interp(times, self.plan_t, self.plan_u[:, j])
+                      for j in self.st.active], axis=1)
+        t_end = self.plan_t[-1]
+        weights = np.where(times <= t_end + 1e-9 * max(1.0, t_end), 1.0, 0.0)
+        last = int(np.flatnonzero(weights)[-1])
+        if last < self.n:
+            weights[last] = TERMINAL_WEIGHT
+        return np.hstack([q, qd, u]), weights
+
+    def solve(self, t: float, x: np.ndarray) -> MpcSolve:
+        """The MPC's efforts and prediction from the measured state x (18) at time t (s).
+        The efforts start from the previous solve's at t (continuity: a first-order hold),
+        or the plan's at the step's first solve."""
+        x_ref, weights = self.targets(t)
+        if self.X_prev is None:
+            X_bar, V_bar = x_ref.copy(), np.diff(x_ref[:, 2 * NQ:], axis=0) / self.dt
+        else:
+            X_bar = np.vstack([self.X_prev[1:], self.X_prev[-1:]])
+            V_bar = np.vstack([self.V_prev[1:], np.zeros((1, self.nu))])
+        X_bar[0, :2 * NQ] = x
+        start = time.perf_counter()
+        if self.opts.solver == "rti":
+            X, V, iters, status = self._rti(X_bar, V_bar, x_ref, weights)
+        else:
+            X, V, iters, status = self._ipopt(X_bar, V_bar, x_ref, weights)
+        wall = time.perf_counter() - start
+        if status == "ok" and not (np.all(np.isfinite(X)) and np.all(np.isfinite(V))):
+            status = "non-finite solution"
+        if status == "ok":
+            self.X_prev, self.V_prev = X, V
+        return MpcSolve(X, V, wall, iters, status)
+
+    def prediction(self, sol: MpcSolve, periods: int, h: float) -> np.ndarray:
+        """The reference an inner loop of period h (s) tracks over the next `periods`
+        periods: (periods, 81), per period q, q̇, q̈ at its start, middle and end, from the
+        solve's first stage (RK4 at h/2 with its effort rate held)."""
+        fine = rollout_function(self.st, 2 * periods + 1, self.opts.compiled)
+        X, QDD = fine(sol.X[0], np.tile(sol.V[0][:, None], 2 * periods + 1), self.theta, h / 2)
+        X = np.vstack([sol.X[0], np.asarray(X).T[:-1]])
+        half = np.hstack([X[:, :2 * NQ], np.asarray(QDD).T])
+        return np.hstack([half[0:-1:2], half[1::2], half[2::2]])
+
+    def _rti(self, X_bar, V_bar, x_ref, weights):
+        n, nx, nu, lay = self.n, self.nx, self.nu, self._layout
+        F, A, B = (np.asarray(v) for v in self.sens(X_bar[:n].T, V_bar.T, self.theta, self.dt))
+        sig, r = self.sigma, self.rate_max
+        A = A.reshape(nx, nx, n, order="F").transpose(2, 0, 1) * self._a_scale
+        B = B.reshape(nx, nu, n, order="F").transpose(2, 0, 1) * self._b_scale
+        dv = V_bar / r
+        g, lbx, ubx, h = (np.empty(lay.nvar) for _ in range(4))
+        g[lay.v], lbx[lay.v], ubx[lay.v], h[lay.v] = RATE_WEIGHT * dv, -1 - dv, 1 - dv, \
+            RATE_WEIGHT
+        g[lay.x] = -weights[1:, None] * (x_ref[1:] - X_bar[1:]) / sig
+        lbx[lay.x] = (self.x_lo - X_bar[1:]) / sig
+        ubx[lay.x] = (self.x_hi - X_bar[1:]) / sig
+        h[lay.x] = np.maximum(weights[1:], STATE_FLOOR)[:, None]
+        gaps = ((X_bar[1:] - F.T) / sig).ravel()
+        source = np.concatenate([A[1:].ravel(), B.ravel(), [-1.0]])
+        sol = self._qp(h=ca.DM(lay.h_sparsity, h), g=g,
+                       a=ca.DM(lay.a_sparsity, source[lay.gather]), lba=gaps, uba=gaps,
+                       lbx=lbx, ubx=ubx)
+        w = np.asarray(sol["x"]).ravel()
+        stats = self._qp.stats()
+        code = stats.get("return_status")
+        status = "ok" if code == 0 else f"HPIPM status {code} ({_HPIPM_STATUS.get(code, '?')})"
+        X = np.vstack([X_bar[:1], X_bar[1:] + w[lay.x] * sig])
+        return X, V_bar + w[lay.v] * r, int(stats.get("iter_count", -1)), status
+
+    def _ipopt(self, X_bar, V_bar, x_ref, weights):
+        n, nx, nu = self.n, self.nx, self.nu
+        p = np.concatenate([X_bar[0], self.theta, x_ref.ravel(), weights, self.rate_max,
+                            self.sigma, [self.dt]])
+        w0 = np.concatenate([np.r_[V_bar[j] / self.rate_max, X_bar[j + 1] / self.sigma]
+                             for j in range(n)])
+        lbw = np.concatenate([np.r_[-np.ones(nu), self.x_lo / self.sigma]] * n)
+        ubw = np.concatenate([np.r_[np.ones(nu), self.x_hi / self.sigma]] * n)
+        sol = self._nlp(x0=w0, p=p, lbx=lbw, ubx=ubw, lbg=0, ubg=0)
+        stats = self._nlp.stats()
+        w = np.asarray(sol["x"]).ravel().reshape(n, nu + nx)
+        V = w[:, :nu] * self.rate_max
+        X = np.vstack([X_bar[:1], w[:, nu:] * self.sigma])
+        status = "ok" if stats["success"] else f"IPOPT {stats['return_status']}"
+        return X, V, int(stats["iter_count"]), status
+
+
+TERMINAL_WEIGHT = 10.0
+"""Weight of the node at the step's end (the grasp target) against the others' 1."""
+STATE_FLOOR = 1e-8
+"""The Hessian's weight of a node past the step's end: not 0, so that it stays positive
+definite."""
+RATE_WEIGHT = 1e-4
+"""Weight of the effort rates, in units of their rate limits: small, a regularisation
+that keeps the QP's Hessian positive definite."""
+FREE_BOUND = (10.0, 100.0)
+"""Bounds the MPC gives the chassis' free coordinates x, y, psi (m or rad, and m/s or
+rad/s): never reached, and finite because HPIPM's interior point counts every bound in
+its complementarity (at 1e8 it stops at its iteration limit)."""
+
+_HPIPM_STATUS = {1: "maximum iterations", 2: "minimum step length", 3: "NaN in the solution",
+                 4: "inconsistent equality constraints"}
+
+
+@dataclass(frozen=True)
+class QpLayout:
+    """Where the horizon's QP keeps its parts.  Variables [v0, x1, v1, ..., v_{N-1}, x_N]
+    (steps, scaled), rows the gaps A_j x_j + B_j v_j − x_{j+1} (x0 is the measurement: no
+    step), as HPIPM's interface expects.
+
+    Attributes:
+        v, x: (N, nu) and (N, nx) indices of the rates v_j and the states x_{j+1}.
+        gather: indices into [A_1..A_{N-1} (row-major), B_0..B_{N-1}, −1] of the
+            constraint matrix's nonzeros, in its column-major order.
+    """
+
+    nvar: int
+    v: np.ndarray
+    x: np.ndarray
+    gather: np.ndarray
+    a_sparsity: ca.Sparsity
+    h_sparsity: ca.Sparsity
+
+
+@lru_cache(maxsize=None)
+def _qp_solver(n: int, nx: int, nu: int) -> tuple[ca.Function, QpLayout]:
+    """The HPIPM conic of the horizon's QP and its layout.  (It is called with DM
+    arguments: through a `BufferCall`, CasADi 3.8.2's HPIPM interface returns its
+    solution on the first call only, and zeros after.)"""
+    blk = nu + nx
+    v = np.arange(n)[:, None] * blk + np.arange(nu)[None, :]
+    x = np.arange(n)[:, None] * blk + nu + np.arange(nx)[None, :]
+    nvar = n * blk
+    j, i, k = np.meshgrid(np.arange(1, n), np.arange(nx), np.arange(nx), indexing="ij")
+    rows = [(j * nx + i).ravel()]
+    cols = [x[j - 1, k].ravel()]
+    src = [np.arange((n - 1) * nx * nx)]
+    j, i, k = np.meshgrid(np.arange(n), np.arange(nx), np.arange(nu), indexing="ij")
+    rows.append((j * nx + i).ravel())
+    cols.append(v[j, k].ravel())
+    src.append((n - 1) * nx * nx + np.arange(n * nx * nu))
+    j, i = np.meshgrid(np.arange(n), np.arange(nx), indexing="ij")
+    rows.append((j * nx + i).ravel())
+    cols.append(x[j, i].ravel())
+    src.append(np.full(n * nx, (n - 1) * nx * nx + n * nx * nu))
+    rows, cols, src = (np.concatenate(a) for a in (rows, cols, src))
+    order = ca.DM.triplet(rows.tolist(), cols.tolist(), ca.DM(np.arange(1, len(rows) + 1)),
+                          n * nx, nvar)
+    gather = src[np.asarray(order.nonzeros(), int) - 1]
+    h_sparsity = ca.Sparsity.diag(nvar)
+    qp = ca.conic("mpc_qp", "hpipm", {"h": h_sparsity, "a": order.sparsity()},
+                  {"N": n, "nx": [0] + [nx] * n, "nu": [nu] * n + [0], "ng": [0] * (n + 1),
+                   "hpipm": dict(QP_OPTIONS), "error_on_fail": False})
+    return qp, QpLayout(nvar, v, x, gather, order.sparsity(), h_sparsity)
+
+
+def _nlp_solver(st: MpcStructure, n: int):
+    """IPOPT on the multiple-shooting NLP of `StepMpc` (limited-memory Hessian).  Its
+    parameters are x0 (nx), theta (10), x_ref ((N+1) nx, row-major), the nodes' weights
+    (N+1), the rate limits, σ
+    (nx) and the stage length h (s); its variables, per stage, the rates in their limits
+    and the next node's state in σ; its constraints the gaps."""
+    step = step_function(st, False)
+    nu = len(st.active)
+    nx = 2 * NQ + nu
+    w = ca.MX.sym("w", n * (nu + nx))
+    x0, theta = ca.MX.sym("x0", nx), ca.MX.sym("theta", 10)
+    x_ref, weight = ca.MX.sym("x_ref", (n + 1) * nx), ca.MX.sym("weight", n + 1)
+    rate, sig, h = ca.MX.sym("rate", nu), ca.MX.sym("sigma", nx), ca.MX.sym("h")
+    x, f, gaps = x0, 0, []
+    for j in range(n):
+        blk = w[j * (nu + nx):(j + 1) * (nu + nx)]
+        v, x_next = blk[:nu] * rate, blk[nu:] * sig
+        f += RATE_WEIGHT * ca.sumsqr(blk[:nu]) / 2
+        f += weight[j + 1] * ca.sumsqr((x_next - x_ref[(j + 1) * nx:(j + 2) * nx]) / sig) / 2
+        gaps.append((step(x, v, theta, h)[0] - x_next) / sig)
+        x = x_next
+    p = ca.vertcat(x0, theta, x_ref, weight, rate, sig, h)
+    return ca.nlpsol(f"mpc_nlp_{st.pair}_{st.dependent}_{n}", "ipopt",
+                     {"x": w, "p": p, "f": f, "g": ca.vertcat(*gaps)},
+                     {"ipopt": {"print_level": 0, "hessian_approximation": "limited-memory",
+                                "tol": 1e-8, "max_iter": 500, "sb": "yes"},
+                      "print_time": False})
+
+
+def prepare_step(st, opts: MpcOptions, dt: float = 1e-3) -> None:
+    """Build (and compile) the MPC's Functions of a tracking step structure (a
+    `climbot.control.tracking.StepStructure`) for control period dt (s), before a run."""
+    mst = MpcStructure(st.pair, st.dependent, st.passive)
+    rollout_function(mst, opts.horizon, opts.compiled)
+    rollout_function(mst, 2 * max(1, int(round(1.0 / (opts.rate * dt)))) + 1, opts.compiled)
+    if opts.solver == "rti":
+        sensitivity_function(mst, opts.horizon, opts.compiled)
