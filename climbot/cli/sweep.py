@@ -50,6 +50,8 @@ def add_parser(sub) -> None:
                         "optimising: the axes are the plant's values (and track.payload, "
                         "kg); maps where the climb fails")
     controller_arg(p, "with --track: the controller (default adaptive)")
+    from climbot.cli.track import mpc_args
+    mpc_args(p)
     plant_engine_arg(p, "with --track: the plant (default climbot)")
     interpreted_arg(p, "with --track: do not compile the loop (no C compiler needed)")
     p.add_argument("--masses", default="fixed", choices=first("fixed", MASSES),
@@ -83,9 +85,11 @@ def _tracking(args, scenario):
     from climbot.scenario import Scenario
     from climbot.sim.track import TrackOptions
     from ocp.sweep import TrackSweep
+    from climbot.cli.track import mpc_options
     track = TrackSweep.of(args.track, TrackOptions(controller=args.controller,
                                                    engine=args.plant_engine,
-                                                   compiled=not args.interpreted))
+                                                   compiled=not args.interpreted,
+                                                   mpc=mpc_options(args)))
     if not args.config:  # the plant starts as the file's own model
         scenario = Scenario(params=track.model)
     return track, scenario

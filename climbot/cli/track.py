@@ -33,6 +33,10 @@ def add_parser(sub) -> None:
                         "grasps switched by eq_active")
     p.add_argument("--dt", type=float, default=1e-3,
                    help="control period, s (default 1e-3: a 1 kHz loop)")
+    p.add_argument("--push", default=None, metavar="J,AT",
+                   help="an impulse of J N·s along +x (or JX,JY,AT: any direction) at the "
+                        "chassis centroid at time AT s, the grasps holding; the same for "
+                        "every controller")
     mpc_args(p)
     large_arg(p, "track control steps")
     p.add_argument("--continue-on-miss", action="store_true",
@@ -56,13 +60,32 @@ def mpc_args(p) -> None:
     p.add_argument("--mpc-solver", default=d.solver, choices=MPC_SOLVERS,
                    help="with --controller mpc: rti, one HPIPM QP per solve (default), or "
                         "ipopt, re-solved to convergence (the reference, slow)")
+    p.add_argument("--mpc-free-rates", action="store_true",
+                   help="with --controller mpc: let the efforts change faster than the "
+                        "actuators' rate limits (as the laws do; neither plant enforces them)")
 
 
 def mpc_options(args):
     """The MpcOptions of parsed arguments (compiled unless --interpreted)."""
     from climbot.control.mpc import MpcOptions
     return MpcOptions(rate=args.mpc_rate, horizon=args.mpc_horizon, solver=args.mpc_solver,
+                      rate_limits=not args.mpc_free_rates,
                       compiled=not getattr(args, "interpreted", False))
+
+
+def _push(text: str | None) -> tuple:
+    if text is None:
+        return ()
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) == 2:
+        values = (values[0], 0.0, values[1])
+    if len(values) != 3 or not all(math.isfinite(v) for v in values) or values[2] < 0:
+        raise InputError(f"--push {text!r} is invalid: give J,AT or JX,JY,AT (N·s and s, "
+                         f"AT >= 0), e.g. 2,0.5")
+    return values
 
 
 def _wrench(text: str | None) -> tuple:
@@ -86,7 +109,7 @@ def run(args) -> int:
                         payload=args.payload, wrench=_wrench(args.wrench),
                         continue_on_miss=args.continue_on_miss,
                         compiled=not args.interpreted, large=args.large,
-                        mpc=mpc_options(args))
+                        push=_push(args.push), mpc=mpc_options(args))
     robot = load(args.robot, "robot").params if args.robot else None
     given = flight_input(Path(args.trajectory), robot, out=args.out)
     traj, model = given.trajectory, given.model

@@ -16,9 +16,13 @@ Objective over the horizon t_k + jΔ, j = 0..N (times in s, SI units):
 with σ_z = (σ_q, σ_v) per coordinate (m or rad, m/s or rad/s), r the efforts'
 ratings and (z_ref, u_ref) the plan's trajectory (its quintic reference and its
 efforts, linearly interpolated; past the step's end, its end).  Constraints,
-as the OCP's: |u| ≤ the effort limits; the strokes and motor ranges with the
-plan's margin and the speed limits on every joint, the passive (dependent)
-one included, at every node j ≥ 1.
+as the OCP's: |u| ≤ the effort limits and |u̇| ≤ their rate limits; the
+speed limits on every joint; the strokes and motor ranges, at every node j ≥ 1.
+The strokes and ranges lie a third of the plan's margin inside the hardware's
+stops (`STOP_INSET`), so the rest of the margin is room to recover from a
+disturbance.  A bound that the coasting prediction (the previous rates kept)
+violates is relaxed to it for that solve (`_coast`): after a push that makes a
+violation unavoidable, the QP stays feasible and steers back.
 
 Solvers (`MpcOptions.solver`):
   * "rti": a real-time iteration.  The previous solution, shifted one stage, is
@@ -74,6 +78,9 @@ class MpcOptions:
         sigma_q: position error that costs as much as one rating of effort, m or rad.
         sigma_v: velocity error of the same cost, m/s or rad/s.
         effort_weight: w_u, the weight of (u − u_ref) in ratings.
+        rate_limits: hold |u̇| within the actuators' rate limits, as the plan does.  Off,
+            the rates are bounded at RATE_FREE times them (the laws know no rate limit,
+            and neither plant enforces one).
         compiled: compile the MPC's Functions with gcc (cached on disk).
     """
 
@@ -83,19 +90,20 @@ class MpcOptions:
     sigma_q: float = 1e-4
     sigma_v: float = 1e-3
     effort_weight: float = 1.0
+    rate_limits: bool = True
     compiled: bool = True
 
     def __post_init__(self):
         if not (isinstance(self.rate, (int, float)) and math.isfinite(self.rate)
                 and 0 < self.rate <= MAX_RATE):
-            raise InputError(f"--mpc-rate {self.rate!r} Hz is invalid: use a rate in "
+            raise InputError(f"mpc_rate = {self.rate!r} Hz is invalid: use a rate in "
                              f"(0, {MAX_RATE:g}] Hz (the inner loop's period bounds it)",
                              "mpc_rate")
         if not (isinstance(self.horizon, int) and 2 <= self.horizon <= 200):
-            raise InputError(f"--mpc-horizon {self.horizon!r} is invalid: use an integer "
+            raise InputError(f"mpc_horizon = {self.horizon!r} is invalid: use an integer "
                              f"number of stages in [2, 200]", "mpc_horizon")
         if self.solver not in MPC_SOLVERS:
-            raise InputError(f"--mpc-solver {self.solver!r} is invalid: use one of "
+            raise InputError(f"mpc_solver = {self.solver!r} is invalid: use one of "
                              f"{', '.join(MPC_SOLVERS)}", "mpc_solver")
         for name in ("sigma_q", "sigma_v", "effort_weight"):
             value = getattr(self, name)
@@ -184,15 +192,20 @@ def sensitivity_function(st: MpcStructure, n: int, compiled: bool) -> ca.Functio
     """sens(X (nx x n), V (nu x n), theta, h) -> X_next (nx x n), A (nx x nx·n),
     B (nx x nu·n), nx = 18 + nu: per stage, the RK4 step from the stage's start and the
     linear map of (δx, δv) over it, Φ = Σ_{k≤4} (hF)^k / k!, Γ = h Σ_{k≤3} (hF)^k / (k+1)!
-    ∂f/∂v, with F = ∂f/∂x at the stage's start: RK4's exact linear map when f is linear."""
+    ∂f/∂v, with F = ∂f/∂x at the Euler midpoint x + h/2 f(x): RK4's exact linear map when
+    f is linear, and within O(h²) of it otherwise (at the stage's start, O(h): 15 % off
+    on an entry of a fast stage where the midpoint is 1 % off)."""
     x, v, theta, xdot, _ = _augmented(st)
     h = ca.SX.sym("h")
     nx = x.shape[0]
-    hf = h * ca.jacobian(xdot, x)
+    jac = ca.Function("linearised", [x, v, theta], [ca.jacobian(xdot, x), ca.jacobian(xdot, v), xdot])
+    k1 = jac(x, v, theta)[2]
+    fx, fv, _ = jac(x + h / 2 * k1, v, theta)
+    hf = h * fx
     p2 = hf @ hf
     p3 = p2 @ hf
     phi = ca.SX.eye(nx) + hf + p2 / 2 + p3 / 6 + p3 @ hf / 24
-    gam = h * (ca.SX.eye(nx) + hf / 2 + p2 / 6 + p3 / 24) @ ca.jacobian(xdot, v)
+    gam = h * (ca.SX.eye(nx) + hf / 2 + p2 / 6 + p3 / 24) @ fv
     x_next = step_function(st, False)(x, v, theta, h)[0]
     stage = ca.Function("stage", [x, v, theta, h], [x_next, phi, gam])
     fn = stage.map(f"mpc_sens_{st.pair}_{st.dependent}_{st.passive or 'all'}_{n}", "serial", n,
@@ -228,7 +241,7 @@ class StepMpc:
         reference: the plan's `Reference` of the step (q, q̇, q̈ at any time).
         plan_t, plan_u: the plan's sample times (s) and six efforts at them.
         theta: the MPC's robot parameters (the model's), `RobotParams.vector()`.
-        limits: the model's `Limits` (efforts and their rates, strokes with margin, speeds).
+        limits: the model's `Limits` (efforts and their rates, stops, speeds).
         opts: the MPC's options.
         period: the stage length, s (default 1 / opts.rate; a tracked run passes the whole
             number of control periods nearest it).
@@ -244,20 +257,24 @@ class StepMpc:
         self.n, self.nu = opts.horizon, len(act)
         self.nx = 2 * NQ + self.nu
         self.dt = 1.0 / opts.rate if period is None else float(period)
-        lo, hi = joint_bounds(limits)
+        lo, hi = joint_bounds(limits, margin=False)
+        inset = limits.margin * STOP_INSET
+        lo, hi = lo + inset, hi - inset
         vmax = limits.speed_limits()
         free = ~np.isfinite(hi)
         lo[free], hi[free] = -FREE_BOUND[0], FREE_BOUND[0]
         vmax = np.where(np.isfinite(vmax), vmax, FREE_BOUND[1])
         u_max = np.asarray(limits.effort_limits(), float)[act]
         self.x_lo, self.x_hi = np.r_[lo, -vmax, -u_max], np.r_[hi, vmax, u_max]
-        self.rate_max = np.asarray(limits.rate_limits(), float)[act]
+        self.rate_max = np.asarray(limits.rate_limits(), float)[act] * (
+            1.0 if opts.rate_limits else RATE_FREE)
         rating = np.asarray(limits.ratings(), float)[act]
         self.sigma = np.r_[np.full(NQ, opts.sigma_q), np.full(NQ, opts.sigma_v),
                            rating / math.sqrt(opts.effort_weight)]
         self.rollout = rollout_function(st, self.n, opts.compiled)
         self.X_prev: np.ndarray | None = None
         self.V_prev: np.ndarray | None = None
+        self.relaxed = 0.0
         if opts.solver == "rti":
             self.sens = sensitivity_function(st, self.n, opts.compiled)
             self._qp, self._layout = _qp_solver(self.n, self.nx, self.nu)
@@ -326,10 +343,14 @@ class StepMpc:
         g[lay.v], lbx[lay.v], ubx[lay.v], h[lay.v] = RATE_WEIGHT * dv, -1 - dv, 1 - dv, \
             RATE_WEIGHT
         g[lay.x] = -weights[1:, None] * (x_ref[1:] - X_bar[1:]) / sig
-        lbx[lay.x] = (self.x_lo - X_bar[1:]) / sig
-        ubx[lay.x] = (self.x_hi - X_bar[1:]) / sig
+        defect = (F.T - X_bar[1:]) / sig
+        coast = _coast(A, defect)
+        lo, hi = (self.x_lo - X_bar[1:]) / sig, (self.x_hi - X_bar[1:]) / sig
+        lbx[lay.x] = np.minimum(lo, coast - RELAX_SLACK)
+        ubx[lay.x] = np.maximum(hi, coast + RELAX_SLACK)
+        self.relaxed = float(np.max(np.maximum(lo - coast, coast - hi) * sig, initial=0.0))
         h[lay.x] = np.maximum(weights[1:], STATE_FLOOR)[:, None]
-        gaps = ((X_bar[1:] - F.T) / sig).ravel()
+        gaps = -defect.ravel()
         source = np.concatenate([A[1:].ravel(), B.ravel(), [-1.0]])
         sol = self._qp(h=ca.DM(lay.h_sparsity, h), g=g,
                        a=ca.DM(lay.a_sparsity, source[lay.gather]), lba=gaps, uba=gaps,
@@ -358,6 +379,26 @@ class StepMpc:
         return X, V, int(stats["iter_count"]), status
 
 
+RATE_FREE = 100.0
+"""With `rate_limits` off, the rates' bound in multiples of the rate limits: the QP's
+scale stays the same, and no bound is reached (the push of docs/commands/track.md
+needs up to 57 times the limits)."""
+RELAX_SLACK = 1e-6
+"""Scaled units a relaxed bound keeps beyond the coasting prediction (`_coast`)."""
+
+
+def _coast(A: np.ndarray, defect: np.ndarray) -> np.ndarray:
+    """The QP's states (N, nx, scaled steps) with the rates unchanged: x_1 = d_0,
+    x_{j+1} = A_j x_j + d_j.  A bound that these violate is relaxed to them, so the QP
+    stays feasible after a disturbance (a push that carries a joint past a stop within
+    the horizon whatever the efforts do); the tracking cost then brings it back."""
+    out = np.empty_like(defect)
+    out[0] = defect[0]
+    for j in range(1, len(defect)):
+        out[j] = A[j] @ out[j - 1] + defect[j]
+    return out
+
+
 TERMINAL_WEIGHT = 10.0
 """Weight of the node at the step's end (the grasp target) against the others' 1."""
 STATE_FLOOR = 1e-8
@@ -366,6 +407,10 @@ definite."""
 RATE_WEIGHT = 1e-4
 """Weight of the effort rates, in units of their rate limits: small, a regularisation
 that keeps the QP's Hessian positive definite."""
+STOP_INSET = 1 / 3
+"""The MPC's strokes and ranges lie this share of the plan's margin inside the stops
+(1 mm or 1 mrad of the default 3): the rest of the margin is the MPC's room to recover
+from a disturbance, and the inset its room for the inner loop's error."""
 FREE_BOUND = (10.0, 100.0)
 """Bounds the MPC gives the chassis' free coordinates x, y, psi (m or rad, and m/s or
 rad/s): never reached, and finite because HPIPM's interior point counts every bound in

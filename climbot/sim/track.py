@@ -115,6 +115,9 @@ class TrackOptions:
             held; or "continuous", the law evaluated at every RK4 stage (the climbot
             plant only; the limit of a fast loop, used to check plant = model).
         mujoco: the MuJoCo plant's settings.
+        push: () or (Jx, Jy, at): an impulse (N·s, world frame) at the chassis centroid
+            at time `at` (s), the held grasps taking their share (a plastic impact): the
+            same push for every controller and plant.
         mpc: the model-predictive controller's settings (controller "mpc": it re-plans
             every 1 / mpc.rate seconds, and "ctm" tracks its prediction at dt between).
         large: allow more control periods than `climbot.runtime.caps.CAPS` does.
@@ -133,6 +136,7 @@ class TrackOptions:
     hold: str = "zoh"
     mujoco: MujocoSettings = field(default_factory=MujocoSettings)
     mpc: MpcOptions = field(default_factory=MpcOptions)
+    push: tuple = ()
     large: bool = False
 
     @property
@@ -159,6 +163,11 @@ class TrackOptions:
         if len(self.wrench) != 3 or not all(math.isfinite(float(v)) for v in self.wrench):
             raise InputError(f"wrench = {self.wrench!r} is invalid: give FX,FY,MZ (N, N, N·m)",
                              "wrench")
+        if self.push and (len(self.push) != 3 or not all(math.isfinite(float(v))
+                                                         for v in self.push)
+                          or self.push[2] < 0):
+            raise InputError(f"push = {self.push!r} is invalid: give JX,JY,AT (N·s, N·s, s "
+                             f"with AT >= 0) or J,AT", "push")
         if not (math.isfinite(self.capture) and self.capture > 0):
             raise InputError(f"capture = {self.capture!r} m must be > 0")
         if not (isinstance(self.sample_every, int) and self.sample_every >= 1):
@@ -196,6 +205,7 @@ class ClimbotPlant:
 
     def start(self, q, qd, pair):
         self.q, self.qd = np.asarray(q, float), np.asarray(qd, float)
+        self.pair = pair
 
     def prepare(self, st, controller):
         """Build (or load) the step's Functions: outside the timed loop."""
@@ -240,10 +250,20 @@ class ClimbotPlant:
 
     def grasp(self, pair):
         """Close the new pair where the grippers are: plastic impact onto its grasps."""
+        self.pair = pair
+        self._kick(np.zeros(NQ))
+
+    def impulse(self, impulse: np.ndarray) -> None:
+        """A push: the generalised impulse (9, N·s or N·m·s) applied at once, the grasps
+        holding (q̇⁺ = P(q̇ + M⁻¹ι), P the projection onto the held pair's grasps)."""
+        self._kick(np.asarray(impulse, float))
+
+    def _kick(self, impulse: np.ndarray) -> None:
         M = np.asarray(self._mass(self.q, self.theta))
-        A = np.asarray(self._sym.grasp(pair).jacobian(self.q, self.theta))
+        A = np.asarray(self._sym.grasp(self.pair).jacobian(self.q, self.theta))
+        qd = self.qd + np.linalg.solve(M, impulse)
         minv_at = np.linalg.solve(M, A.T)
-        self.qd = self.qd - minv_at @ np.linalg.solve(A @ minv_at, A @ self.qd)
+        self.qd = qd - minv_at @ np.linalg.solve(A @ minv_at, A @ qd)
 
     def state(self):
         return self.q, self.qd
@@ -282,7 +302,6 @@ class MujocoPlant:
     def grasp(self, pair, project=True):
         """Activate the grasps of `pair`, each anchored where its gripper is now; project
         the velocity onto them (a plastic impact, MuJoCo's M and site Jacobians)."""
-        from climbot.sim.mujoco_twin import _full_mass_matrix
         mj, m, d = self._mj, self.model, self.data
         mj.mj_kinematics(m, d)
         for k in LIMBS:
@@ -293,17 +312,32 @@ class MujocoPlant:
             d.eq_active[eq] = 1 if hold else 0
         self.pair = pair
         if project:
-            mj.mj_forward(m, d)
-            mass = _full_mass_matrix(mj, m, d)
-            rows = []
-            for k in pair:
-                jacp = np.zeros((3, m.nv))
-                mj.mj_jacSite(m, d, jacp, None, self.sites[k])
-                rows.append(jacp[:2])
-            A = np.vstack(rows)
-            minv_at = np.linalg.solve(mass, A.T)
-            d.qvel[:] = d.qvel - minv_at @ np.linalg.solve(A @ minv_at, A @ d.qvel)
+            self._project(np.zeros(m.nv))
         mj.mj_forward(m, d)
+
+    def impulse(self, impulse: np.ndarray) -> None:
+        """A push: the generalised impulse (9, in climbot's coordinates) applied at once,
+        the held grasps projected onto with MuJoCo's M and site Jacobians."""
+        full = np.zeros(self.model.nv)
+        full[self.perm] = impulse
+        self._project(full)
+        self._mj.mj_forward(self.model, self.data)
+
+    def _project(self, impulse: np.ndarray) -> None:
+        """q̇⁺ = P(q̇ + M⁻¹ι) onto the held grasps (a plastic impact), MuJoCo's dof order."""
+        from climbot.sim.mujoco_twin import _full_mass_matrix
+        mj, m, d = self._mj, self.model, self.data
+        mj.mj_forward(m, d)
+        mass = _full_mass_matrix(mj, m, d)
+        d.qvel[:] = d.qvel + np.linalg.solve(mass, impulse)
+        rows = []
+        for k in self.pair:
+            jacp = np.zeros((3, m.nv))
+            mj.mj_jacSite(m, d, jacp, None, self.sites[k])
+            rows.append(jacp[:2])
+        A = np.vstack(rows)
+        minv_at = np.linalg.solve(mass, A.T)
+        d.qvel[:] = d.qvel - minv_at @ np.linalg.solve(A @ minv_at, A @ d.qvel)
 
     def _reactions(self) -> np.ndarray:
         d = self.data
@@ -446,6 +480,8 @@ class TrackResult:
         extra = {
             "source": self.source, "controller": o.controller, "engine": o.engine,
             "dt": o.dt, "payload_kg": o.payload, "wrench": list(map(float, o.wrench)),
+            "push": {"impulse_Ns": list(map(float, o.push[:2])), "at_s": float(o.push[2])}
+            if o.push else None,
             "capture_m": o.capture, "gains": o.gains.__dict__,
             "mujoco": o.mujoco.__dict__ if o.engine == "mujoco" else None,
             "model_params": params_to_dict(self.model),
@@ -617,11 +653,17 @@ class MpcFlight:
         self.failure = ""
 
     def fly(self, engine, st: StepStructure, c: np.ndarray, ahat: np.ndarray, t0: float,
-            n: int) -> tuple[np.ndarray, np.ndarray]:
+            n: int, push=None) -> tuple[np.ndarray, np.ndarray]:
         """n control periods from t0 (s): X (n+1, NX), OUT (n, NOUT), fewer if a solve
-        fails (`failure` says why)."""
+        fails (`failure` says why).  push: (k, impulse) applied at period k's start, where
+        a solve then starts from the pushed state."""
         xs, outs, k = [], [], 0
         while k < n:
+            if push is not None and k == push[0]:
+                engine.impulse(push[1])
+                if xs:
+                    q, qd = engine.state()
+                    xs[-1][-1, :2 * NQ] = np.r_[q, qd]
             q, qd = engine.state()
             sol = self.mpc.solve(t0 + k * self.h, np.r_[q, qd])
             self.walls.append(sol.wall)
@@ -631,6 +673,8 @@ class MpcFlight:
                                 f"{sol.status}")
                 break
             chunk = min(self.periods, n - k)
+            if push is not None and k < push[0]:
+                chunk = min(chunk, push[0] - k)
             refs = self.mpc.prediction(sol, chunk, self.h)
             X, OUT = engine.run(st, "ctm", refs, c, ahat, self.h)
             xs.append(X if not xs else X[1:])
@@ -678,6 +722,7 @@ class _Flight:
         self.ahat = np.concatenate([[getattr(model.robot, n) for n in ESTIMATED_MASSES],
                                     [0.0] * 3])
         self.wall, self.flown = 0.0, 0.0
+        self.pushed = False
 
     def fly(self, seg: Segment) -> _Flown:
         """Fly one step from the plant's state, at the control period that puts every
@@ -700,13 +745,14 @@ class _Flight:
                            kd, gamma, opts.gains, h, sites.ravel(order="F"))
         self.engine.prepare(st, opts.law)
         mpc = None
+        push = self._push_period(t0, t1, h, n)
         if opts.controller == "mpc":
             mpc = self._step_mpc(seg, st, ref, h)
             start = time.perf_counter()
-            X, OUT = mpc.fly(self.engine, st, c, self.ahat, t0, n)
+            X, OUT = mpc.fly(self.engine, st, c, self.ahat, t0, n, push)
         else:
             start = time.perf_counter()
-            X, OUT = self.engine.run(st, opts.controller, refs, c, self.ahat, h)
+            X, OUT = self._run_laws(st, refs, c, h, push)
         self.wall += time.perf_counter() - start
         m = len(OUT)
         diverged = not np.all(np.isfinite(X[:m + 1, :2 * NQ]))
@@ -717,6 +763,33 @@ class _Flight:
         grip_p = None if diverged else _grippers_along(sym, X[:m + 1, :NQ], self.theta_p)
         return _Flown(seg, st, times, h, m, X, OUT, rq, moving, LIMBS.index(moving), diverged,
                       grip_p, _grippers_along(sym, rq[:m + 1], theta_m), mpc)
+
+    def _push_period(self, t0: float, t1: float, h: float, n: int):
+        """(k, impulse) if the push falls in this step: the period k at whose start it
+        acts (the first at or after its time) and its generalised impulse (9); else None."""
+        push = self.opts.push
+        if not push or self.pushed or not t0 <= push[2] < t1:
+            return None
+        self.pushed = True
+        impulse = np.zeros(NQ)
+        impulse[0:2] = push[0:2]
+        return min(n - 1, max(0, int(math.ceil((push[2] - t0) / h - 1e-9)))), impulse
+
+    def _run_laws(self, st: StepStructure, refs, c, h: float, push):
+        """The step's periods under a law, split at the push if there is one."""
+        law, engine = self.opts.controller, self.engine
+        if push is None:
+            return engine.run(st, law, refs, c, self.ahat, h)
+        k, impulse = push
+        if k == 0:
+            engine.impulse(impulse)
+            return engine.run(st, law, refs, c, self.ahat, h)
+        X1, O1 = engine.run(st, law, refs[:k], c, self.ahat, h)
+        if len(O1) < k or not np.all(np.isfinite(X1)):
+            return X1, O1
+        engine.impulse(impulse)
+        X2, O2 = engine.run(st, law, refs[k:], c, X1[-1, 2 * NQ:], h)
+        return np.vstack([X1[:-1], X2]), np.vstack([O1, O2])
 
     def _step_mpc(self, seg: Segment, st: StepStructure, ref: Reference, h: float):
         """The step's MPC, built before its first period (its Functions are cached)."""

@@ -1,0 +1,216 @@
+"""Model-predictive tracking (`climbot track --controller mpc`): the RTI against IPOPT on
+the same NLP, its sensitivities against finite differences, the plant equal to the model,
+pushes on both plants, and the failures it must report.
+
+Every run is interpreted (no gcc): one RTI takes about 9 ms, a 5 s cycle about 10 s.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from climbot.cli import main
+from climbot.control.mpc import (RATE_WEIGHT, MpcOptions, MpcStructure, StepMpc,
+                                 sensitivity_function, step_function)
+from climbot.control.reference import Reference
+from climbot.control.tracking import structure_for
+from climbot.gait.steps import paper_gait
+from climbot.io.files import read_trajectory
+from climbot.model.params import Params
+from climbot.model.trajectory import Trajectory
+from climbot.sim.track import TrackOptions, track
+
+PARAMS = Params()
+SCHEDULE = ("tau_d", "tau_e", "tau_d", "tau_d", "tau_d")
+"""The main job's best schedule (`climbot optimise`, N = 40, collisions on): its cycle is the
+one the MPC must fly to 0.1 mm."""
+
+
+@pytest.fixture(scope="module")
+def cycle(tmp_path_factory):
+    from ocp.optimisation import optimise
+    from ocp.problem import OCPOptions
+    out = tmp_path_factory.mktemp("cycle")
+    optimise(PARAMS, paper_gait(PARAMS), OCPOptions(), out, schedule=SCHEDULE,
+             progress=False, pictures=())
+    return out / "trajectory.csv"
+
+
+def _mpc(**kw) -> TrackOptions:
+    return TrackOptions(controller="mpc", compiled=False,
+                        mpc=MpcOptions(compiled=False, **kw.pop("mpc", {})), **kw)
+
+
+def _step_mpc(seg, solver: str) -> StepMpc:
+    theta = PARAMS.robot.vector()
+    st = structure_for(seg.grasping, seg.passive, seg.q[0], theta)
+    return StepMpc(MpcStructure(st.pair, st.dependent, st.passive), Reference.of(seg),
+                   seg.t, seg.u, theta, PARAMS.limits, MpcOptions(solver=solver,
+                                                                  compiled=False))
+
+
+def test_the_real_time_iteration_converges_to_ipopts_optimum(cycle):
+    """From a state 0.01 m/s off the plan, RTI steps repeated at one instant converge to
+    IPOPT's optimum of the same multiple-shooting NLP: the same cost to 1e-6, never below
+    it, both trajectories dynamically consistent and their nodes within 0.05 σ.  (RTI's
+    linearisation is RK4's map of the midpoint Jacobian, not the exact one: the steps
+    contract linearly, by about 0.65 each, to a point near the optimum.)"""
+    seg = read_trajectory(cycle).segments[0]
+    rti, ipopt = _step_mpc(seg, "rti"), _step_mpc(seg, "ipopt")
+    t = seg.t[0] + 0.3
+    q, qd, _ = rti.ref.at(t)
+    x0 = np.r_[q[0], qd[0] + 0.01]
+    x_ref, w = rti.targets(t)
+    start = x_ref.copy()
+    start[0, :18] = x0
+    V0 = np.diff(x_ref[:, 18:], axis=0) / rti.dt
+    X, V = start.copy(), V0.copy()
+
+    def cost(X, V):
+        return 0.5 * np.sum(w[1:, None] * ((X[1:] - x_ref[1:]) / rti.sigma) ** 2) + \
+            0.5 * RATE_WEIGHT * np.sum((V / rti.rate_max) ** 2)
+
+    def gap(X, V):
+        F = np.asarray(rti.sens(X[:-1].T, V.T, rti.theta, rti.dt)[0]).T
+        return np.abs((F - X[1:]) / rti.sigma).max()
+
+    gaps = []
+    for _ in range(40):
+        X, V, _, status = rti._rti(X, V, x_ref, w)
+        assert status == "ok"
+        gaps.append(gap(X, V))
+    assert gaps[-1] < 1e-6 and gaps[-1] < gaps[10] / 100
+    Xi, Vi, _, status = ipopt._ipopt(start, V0, x_ref, w)
+    assert status == "ok"
+
+    assert gap(Xi, Vi) < 1e-8
+    assert cost(Xi, Vi) <= cost(X, V) * (1 + 1e-9)
+    assert cost(X, V) < cost(Xi, Vi) * (1 + 1e-6)
+    assert np.abs((X - Xi) / rti.sigma).max() < 0.05
+    assert np.all(X[0] == start[0])  # the measured state is not moved
+
+
+def test_the_stage_sensitivities_match_finite_differences_of_the_rk4_step(cycle):
+    """Φ and Γ (RK4's map of the stage-start Jacobian) against central differences of the
+    RK4 step itself, on a state of the plan at 10 ms: within 2 % of their largest entry
+    (the stage is short: the Jacobian changes little over it)."""
+    seg = read_trajectory(cycle).segments[1]
+    mpc = _step_mpc(seg, "rti")
+    st, theta, h = mpc.st, mpc.theta, mpc.dt
+    step, sens = step_function(st, False), sensitivity_function(st, 1, False)
+    q, qd, _ = mpc.ref.at(seg.t[0] + 0.4)
+    u = np.array([np.interp(seg.t[0] + 0.4, seg.t, seg.u[:, j]) for j in st.active])
+    x, v = np.r_[q[0], qd[0], u], np.full(len(st.active), 50.0)
+    _, A, B = (np.asarray(m) for m in sens(x, v, theta, h))
+    f = lambda xx, vv: np.asarray(step(xx, vv, theta, h)[0]).ravel()  # noqa: E731
+    eps = 1e-6
+    A_fd = np.column_stack([(f(x + eps * e, v) - f(x - eps * e, v)) / (2 * eps)
+                            for e in np.eye(len(x))])
+    B_fd = np.column_stack([(f(x, v + eps * e) - f(x, v - eps * e)) / (2 * eps)
+                            for e in np.eye(len(v))])
+    assert np.abs(A - A_fd).max() < 0.02 * np.abs(A_fd).max()
+    assert np.abs(B - B_fd).max() < 0.02 * np.abs(B_fd).max()
+    assert np.abs(A - A_fd).max() > 0  # an inexact linearisation, not the step's own
+
+
+def test_with_the_plant_equal_to_the_model_mpc_flies_the_plan_to_a_tenth_of_a_millimetre(
+        cycle):
+    """No mismatch, no disturbance: re-planned every 10 ms from the measured state, the
+    climb reaches every target and its moving gripper stays within 0.1 mm of the plan's,
+    every solve converged, and each step solved once per MPC period."""
+    plan = read_trajectory(cycle)
+    res = track(plan, PARAMS, PARAMS, _mpc())
+    assert res.status == "ok", res.reason
+    assert all(s["target_reached"] for s in res.steps)
+    assert max(s["gripper_max_m"] for s in res.steps) < 1e-4
+    summary = res.summary()
+    mpc = summary["mpc"]
+    for s in res.steps:
+        per = round(s["mpc"]["period_s"] / ((s["t_end"] - s["t_start"]) / s["periods"]))
+        assert s["mpc"]["solves"] == -(-s["periods"] // per)
+        assert s["mpc"]["failure"] == ""
+    assert mpc["solves"] == sum(s["mpc"]["solves"] for s in res.steps)
+    assert 0 < mpc["median_ms"] <= mpc["p95_ms"] <= mpc["max_ms"]
+
+
+def test_a_failed_solve_stops_the_climb_with_its_status(cycle, monkeypatch):
+    """The third solve's QP fails: the climb stops there, in step 1, with HPIPM's status in
+    the reason; nothing past it is flown or passed off as a plan."""
+    calls = {"n": 0}
+    real = StepMpc._rti
+
+    def failing(self, *args):
+        calls["n"] += 1
+        X, V, it, status = real(self, *args)
+        return (X, V, 50, "HPIPM status 1 (maximum iterations)") if calls["n"] == 3 else (
+            X, V, it, status)
+
+    monkeypatch.setattr(StepMpc, "_rti", failing)
+    plan = read_trajectory(cycle)
+    res = track(plan, PARAMS, PARAMS, _mpc())
+    assert res.status == "mpc_failed"
+    assert res.reason.startswith("step 1: the MPC's solve at t = ")
+    assert "HPIPM status 1 (maximum iterations)" in res.reason
+    assert len(res.steps) == 1 and not res.steps[0]["target_reached"]
+    assert res.steps[0]["mpc"]["solves"] == 3
+    assert not res.summary()["climbed"]
+
+
+def test_a_push_is_the_same_impulse_on_both_plants_and_the_grasps_hold(cycle):
+    """The same 2 N·s push at the same state: climbot's plant and MuJoCo's give the same
+    velocity after it (their mass matrices and grasp Jacobians are built independently),
+    the held grippers do not move, and the chassis gains the impulse's share."""
+    pytest.importorskip("mujoco")
+    from climbot.model.dynamics import model_for
+    from climbot.sim.track import ClimbotPlant, MujocoPlant
+    seg = read_trajectory(cycle).segments[0]
+    q, qd = seg.q[len(seg.t) // 2], seg.qd[len(seg.t) // 2]
+    impulse = np.zeros(9)
+    impulse[0:2] = (2.0, -1.0)
+    after = {}
+    for cls in (ClimbotPlant, MujocoPlant):
+        plant = cls(PARAMS, TrackOptions())
+        plant.start(q, qd, seg.grasping)
+        plant.impulse(impulse)
+        after[cls.name] = plant.state()[1]
+    assert np.abs(after["climbot"] - after["mujoco"]).max() < 1e-8
+    A = np.asarray(model_for(PARAMS).grasp(seg.grasping).jacobian(q))
+    assert np.abs(A @ after["climbot"]).max() < 1e-12
+    assert np.abs(after["climbot"] - qd).max() > 0.01
+
+
+def test_a_push_acts_once_at_its_time_and_is_in_the_summary(cycle):
+    """--push 3,0.5 on the first step: the flown velocity jumps at the period that starts
+    at 0.5 s and nowhere else, and summary.json records the push."""
+    plan = Trajectory(read_trajectory(cycle).segments[:1])
+    quiet = track(plan, PARAMS, PARAMS, _mpc(sample_every=1))
+    pushed = track(plan, PARAMS, PARAMS, _mpc(sample_every=1, push=(3.0, 0.0, 0.5)))
+    a, b = quiet.trajectory.segments[0], pushed.trajectory.segments[0]
+    before = a.t < 0.5 - 1e-9
+    assert np.array_equal(a.qd[before], b.qd[before])
+    k = int(np.argmin(np.abs(b.t - 0.5)))
+    assert abs(b.t[k] - 0.5) < 1e-9
+    assert np.abs(b.qd[k] - a.qd[k]).max() > 0.05
+    assert pushed.summary()["push"] == {"impulse_Ns": [3.0, 0.0], "at_s": 0.5}
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--controller", "mpc", "--mpc-rate", "0"], "--mpc-rate 0.0 Hz is invalid"),
+    (["--controller", "mpc", "--mpc-rate", "2000"], "--mpc-rate 2000.0 Hz is invalid"),
+    (["--controller", "mpc", "--mpc-horizon", "1"], "--mpc-horizon 1 is invalid"),
+    (["--controller", "mpc", "--mpc-solver", "osqp"], "invalid choice: 'osqp'"),
+    (["--push", "1"], "--push '1' is invalid"),
+    (["--push=3,-1"], "--push '3,-1' is invalid"),
+])
+def test_bad_mpc_input_exits_2_in_one_line(cycle, tmp_path, capsys, argv, words):
+    out = tmp_path / "o"
+    if "choice" in words:
+        with pytest.raises(SystemExit) as exc:
+            main(["track", str(cycle), "--interpreted", "--out", str(out), *argv])
+        assert exc.value.code == 2
+    else:
+        assert main(["track", str(cycle), "--interpreted", "--out", str(out), *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert words in err[-1]
+    assert not (out / "summary.json").exists()
