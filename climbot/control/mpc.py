@@ -198,7 +198,8 @@ def sensitivity_function(st: MpcStructure, n: int, compiled: bool) -> ca.Functio
     x, v, theta, xdot, _ = _augmented(st)
     h = ca.SX.sym("h")
     nx = x.shape[0]
-    jac = ca.Function("linearised", [x, v, theta], [ca.jacobian(xdot, x), ca.jacobian(xdot, v), xdot])
+    jac = ca.Function("linearised", [x, v, theta],
+                      [ca.jacobian(xdot, x), ca.jacobian(xdot, v), xdot])
     k1 = jac(x, v, theta)[2]
     fx, fv, _ = jac(x + h / 2 * k1, v, theta)
     hf = h * fx
