@@ -60,6 +60,9 @@ def mpc_args(p) -> None:
     p.add_argument("--mpc-solver", default=d.solver, choices=MPC_SOLVERS,
                    help="with --controller mpc: rti, one HPIPM QP per solve (default), or "
                         "ipopt, re-solved to convergence (the reference, slow)")
+    p.add_argument("--estimate", action="store_true",
+                   help="with --controller mpc: the adaptive law tracks the MPC's prediction "
+                        "and every solve plans with its mass estimates")
     p.add_argument("--mpc-free-rates", action="store_true",
                    help="with --controller mpc: let the efforts change faster than the "
                         "actuators' rate limits (as the laws do; neither plant enforces them)")
@@ -69,7 +72,7 @@ def mpc_options(args):
     """The MpcOptions of parsed arguments (compiled unless --interpreted)."""
     from climbot.control.mpc import MpcOptions
     return MpcOptions(rate=args.mpc_rate, horizon=args.mpc_horizon, solver=args.mpc_solver,
-                      rate_limits=not args.mpc_free_rates,
+                      rate_limits=not args.mpc_free_rates, estimate=args.estimate,
                       compiled=not getattr(args, "interpreted", False))
 
 

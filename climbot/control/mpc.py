@@ -60,6 +60,10 @@ MPC_SOLVERS = ("rti", "ipopt")
 MAX_RATE = 1000.0
 """Hz: the MPC rate cannot exceed the 1 kHz inner loop's (it runs once per inner period
 at most)."""
+QP_RETRY = {"iter_max": 200, "mode": "robust"}
+"""A QP that QP_OPTIONS does not solve is solved again from scratch with these (HPIPM's
+most careful mode); only if that fails too is the solve a failure.  Retries are
+counted."""
 QP_OPTIONS = {"iter_max": 50, "mode": "balance"}
 """HPIPM's options: 50 interior-point iterations at most (a QP that needs more is
 reported as a failure).  Its "speed" mode stalled at its iteration limit on one QP of the
@@ -81,6 +85,8 @@ class MpcOptions:
         rate_limits: hold |u̇| within the actuators' rate limits, as the plan does.  Off,
             the rates are bounded at RATE_FREE times them (the laws know no rate limit,
             and neither plant enforces one).
+        estimate: the inner loop runs the adaptive law on the MPC's prediction, and each
+            solve plans with its mass estimates (chassis, cylinders, pistons) in θ.
         compiled: compile the MPC's Functions with gcc (cached on disk).
     """
 
@@ -91,6 +97,7 @@ class MpcOptions:
     sigma_v: float = 1e-3
     effort_weight: float = 1.0
     rate_limits: bool = True
+    estimate: bool = False
     compiled: bool = True
 
     def __post_init__(self):
@@ -253,6 +260,7 @@ class StepMpc:
         from climbot.model.kinematics import joint_bounds
         self.st, self.ref, self.opts = st, reference, opts
         self.theta = np.asarray(theta, float)
+        self.theta0 = self.theta.copy()
         self.plan_t, self.plan_u = np.asarray(plan_t, float), np.asarray(plan_u, float)
         act = st.active
         self.n, self.nu = opts.horizon, len(act)
@@ -276,13 +284,23 @@ class StepMpc:
         self.X_prev: np.ndarray | None = None
         self.V_prev: np.ndarray | None = None
         self.relaxed = 0.0
+        self.retries = 0
         if opts.solver == "rti":
             self.sens = sensitivity_function(st, self.n, opts.compiled)
             self._qp, self._layout = _qp_solver(self.n, self.nx, self.nu)
+            self._qp_robust = _qp_solver(self.n, self.nx, self.nu, robust=True)[0]
             self._a_scale = self.sigma[None, None, :] / self.sigma[None, :, None]
             self._b_scale = self.rate_max[None, None, :] / self.sigma[None, :, None]
         else:
             self._nlp = _nlp_solver(st, self.n)
+
+    def set_masses(self, masses) -> None:
+        """Plan with these masses (kg: chassis, cylinder, piston; each at least
+        MASS_FLOOR of the model's) in place of the model's."""
+        from climbot.control.tracking import MASS_INDEX
+        floor = MASS_FLOOR * self.theta0[MASS_INDEX]
+        self.theta = self.theta0.copy()
+        self.theta[MASS_INDEX] = np.maximum(np.asarray(masses, float), floor)
 
     def targets(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """x_ref (N+1, 18 + nu) at the nodes from t (s), the plan's q, q̇ and active efforts
@@ -353,15 +371,21 @@ class StepMpc:
         h[lay.x] = np.maximum(weights[1:], STATE_FLOOR)[:, None]
         gaps = -defect.ravel()
         source = np.concatenate([A[1:].ravel(), B.ravel(), [-1.0]])
-        sol = self._qp(h=ca.DM(lay.h_sparsity, h), g=g,
-                       a=ca.DM(lay.a_sparsity, source[lay.gather]), lba=gaps, uba=gaps,
-                       lbx=lbx, ubx=ubx)
-        w = np.asarray(sol["x"]).ravel()
-        stats = self._qp.stats()
-        code = stats.get("return_status")
+        data = dict(h=ca.DM(lay.h_sparsity, h), g=g, a=ca.DM(lay.a_sparsity,
+                                                             source[lay.gather]),
+                    lba=gaps, uba=gaps, lbx=lbx, ubx=ubx)
+        iterations = 0
+        for qp in (self._qp, self._qp_robust):
+            w = np.asarray(qp(**data)["x"]).ravel()
+            stats = qp.stats()
+            iterations += int(stats.get("iter_count", 0))
+            code = stats.get("return_status")
+            if code == 0:
+                break
+            self.retries += qp is self._qp
         status = "ok" if code == 0 else f"HPIPM status {code} ({_HPIPM_STATUS.get(code, '?')})"
         X = np.vstack([X_bar[:1], X_bar[1:] + w[lay.x] * sig])
-        return X, V_bar + w[lay.v] * r, int(stats.get("iter_count", -1)), status
+        return X, V_bar + w[lay.v] * r, iterations, status
 
     def _ipopt(self, X_bar, V_bar, x_ref, weights):
         n, nx, nu = self.n, self.nx, self.nu
@@ -380,6 +404,8 @@ class StepMpc:
         return X, V, int(stats["iter_count"]), status
 
 
+MASS_FLOOR = 0.1
+"""The least mass an estimate may give the MPC's model, as a share of the model's."""
 RATE_FREE = 100.0
 """With `rate_limits` off, the rates' bound in multiples of the rate limits: the QP's
 scale stays the same, and no bound is reached (the push of docs/commands/track.md
@@ -442,7 +468,8 @@ class QpLayout:
 
 
 @lru_cache(maxsize=None)
-def _qp_solver(n: int, nx: int, nu: int) -> tuple[ca.Function, QpLayout]:
+def _qp_solver(n: int, nx: int, nu: int, robust: bool = False
+               ) -> tuple[ca.Function, QpLayout]:
     """The HPIPM conic of the horizon's QP and its layout.  (It is called with DM
     arguments: through a `BufferCall`, CasADi 3.8.2's HPIPM interface returns its
     solution on the first call only, and zeros after.)"""
@@ -469,10 +496,12 @@ def _qp_solver(n: int, nx: int, nu: int) -> tuple[ca.Function, QpLayout]:
     h_sparsity = ca.Sparsity.diag(nvar)
     qp = ca.conic("mpc_qp", "hpipm", {"h": h_sparsity, "a": order.sparsity()},
                   {"N": n, "nx": [0] + [nx] * n, "nu": [nu] * n + [0], "ng": [0] * (n + 1),
-                   "hpipm": dict(QP_OPTIONS), "error_on_fail": False})
+                   "hpipm": dict(QP_RETRY if robust else QP_OPTIONS),
+                   "error_on_fail": False})
     return qp, QpLayout(nvar, v, x, gather, order.sparsity(), h_sparsity)
 
 
+@lru_cache(maxsize=None)
 def _nlp_solver(st: MpcStructure, n: int):
     """IPOPT on the multiple-shooting NLP of `StepMpc` (limited-memory Hessian).  Its
     parameters are x0 (nx), theta (10), x_ref ((N+1) nx, row-major), the nodes' weights

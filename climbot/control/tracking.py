@@ -69,7 +69,8 @@ NREF = 3 * NQ
 HOLDS = ("zoh", "continuous")
 NOUT = 6 + 6 + NQ + 4
 """Per period: u applied (6), u commanded (6), plant q̈ at t_k (9), grasp reactions (4, N)."""
-_MASS_INDEX = [ROBOT_FIELDS.index(n) for n in ESTIMATED_MASSES]
+MASS_INDEX = [ROBOT_FIELDS.index(n) for n in ESTIMATED_MASSES]
+"""Where the estimated masses sit in `RobotParams.vector()`."""
 
 
 @dataclass(frozen=True)
@@ -171,7 +172,7 @@ def control_function(st: StepStructure, controller: str) -> ca.Function:
         tau = feedback_linearisation(D, C, g, qd[ind], a_r[ind], e, edot, omega)
     else:
         masses = ca.SX.sym("m", len(ESTIMATED_MASSES))
-        theta = ca.vertcat(*[masses[_MASS_INDEX.index(i)] if i in _MASS_INDEX else th_m[i]
+        theta = ca.vertcat(*[masses[MASS_INDEX.index(i)] if i in MASS_INDEX else th_m[i]
                              for i in range(len(ROBOT_FIELDS))])
         D, C, g, G, J, _ = red(q, qd, theta)
         tau, tau_free, s = slotine_li(D, C, g, J, qd[ind], v_r[ind], a_r[ind], e, edot,
@@ -278,12 +279,12 @@ def regressor_function(st: StepStructure) -> ca.Function:
     red = sym.reduced_function(st.pair, st.dependent)
     q, theta = ca.SX.sym("q", NQ), ca.SX.sym("theta", len(ROBOT_FIELDS))
     masses = ca.SX.sym("m", len(ESTIMATED_MASSES))
-    th = ca.vertcat(*[masses[_MASS_INDEX.index(i)] if i in _MASS_INDEX else theta[i]
+    th = ca.vertcat(*[masses[MASS_INDEX.index(i)] if i in MASS_INDEX else theta[i]
                       for i in range(len(ROBOT_FIELDS))])
     D, _, g, _, J, _ = red(q, ca.DM.zeros(NQ), th)
     y = ca.horzcat(ca.jacobian(g, masses), J.T)
-    y = ca.substitute(y, masses, theta[_MASS_INDEX])
-    D = ca.substitute(D, masses, theta[_MASS_INDEX])
+    y = ca.substitute(y, masses, theta[MASS_INDEX])
+    D = ca.substitute(D, masses, theta[MASS_INDEX])
     return ca.Function(f"regressor_{st.pair}_{st.dependent}", [q, theta], [D, y])
 
 

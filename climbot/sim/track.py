@@ -141,8 +141,12 @@ class TrackOptions:
 
     @property
     def law(self) -> str:
-        """The law the 1 kHz loop runs: the controller's, or "ctm" under the MPC."""
-        return "ctm" if self.controller == "mpc" else self.controller
+        """The law the 1 kHz loop runs: the controller's; under the MPC, "ctm" tracking its
+        prediction, or with mpc.estimate the adaptive law, whose mass estimates the MPC
+        then plans with."""
+        if self.controller == "mpc":
+            return "adaptive" if self.mpc.estimate else "ctm"
+        return self.controller
 
     def __post_init__(self):
         if self.controller not in TRACK_CONTROLLERS:
@@ -637,7 +641,8 @@ class _Flown:
 
 class MpcFlight:
     """One step flown under the MPC: a solve every `periods` control periods from the
-    plant's state, and the "ctm" law tracking its prediction in between.
+    plant's state, and the inner law (`TrackOptions.law`) tracking its prediction in
+    between; with the adaptive inner law, each solve plans with its latest masses.
 
     The loop runs in lockstep with the plant: simulated time does not wait for a solve,
     and a solve's result does not depend on its wall time.  A solve slower than the MPC
@@ -646,8 +651,8 @@ class MpcFlight:
     failed solve stops the step: its status is recorded, never replaced by an older plan.
     """
 
-    def __init__(self, mpc, periods: int, h: float):
-        self.mpc, self.periods, self.h = mpc, periods, h
+    def __init__(self, mpc, periods: int, h: float, law: str):
+        self.mpc, self.periods, self.h, self.law = mpc, periods, h, law
         self.walls: list[float] = []
         self.iterations: list[int] = []
         self.failure = ""
@@ -676,7 +681,10 @@ class MpcFlight:
             if push is not None and k < push[0]:
                 chunk = min(chunk, push[0] - k)
             refs = self.mpc.prediction(sol, chunk, self.h)
-            X, OUT = engine.run(st, "ctm", refs, c, ahat, self.h)
+            X, OUT = engine.run(st, self.law, refs, c, ahat, self.h)
+            ahat = X[-1, 2 * NQ:]
+            if self.law == "adaptive":
+                self.mpc.set_masses(ahat[:len(ESTIMATED_MASSES)])
             xs.append(X if not xs else X[1:])
             outs.append(OUT)
             k += len(OUT)
@@ -701,6 +709,7 @@ class MpcFlight:
                 else math.nan,
                 "iterations_max": int(max(self.iterations)) if self.iterations else 0,
                 "overruns": int(np.sum(walls > period * 1e3)),
+                "qp_retries": int(getattr(self.mpc, "retries", 0)),
                 "failure": self.failure, "_walls_ms": walls}
 
 
@@ -797,7 +806,9 @@ class _Flight:
         periods = max(1, int(round(1.0 / (self.opts.mpc.rate * h))))
         mpc = StepMpc(MpcStructure(st.pair, st.dependent, st.passive), ref, seg.t, seg.u,
                       self.theta_m, self.model_limits, self.opts.mpc, period=periods * h)
-        return MpcFlight(mpc, periods, h)
+        if self.opts.mpc.estimate:
+            mpc.set_masses(self.ahat[:len(ESTIMATED_MASSES)])
+        return MpcFlight(mpc, periods, h, self.opts.law)
 
     def measures(self, f: _Flown) -> dict:
         """A flown step's tracking record: errors, peaks, saturation, reactions, drift,
