@@ -283,8 +283,8 @@ def track_point(task: dict) -> dict:
                 "solve_time_s": time.perf_counter() - t0}
     summary = result.write(Path(task["out"]) / "points" / task["key"])
     tr = summary["tracking"]
-    status = "climbed" if summary["climbed"] else result.status
-    return {**record, "status": status, "reason": result.reason,
+    status = "climbed" if summary["climbed"] else summary["status"]
+    return {**record, "status": status, "reason": summary["reason"],
             "targets_reached": tr["targets_reached"], "gripper_rms_m": tr["gripper_rms_m"],
             "gripper_max_m": tr["gripper_max_m"], "largest_reaction_N": tr["largest_reaction_N"],
             "peak_over_limit": max(tr["peak_over_limit"].values()),

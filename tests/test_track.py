@@ -265,7 +265,9 @@ def test_a_tracking_sweep_maps_failure_and_resumes(cycle, tmp_path, capsys):
     heavy = with_payload(Params(robot=PARAMS.robot.__class__(
         **{**PARAMS.robot.__dict__, "m_piston": 2.4})), 3.0)
     direct = track(plan, PARAMS, heavy, _fast(controller="fbl", payload=3.0))
-    assert rows[3]["status"] == ("climbed" if direct.status == "ok" else direct.status)
+    verdict = direct.summary()
+    assert rows[3]["status"] == ("climbed" if verdict["climbed"] else verdict["status"])
+    assert rows[3]["reason"] == verdict["reason"]
     assert float(rows[3]["gripper_rms_m"]) == pytest.approx(direct.summary()["tracking"][
         "gripper_rms_m"], rel=1e-12)
     assert_picture(tmp_path / "sw" / "maps.png")
