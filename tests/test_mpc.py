@@ -71,8 +71,10 @@ def test_the_real_time_iteration_converges_to_ipopts_optimum(cycle):
         return 0.5 * np.sum(w[1:, None] * ((X[1:] - x_ref[1:]) / rti.sigma) ** 2) + \
             0.5 * RATE_WEIGHT * np.sum((V / rti.rate_max) ** 2)
 
+    sens = sensitivity_function(rti.st, rti.n, False)
+
     def gap(X, V):
-        F = np.asarray(rti.sens(X[:-1].T, V.T, rti.theta, rti.dt)[0]).T
+        F = np.asarray(sens(X[:-1].T, V.T, rti.theta, rti.dt)[0]).T
         return np.abs((F - X[1:]) / rti.sigma).max()
 
     gaps = []

@@ -64,11 +64,12 @@ QP_RETRY = {"iter_max": 200, "mode": "robust"}
 """A QP that QP_OPTIONS does not solve is solved again from scratch with these (HPIPM's
 most careful mode); only if that fails too is the solve a failure.  Retries are
 counted."""
-QP_OPTIONS = {"iter_max": 50, "mode": "balance"}
-"""HPIPM's options: 50 interior-point iterations at most (a QP that needs more is
-reported as a failure).  Its "speed" mode stalled at its iteration limit on one QP of the
-main job's fourth step (0 of 300 iterations enough) that "balance" solves in 7, at the
-same cost per iteration."""
+QP_OPTIONS = {"iter_max": 50, "mode": "speed_abs"}
+"""HPIPM's options: 50 interior-point iterations at most, in its fastest mode (absolute
+tolerances, fewer residual evaluations per iteration).  On the main job's first step the
+QP took 1.52 ms a solve in "speed_abs", 1.92 in "speed" and 2.19 in "balance".  "speed"
+stalled at its iteration limit on one QP of the fourth step that "balance" solves in 7
+iterations and "speed_abs" in 6; a QP that fails is solved again with QP_RETRY."""
 
 
 @dataclass(frozen=True)
@@ -286,11 +287,9 @@ class StepMpc:
         self.relaxed = 0.0
         self.retries = 0
         if opts.solver == "rti":
-            self.sens = sensitivity_function(st, self.n, opts.compiled)
             self._qp, self._layout = _qp_solver(self.n, self.nx, self.nu)
             self._qp_robust = _qp_solver(self.n, self.nx, self.nu, robust=True)[0]
-            self._a_scale = self.sigma[None, None, :] / self.sigma[None, :, None]
-            self._b_scale = self.rate_max[None, None, :] / self.sigma[None, :, None]
+            self._assemble = assembly_function(st, self.n, opts.compiled)
         else:
             self._nlp = _nlp_solver(st, self.n)
 
@@ -352,31 +351,15 @@ class StepMpc:
         return np.hstack([half[0:-1:2], half[1::2], half[2::2]])
 
     def _rti(self, X_bar, V_bar, x_ref, weights):
-        n, nx, nu, lay = self.n, self.nx, self.nu, self._layout
-        F, A, B = (np.asarray(v) for v in self.sens(X_bar[:n].T, V_bar.T, self.theta, self.dt))
-        sig, r = self.sigma, self.rate_max
-        A = A.reshape(nx, nx, n, order="F").transpose(2, 0, 1) * self._a_scale
-        B = B.reshape(nx, nu, n, order="F").transpose(2, 0, 1) * self._b_scale
-        dv = V_bar / r
-        g, lbx, ubx, h = (np.empty(lay.nvar) for _ in range(4))
-        g[lay.v], lbx[lay.v], ubx[lay.v], h[lay.v] = RATE_WEIGHT * dv, -1 - dv, 1 - dv, \
-            RATE_WEIGHT
-        g[lay.x] = -weights[1:, None] * (x_ref[1:] - X_bar[1:]) / sig
-        defect = (F.T - X_bar[1:]) / sig
-        coast = _coast(A, defect)
-        lo, hi = (self.x_lo - X_bar[1:]) / sig, (self.x_hi - X_bar[1:]) / sig
-        lbx[lay.x] = np.minimum(lo, coast - RELAX_SLACK)
-        ubx[lay.x] = np.maximum(hi, coast + RELAX_SLACK)
-        self.relaxed = float(np.max(np.maximum(lo - coast, coast - hi) * sig, initial=0.0))
-        h[lay.x] = np.maximum(weights[1:], STATE_FLOOR)[:, None]
-        gaps = -defect.ravel()
-        source = np.concatenate([A[1:].ravel(), B.ravel(), [-1.0]])
-        data = dict(h=ca.DM(lay.h_sparsity, h), g=g, a=ca.DM(lay.a_sparsity,
-                                                             source[lay.gather]),
-                    lba=gaps, uba=gaps, lbx=lbx, ubx=ubx)
+        lay = self._layout
+        h, g, a, gaps, lbx, ubx, relaxed = self._assemble(
+            X_bar.T, V_bar.T, x_ref.T, weights, self.theta, self.dt, self.x_lo, self.x_hi,
+            self.sigma, self.rate_max)
+        self.relaxed = float(relaxed)
         iterations = 0
         for qp in (self._qp, self._qp_robust):
-            w = np.asarray(qp(**data)["x"]).ravel()
+            w = np.asarray(qp(h=h, g=g, a=a, lba=gaps, uba=gaps, lbx=lbx, ubx=ubx)["x"]
+                           ).ravel()
             stats = qp.stats()
             iterations += int(stats.get("iter_count", 0))
             code = stats.get("return_status")
@@ -384,8 +367,8 @@ class StepMpc:
                 break
             self.retries += qp is self._qp
         status = "ok" if code == 0 else f"HPIPM status {code} ({_HPIPM_STATUS.get(code, '?')})"
-        X = np.vstack([X_bar[:1], X_bar[1:] + w[lay.x] * sig])
-        return X, V_bar + w[lay.v] * r, iterations, status
+        X = np.vstack([X_bar[:1], X_bar[1:] + w[lay.x] * self.sigma])
+        return X, V_bar + w[lay.v] * self.rate_max, iterations, status
 
     def _ipopt(self, X_bar, V_bar, x_ref, weights):
         n, nx, nu = self.n, self.nx, self.nu
@@ -412,18 +395,6 @@ scale stays the same, and no bound is reached (the push of docs/commands/track.m
 needs up to 57 times the limits)."""
 RELAX_SLACK = 1e-6
 """Scaled units a relaxed bound keeps beyond the coasting prediction (`_coast`)."""
-
-
-def _coast(A: np.ndarray, defect: np.ndarray) -> np.ndarray:
-    """The QP's states (N, nx, scaled steps) with the rates unchanged: x_1 = d_0,
-    x_{j+1} = A_j x_j + d_j.  A bound that these violate is relaxed to them, so the QP
-    stays feasible after a disturbance (a push that carries a joint past a stop within
-    the horizon whatever the efforts do); the tracking cost then brings it back."""
-    out = np.empty_like(defect)
-    out[0] = defect[0]
-    for j in range(1, len(defect)):
-        out[j] = A[j] @ out[j - 1] + defect[j]
-    return out
 
 
 TERMINAL_WEIGHT = 10.0
@@ -502,6 +473,57 @@ def _qp_solver(n: int, nx: int, nu: int, robust: bool = False
 
 
 @lru_cache(maxsize=None)
+def assembly_function(st: MpcStructure, n: int, compiled: bool) -> ca.Function:
+    """assemble(X (nx, N+1), V (nu, N), x_ref (nx, N+1), weights (N+1), theta, h, x_lo,
+    x_hi, σ (nx), rate limits (nu)) -> the QP's H, g, A, gaps, lbx, ubx (in `_qp_solver`'s
+    layout and sparsity, scaled: states in σ, rates in their limits) and the largest
+    bound relaxation (m, rad, ...).
+
+    One call does the stages' sensitivities and the whole QP, so that only the small
+    inputs cross from numpy (converting the 10,800 matrix values to a DM took 0.7 ms a
+    solve).  The bounds are relaxed to the coasting prediction, the QP's states with the
+    rates unchanged (x_1 = d_0, x_{j+1} = A_j x_j + d_j): a bound that prediction
+    violates is relaxed to it, so the QP stays feasible after a disturbance (a push that
+    carries a joint past a bound whatever the efforts do), and the cost brings it back."""
+    nu = len(st.active)
+    nx = 2 * NQ + nu
+    _, lay = _qp_solver(n, nx, nu)
+    X, V = ca.MX.sym("X", nx, n + 1), ca.MX.sym("V", nu, n)
+    x_ref, weight = ca.MX.sym("x_ref", nx, n + 1), ca.MX.sym("weight", n + 1)
+    theta, h = ca.MX.sym("theta", 10), ca.MX.sym("h")
+    x_lo, x_hi, sig, rate = (ca.MX.sym(k, m) for k, m in (("x_lo", nx), ("x_hi", nx),
+                                                           ("sigma", nx), ("rate", nu)))
+    F, A, B = sensitivity_function(st, n, False)(X[:, :n], V, theta, h)
+    inv = 1 / sig
+    a_scale, b_scale = inv @ sig.T, inv @ rate.T
+    A = [A[:, j * nx:(j + 1) * nx] * a_scale for j in range(n)]
+    B = [B[:, j * nu:(j + 1) * nu] * b_scale for j in range(n)]
+    g, hess, lbx, ubx, gaps, over = [], [], [], [], [], []
+    coast = None
+    for j in range(n):
+        defect = (F[:, j] - X[:, j + 1]) * inv
+        coast = defect if j == 0 else A[j] @ coast + defect
+        dv = V[:, j] / rate
+        lo, hi = (x_lo - X[:, j + 1]) * inv, (x_hi - X[:, j + 1]) * inv
+        g += [RATE_WEIGHT * dv, -weight[j + 1] * (x_ref[:, j + 1] - X[:, j + 1]) * inv]
+        hess += [RATE_WEIGHT * ca.DM.ones(nu), ca.fmax(weight[j + 1], STATE_FLOOR)
+                 * ca.DM.ones(nx)]
+        lbx += [-1 - dv, ca.fmin(lo, coast - RELAX_SLACK)]
+        ubx += [1 - dv, ca.fmax(hi, coast + RELAX_SLACK)]
+        gaps.append(-defect)
+        over.append(ca.fmax(lo - coast, coast - hi) * sig)
+    source = ca.vertcat(*[ca.vec(A[j].T) for j in range(1, n)],
+                        *[ca.vec(B[j].T) for j in range(n)], ca.MX(-1.0))
+    a = ca.MX(lay.a_sparsity, source[lay.gather.tolist()])
+    relaxed = ca.fmax(ca.mmax(ca.vertcat(*over)), 0)
+    fn = ca.Function(f"mpc_qp_data_{st.pair}_{st.dependent}_{st.passive or 'all'}_{n}",
+                     [X, V, x_ref, weight, theta, h, x_lo, x_hi, sig, rate],
+                     [ca.diag(ca.vertcat(*hess)), ca.vertcat(*g), a, ca.vertcat(*gaps),
+                      ca.vertcat(*lbx), ca.vertcat(*ubx), relaxed])
+    return _maybe_compiled(fn, compiled)
+
+
+@lru_cache(maxsize=None)
 def _nlp_solver(st: MpcStructure, n: int):
     """IPOPT on the multiple-shooting NLP of `StepMpc` (limited-memory Hessian).  Its
     parameters are x0 (nx), theta (10), x_ref ((N+1) nx, row-major), the nodes' weights
@@ -538,4 +560,4 @@ def prepare_step(st, opts: MpcOptions, dt: float = 1e-3) -> None:
     rollout_function(mst, opts.horizon, opts.compiled)
     rollout_function(mst, 2 * max(1, int(round(1.0 / (opts.rate * dt)))) + 1, opts.compiled)
     if opts.solver == "rti":
-        sensitivity_function(mst, opts.horizon, opts.compiled)
+        assembly_function(mst, opts.horizon, opts.compiled)
