@@ -2,38 +2,37 @@
 
 The MPC's model is climbot's rigid-grasp dynamics of the model's parameters θ
 (`SymbolicModel.forward_dynamics_function` in the step's partitioned form),
-with the efforts held over each of N stages of length Δ = 1 / rate (zero-order
-hold), integrated by one classical RK4 step per stage.  Its state is the full
-(q, q̇) (18), which the grasps keep on a 10-dimensional manifold; the QP works
-in the step's independent coordinates z = (q_n, q̇_n), the coordinates of its
-five active efforts (`climbot.model.dynamics.independent_indices`), and the
-active efforts u_a (five, or six when none is passive).
+over N stages of length Δ = 1 / rate, integrated by one classical RK4 step per
+stage.  Its state is
+x = (q, q̇, u_a) (18 + nu): the active efforts u_a (five, or six when none is
+passive) are states, and their rates v = u̇_a the controls, held over each
+stage (a first-order hold of the efforts).
 
 Objective over the horizon t_k + jΔ, j = 0..N (times in s, SI units):
 
-    Σ_{j=1..N} ‖(z_j − z_ref,j) / σ_z‖² + w_u Σ_{j=0..N−1} ‖(u_j − u_ref,j) / r‖²
+    Σ_{j=1..N} w_j ‖(x_j − x_ref,j) / σ‖² + w_v Σ_j ‖v_j / v_max‖²
 
-with σ_z = (σ_q, σ_v) per coordinate (m or rad, m/s or rad/s), r the efforts'
-ratings and (z_ref, u_ref) the plan's trajectory (its quintic reference and its
-efforts, linearly interpolated; past the step's end, its end).  Constraints,
+with σ = (σ_q, σ_v, rating / √w_u) per coordinate (m or rad, m/s or rad/s, N or
+N·m), x_ref the plan (its quintic reference and its efforts, linearly
+interpolated), w_j = 1 up to the step's end, 0 past it and TERMINAL_WEIGHT at
+its last node, and w_v = RATE_WEIGHT a regularisation.  Constraints,
 as the OCP's: |u| ≤ the effort limits and |u̇| ≤ their rate limits; the
 speed limits on every joint; the strokes and motor ranges, at every node j ≥ 1.
 The strokes and ranges lie a third of the plan's margin inside the hardware's
 stops (`STOP_INSET`), so the rest of the margin is room to recover from a
 disturbance.  A bound that the coasting prediction (the previous rates kept)
-violates is relaxed to it for that solve (`_coast`): after a push that makes a
-violation unavoidable, the QP stays feasible and steers back.
+violates is relaxed to it for that solve (`assembly_function`): after a push
+that makes a violation unavoidable, the QP stays feasible and steers back.
 
 Solvers (`MpcOptions.solver`):
-  * "rti": a real-time iteration.  The previous solution, shifted one stage, is
-    rolled out from the measured state (nonlinear, RK4); the dynamics are
-    linearised along it, z_{j+1} = A_j z_j + B_j u_j with A_j = P Φ_j T_j,
-    B_j = P Γ_j, where Φ_j, Γ_j are RK4's linear map of the Jacobian at the
-    stage's start (its Taylor series to 4th order, exact for linear dynamics),
-    T_j the tangent of the grasp manifold and P the selection of z.  One
+  * "rti": a real-time iteration (multiple shooting).  The previous solution,
+    shifted one stage, with the measured state at node 0, is the linearisation
+    point: x_{j+1} = Φ_j x_j + Γ_j v_j + d_j, with Φ_j, Γ_j RK4's linear map of
+    the Jacobian at the stage's Euler midpoint (its Taylor series to 4th order,
+    exact for linear dynamics) and d_j the nonlinear RK4 step's gap.  One
     structure-exploiting QP (HPIPM, Riccati-based interior point) gives the
-    step in u, and the new u is rolled out again for the prediction.
-  * "ipopt": IPOPT solves the same single-shooting NLP to convergence from the
+    step; `assembly_function` builds all its data in one compiled call.
+  * "ipopt": IPOPT solves the same multiple-shooting NLP to convergence from the
     shifted solution (limited-memory Hessian): the reference.
 
 Everything is built once per step structure and horizon (lru_cache, and
