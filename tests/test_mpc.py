@@ -197,6 +197,46 @@ def test_a_push_acts_once_at_its_time_and_is_in_the_summary(cycle):
     assert pushed.summary()["push"] == {"impulse_Ns": [3.0, 0.0], "at_s": 0.5}
 
 
+def test_after_a_push_the_bounds_give_way_to_what_cannot_be_avoided(cycle):
+    """A 3 N·s push up the truss in step 1 carries the prediction past a bound whatever the
+    efforts do: those solves relax the bound to the coasting prediction, and the QP is
+    still solved (without the relaxation the solve at the push fails, even in HPIPM's
+    robust mode: minimum step length).  Unpushed, no solve is relaxed."""
+    plan = Trajectory(read_trajectory(cycle).segments[:1])
+    quiet = track(plan, PARAMS, PARAMS, _mpc())
+    pushed = track(plan, PARAMS, PARAMS, _mpc(push=(0.0, 3.0, 0.5)))
+    assert quiet.steps[0]["mpc"]["relaxed_solves"] == 0
+    rec = pushed.steps[0]["mpc"]
+    assert pushed.status != "mpc_failed", pushed.reason
+    assert rec["relaxed_solves"] > 0 and rec["largest_relaxation"] > 1e-6
+    assert rec["failure"] == ""
+
+
+def test_with_estimate_the_mpc_plans_with_the_masses_it_learns(cycle):
+    """Pistons 10 % heavier and 1 kg on the chassis, unknown to the model, over the first
+    two steps: with --estimate the adaptive law under the MPC learns the masses (the
+    chassis estimate moves towards its true 6 kg), the MPC plans with them and predicts
+    the plant one period on better for it, and the gripper error is smaller than the
+    MPC's without."""
+    from dataclasses import replace
+    from climbot.sim.track import with_payload
+    plan = Trajectory(read_trajectory(cycle).segments[:2])
+    plant = with_payload(replace(PARAMS, robot=replace(PARAMS.robot, m_piston=2.2)), 1.0)
+    plain = track(plan, PARAMS, plant, _mpc(payload=1.0))
+    learnt = track(plan, PARAMS, plant, _mpc(payload=1.0, mpc={"estimate": True}))
+    assert learnt.status == "ok", learnt.reason
+    end = learnt.steps[-1]
+    assert end["estimate_end"]["m_chassis"] > PARAMS.robot.m_chassis + 0.3
+    assert end["mpc"]["planned_masses_end"] == pytest.approx(
+        {k: end["estimate_end"][k] for k in end["mpc"]["planned_masses_end"]}, rel=1e-9)
+    assert plain.steps[-1]["mpc"]["planned_masses_end"]["m_chassis"] == PARAMS.robot.m_chassis
+    rms = lambda r: max(s["gripper_rms_m"] for s in r.steps)  # noqa: E731
+    assert rms(learnt) < rms(plain) / 2
+    # planning with the learnt masses, the MPC predicts the plant better one period on
+    miss = lambda r: r.steps[-1]["mpc"]["prediction_miss_m"]  # noqa: E731
+    assert miss(learnt) < miss(plain) / 2
+
+
 @pytest.mark.parametrize("argv, words", [
     (["--controller", "mpc", "--mpc-rate", "0"], "--mpc-rate 0.0 Hz is invalid"),
     (["--controller", "mpc", "--mpc-rate", "2000"], "--mpc-rate 2000.0 Hz is invalid"),

@@ -41,8 +41,8 @@ import numpy as np
 from climbot.control.laws import TRACK_CONTROLLERS, Gains
 from climbot.control.mpc import MpcOptions
 from climbot.control.reference import Reference
-from climbot.control.tracking import (CHUNKS, ESTIMATED, ESTIMATED_MASSES, HOLDS, NA, NOUT,
-                                      NREF,
+from climbot.control.tracking import (CHUNKS, ESTIMATED, ESTIMATED_MASSES, HOLDS,
+                                      MASS_INDEX, NA, NOUT, NREF,
                                       StepStructure, control_function, horizon_functions,
                                       pack_constants, step_gains, structure_for)
 from climbot.model.collision import clearances
@@ -655,6 +655,8 @@ class MpcFlight:
         self.mpc, self.periods, self.h, self.law = mpc, periods, h, law
         self.walls: list[float] = []
         self.iterations: list[int] = []
+        self.relaxed: list[float] = []
+        self.misses: list[float] = []
         self.failure = ""
 
     def fly(self, engine, st: StepStructure, c: np.ndarray, ahat: np.ndarray, t0: float,
@@ -663,6 +665,7 @@ class MpcFlight:
         fails (`failure` says why).  push: (k, impulse) applied at period k's start, where
         a solve then starts from the pushed state."""
         xs, outs, k = [], [], 0
+        expected = None
         while k < n:
             if push is not None and k == push[0]:
                 engine.impulse(push[1])
@@ -670,9 +673,12 @@ class MpcFlight:
                     q, qd = engine.state()
                     xs[-1][-1, :2 * NQ] = np.r_[q, qd]
             q, qd = engine.state()
+            if expected is not None:
+                self.misses.append(float(np.abs(q - expected).max()))
             sol = self.mpc.solve(t0 + k * self.h, np.r_[q, qd])
             self.walls.append(sol.wall)
             self.iterations.append(sol.iterations)
+            self.relaxed.append(self.mpc.relaxed)
             if sol.status != "ok":
                 self.failure = (f"the MPC's solve at t = {t0 + k * self.h:.4f} s failed: "
                                 f"{sol.status}")
@@ -680,6 +686,7 @@ class MpcFlight:
             chunk = min(self.periods, n - k)
             if push is not None and k < push[0]:
                 chunk = min(chunk, push[0] - k)
+            expected = sol.X[1, :NQ] if chunk == self.periods else None
             refs = self.mpc.prediction(sol, chunk, self.h)
             X, OUT = engine.run(st, self.law, refs, c, ahat, self.h)
             ahat = X[-1, 2 * NQ:]
@@ -696,8 +703,12 @@ class MpcFlight:
         return np.vstack(xs), np.vstack(outs)
 
     def record(self) -> dict:
-        """The step's solves: count, wall times (median, p95, max, ms), iterations and
-        overruns of the MPC period."""
+        """The step's solves: count, wall times (median, p95, max, ms), iterations,
+        overruns of the MPC period, QP retries, the solves whose bounds were relaxed to
+        the coasting prediction with the largest relaxation (m, rad, m/s ...), the median
+        over the solves of how far the plant's q ended from the previous solve's
+        prediction one MPC period on (m or rad: the MPC's model error), and the masses it
+        planned with at the end (kg)."""
         walls = np.asarray(self.walls) * 1e3
         period = self.periods * self.h
         return {"solver": self.mpc.opts.solver, "period_s": period,
@@ -710,6 +721,12 @@ class MpcFlight:
                 "iterations_max": int(max(self.iterations)) if self.iterations else 0,
                 "overruns": int(np.sum(walls > period * 1e3)),
                 "qp_retries": int(getattr(self.mpc, "retries", 0)),
+                "prediction_miss_m": float(np.median(self.misses)) if self.misses
+                else math.nan,
+                "planned_masses_end": dict(zip(ESTIMATED_MASSES,
+                                               self.mpc.theta[MASS_INDEX].tolist())),
+                "relaxed_solves": int(np.sum(np.asarray(self.relaxed) > 0)),
+                "largest_relaxation": float(max(self.relaxed, default=0.0)),
                 "failure": self.failure, "_walls_ms": walls}
 
 
