@@ -134,6 +134,16 @@ def test_with_the_plant_equal_to_the_model_mpc_flies_the_plan_to_a_tenth_of_a_mi
         assert s["mpc"]["failure"] == ""
     assert mpc["solves"] == sum(s["mpc"]["solves"] for s in res.steps)
     assert 0 < mpc["median_ms"] <= mpc["p95_ms"] <= mpc["max_ms"]
+    # tracking.png's predicted horizons: two a step, each starting from the gripper error
+    # flown at its solve (the prediction starts at the measured state)
+    horizons = res.series["mpc_horizons"]
+    assert len(horizons) == 2 * len(res.steps)
+    t, err = (np.concatenate(res.series[k]) for k in ("t", "grip_err"))
+    for times, predicted in horizons:
+        k = int(np.argmin(np.abs(t - times[0])))
+        assert abs(t[k] - times[0]) < 1e-9
+        assert predicted[0] == pytest.approx(err[k], rel=1e-9, abs=1e-12)
+        assert len(times) == 21 and np.all(np.diff(times) > 0)
 
 
 def test_a_failed_solve_stops_the_climb_with_its_status(cycle, monkeypatch):

@@ -560,7 +560,8 @@ def _fit(ax, arrays, limit: float | None, unit: str) -> None:
 @styled
 def plot_tracking(result, path: Path) -> Path:
     """tracking.png of a `climbot.sim.track.TrackResult`: the moving gripper's error
-    against the reference, with the capture distance (top); each effort applied (in its
+    against the reference, with the capture distance and, under the MPC, its predicted
+    error over the horizon from a few solves (top); each effort applied (in its
     limb's colour) against the planned one (black, dashed) and its limit (red, dashed, when
     in view) below; the steps marked and numbered."""
     s = result.series
@@ -576,6 +577,10 @@ def plot_tracking(result, path: Path) -> Path:
     steps = planned.segments if planned is not None else ()
     top = axd["err"]
     top.semilogy(t, np.maximum(err, 1e-12), lw=1, color=SERIES[0], label="flown")
+    for i, (ht, herr) in enumerate(s.get("mpc_horizons", ())):
+        top.semilogy(ht, np.maximum(herr, 1e-12), lw=1.4, color=SERIES[1], alpha=0.8,
+                     label=f"MPC's prediction ({len(ht) - 1} stages)" if i == 0 else None)
+        top.plot(ht[:1], np.maximum(herr[:1], 1e-12), "o", ms=3, color=SERIES[1])
     top.axhline(o.capture, color=LIMIT_COLOUR, ls="--", lw=1,
                 label=f"capture distance {o.capture * 1e3:g} mm")
     mark_steps(top, steps)

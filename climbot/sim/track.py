@@ -657,6 +657,7 @@ class MpcFlight:
         self.iterations: list[int] = []
         self.relaxed: list[float] = []
         self.misses: list[float] = []
+        self.horizons: list[tuple[np.ndarray, np.ndarray]] = []
         self.failure = ""
 
     def fly(self, engine, st: StepStructure, c: np.ndarray, ahat: np.ndarray, t0: float,
@@ -687,6 +688,9 @@ class MpcFlight:
             if push is not None and k < push[0]:
                 chunk = min(chunk, push[0] - k)
             expected = sol.X[1, :NQ] if chunk == self.periods else None
+            if k in (0, (n // 2) // self.periods * self.periods):
+                times = t0 + k * self.h + self.mpc.dt * np.arange(len(sol.X))
+                self.horizons.append((times, sol.X[:, :NQ].copy()))
             refs = self.mpc.prediction(sol, chunk, self.h)
             X, OUT = engine.run(st, self.law, refs, c, ahat, self.h)
             ahat = X[-1, 2 * NQ:]
@@ -891,6 +895,8 @@ def track(traj: Trajectory, model: Params, plant: Params, opts: TrackOptions,
         if f.mpc is not None:
             rec["mpc"] = f.mpc.record()
             series.setdefault("mpc_ms", []).append(rec["mpc"].pop("_walls_ms"))
+            series.setdefault("mpc_horizons", []).extend(
+                _horizon_errors(flight.sym, f, flight.theta_p, flight.theta_m))
         if f.diverged or (failure and f.m == 0):
             status, reason = ("mpc_failed", f"step {seg.step}: {failure}") if failure else (
                 "diverged", f"step {seg.step}: the closed loop diverged (non-finite state) "
@@ -931,6 +937,18 @@ def track(traj: Trajectory, model: Params, plant: Params, opts: TrackOptions,
     out = Trajectory(tuple(segments), info={"source": source})
     return TrackResult(opts, model, plant, out, records, status, reason, flight.wall,
                        flight.flown, series, source)
+
+
+def _horizon_errors(sym, f: _Flown, theta_p, theta_m) -> list:
+    """(times, distance) of the moving gripper's predicted position from its reference,
+    over each recorded MPC horizon of a flown step (s, m)."""
+    out = []
+    for times, q in f.mpc.horizons:
+        q_ref = f.mpc.mpc.ref.at(times)[0]
+        pred = _grippers_along(sym, q, theta_p)[:, :, f.li]
+        ref = _grippers_along(sym, q_ref, theta_m)[:, :, f.li]
+        out.append((times, np.hypot(*(pred - ref).T)))
+    return out
 
 
 def _empty_record() -> dict:
