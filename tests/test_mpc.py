@@ -116,6 +116,24 @@ def test_the_stage_sensitivities_match_finite_differences_of_the_rk4_step(cycle)
     assert np.abs(A - A_fd).max() > 0  # an inexact linearisation, not the step's own
 
 
+def test_the_mpcs_grasp_reactions_are_the_kkt_systems(cycle):
+    """The reactions the MPC bounds (the dependent rows of the equations of motion, in the
+    partitioned coordinates) against the full KKT system's (`grasp_reactions`), at the
+    file's samples of three steps: the same forces, to 1e-9 N, with their signs."""
+    from climbot.control.mpc import reaction_function
+    from climbot.model.reactions import grasp_reactions
+    theta = PARAMS.robot.vector()
+    for seg in read_trajectory(cycle).segments[:3]:
+        mpc = _step_mpc(seg, "rti")
+        f = reaction_function(mpc.st)
+        kkt = grasp_reactions(seg, PARAMS)
+        for k in range(0, len(seg.t), 5):
+            x = np.r_[seg.q[k], seg.qd[k], seg.u[k, mpc.st.active]]
+            lam = np.asarray(f(x, theta)[0]).ravel()
+            assert np.abs(lam - kkt[k]).max() < 1e-9
+        assert np.abs(kkt).max() > 50
+
+
 def test_with_the_plant_equal_to_the_model_mpc_flies_the_plan_to_a_tenth_of_a_millimetre(
         cycle):
     """No mismatch, no disturbance: re-planned every 10 ms from the measured state, the
@@ -245,6 +263,23 @@ def test_with_estimate_the_mpc_plans_with_the_masses_it_learns(cycle):
     # planning with the learnt masses, the MPC predicts the plant better one period on
     miss = lambda r: r.steps[-1]["mpc"]["prediction_miss_m"]  # noqa: E731
     assert miss(learnt) < miss(plain) / 2
+
+
+def test_the_mpc_keeps_the_grasps_within_what_the_grippers_hold(cycle):
+    """An 8 kg payload, the masses learnt (--estimate) and the rates free: the MPC bounds
+    each held gripper's reaction at its site's limits, and every grasp of the climb
+    holds (unbounded, gripper a takes 300.6 N along its pole in step 3, over the 300 N it
+    holds, and the flight is `slipped`)."""
+    from climbot.model.reactions import gripper_report
+    from climbot.sim.track import with_payload
+    plan = read_trajectory(cycle)
+    res = track(plan, PARAMS, with_payload(PARAMS, 8.0),
+                _mpc(payload=8.0, mpc={"estimate": True, "rate_limits": False}))
+    summary = res.summary()
+    assert summary["status"] == "ok", summary["reason"]
+    report = gripper_report(res.trajectory, res.plant)
+    assert all(g["holds"] for g in report)
+    assert max(g["along_N"] for g in report) > 250  # the limit was near
 
 
 @pytest.mark.parametrize("argv, words", [

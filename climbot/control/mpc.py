@@ -221,6 +221,25 @@ def sensitivity_function(st: MpcStructure, n: int, compiled: bool) -> ca.Functio
     return _maybe_compiled(fn, compiled)
 
 
+@lru_cache(maxsize=None)
+def reaction_function(st: MpcStructure) -> ca.Function:
+    """reaction(x, theta) -> lam (4: the held grippers' R_x, R_y, N, in the pair's
+    order), C (4 x nx, its Jacobian in x): the grasp reactions that the state and its
+    efforts ask for, from the dependent rows of the equations of motion as the plant's
+    (`climbot.control.tracking.plant_function`) finds them."""
+    sym = symbolic_model()
+    q, qd, ua, theta, qdd = _acceleration(st)
+    u6 = ca.SX.zeros(len(EFFORTS))
+    for i, j in enumerate(st.active):
+        u6[j] = ua[i]
+    dep = [i for i in range(NQ) if i not in st.independent]
+    rows = sym.generalised_force(q, qd, qdd, theta) - ca.DM(sym.B) @ u6
+    lam = ca.solve(sym.grasp(st.pair).jacobian(q, theta)[:, dep].T, rows[dep])
+    x = ca.vertcat(q, qd, ua)
+    return ca.Function(f"mpc_reaction_{st.pair}_{st.dependent}_{st.passive or 'all'}",
+                       [x, theta], [lam, ca.jacobian(lam, x)])
+
+
 @dataclass
 class MpcSolve:
     """One MPC solve.
@@ -253,10 +272,12 @@ class StepMpc:
         opts: the MPC's options.
         period: the stage length, s (default 1 / opts.rate; a tracked run passes the whole
             number of control periods nearest it).
+        grip_max: (4,) the held grippers' largest |R_x|, |R_y| (N, in the pair's order,
+            `Grippers.limits_xy` at their sites); None: unlimited.
     """
 
     def __init__(self, st: MpcStructure, reference, plan_t, plan_u, theta, limits,
-                 opts: MpcOptions, period: float | None = None):
+                 opts: MpcOptions, period: float | None = None, grip_max=None):
         from climbot.model.kinematics import joint_bounds
         self.st, self.ref, self.opts = st, reference, opts
         self.theta = np.asarray(theta, float)
@@ -275,6 +296,8 @@ class StepMpc:
         vmax = np.where(np.isfinite(vmax), vmax, FREE_BOUND[1])
         u_max = np.asarray(limits.effort_limits(), float)[act]
         self.x_lo, self.x_hi = np.r_[lo, -vmax, -u_max], np.r_[hi, vmax, u_max]
+        self.grip_max = np.full(NG, UNLIMITED_GRIP) if grip_max is None else np.asarray(
+            grip_max, float)
         self.rate_max = np.asarray(limits.rate_limits(), float)[act] * (
             1.0 if opts.rate_limits else RATE_FREE)
         rating = np.asarray(limits.ratings(), float)[act]
@@ -351,13 +374,13 @@ class StepMpc:
 
     def _rti(self, X_bar, V_bar, x_ref, weights):
         lay = self._layout
-        h, g, a, gaps, lbx, ubx, relaxed = self._assemble(
+        h, g, a, lba, uba, lbx, ubx, relaxed = self._assemble(
             X_bar.T, V_bar.T, x_ref.T, weights, self.theta, self.dt, self.x_lo, self.x_hi,
-            self.sigma, self.rate_max)
+            self.sigma, self.rate_max, self.grip_max)
         self.relaxed = float(relaxed)
         iterations = 0
         for qp in (self._qp, self._qp_robust):
-            w = np.asarray(qp(h=h, g=g, a=a, lba=gaps, uba=gaps, lbx=lbx, ubx=ubx)["x"]
+            w = np.asarray(qp(h=h, g=g, a=a, lba=lba, uba=uba, lbx=lbx, ubx=ubx)["x"]
                            ).ravel()
             stats = qp.stats()
             iterations += int(stats.get("iter_count", 0))
@@ -373,11 +396,13 @@ class StepMpc:
         n, nx, nu = self.n, self.nx, self.nu
         p = np.concatenate([X_bar[0], self.theta, x_ref.ravel(), weights, self.rate_max,
                             self.sigma, [self.dt]])
+        lbg = np.tile(np.r_[np.zeros(nx), -self.grip_max / GRIP_SCALE], n)
+        ubg = np.tile(np.r_[np.zeros(nx), self.grip_max / GRIP_SCALE], n)
         w0 = np.concatenate([np.r_[V_bar[j] / self.rate_max, X_bar[j + 1] / self.sigma]
                              for j in range(n)])
         lbw = np.concatenate([np.r_[-np.ones(nu), self.x_lo / self.sigma]] * n)
         ubw = np.concatenate([np.r_[np.ones(nu), self.x_hi / self.sigma]] * n)
-        sol = self._nlp(x0=w0, p=p, lbx=lbw, ubx=ubw, lbg=0, ubg=0)
+        sol = self._nlp(x0=w0, p=p, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
         stats = self._nlp.stats()
         w = np.asarray(sol["x"]).ravel().reshape(n, nu + nx)
         V = w[:, :nu] * self.rate_max
@@ -420,21 +445,34 @@ _HPIPM_STATUS = {1: "maximum iterations", 2: "minimum step length", 3: "NaN in t
 @dataclass(frozen=True)
 class QpLayout:
     """Where the horizon's QP keeps its parts.  Variables [v0, x1, v1, ..., v_{N-1}, x_N]
-    (steps, scaled), rows the gaps A_j x_j + B_j v_j − x_{j+1} (x0 is the measurement: no
-    step), as HPIPM's interface expects.
+    (steps, scaled), rows [gap0, gap1, grip1, ..., gap_{N-1}, grip_{N-1}, grip_N] as
+    HPIPM's interface expects: the gaps A_j x_j + B_j v_j − x_{j+1} (x0 is the
+    measurement: no step) and at every node the grasp reactions' rows C_j x_j.
 
     Attributes:
         v, x: (N, nu) and (N, nx) indices of the rates v_j and the states x_{j+1}.
-        gather: indices into [A_1..A_{N-1} (row-major), B_0..B_{N-1}, −1] of the
-            constraint matrix's nonzeros, in its column-major order.
+        gap, grip: (N, nx) and (N, NG) indices of the gap rows of stage j and the grasp
+            rows of node j + 1.
+        gather: indices into [A_1..A_{N-1}, B_0..B_{N-1}, C_1..C_N (each row-major), −1]
+            of the constraint matrix's nonzeros, in its column-major order.
     """
 
     nvar: int
     v: np.ndarray
     x: np.ndarray
+    gap: np.ndarray
+    grip: np.ndarray
     gather: np.ndarray
     a_sparsity: ca.Sparsity
     h_sparsity: ca.Sparsity
+
+
+UNLIMITED_GRIP = 1e6
+"""N: the grasp rows' bound when no gripper limits are given."""
+NG = 4
+"""Grasp rows per node: R_x and R_y of each held gripper."""
+GRIP_SCALE = 100.0
+"""N: the grasp rows' unit in the QP (their bounds are hundreds of newtons)."""
 
 
 @lru_cache(maxsize=None)
@@ -447,28 +485,39 @@ def _qp_solver(n: int, nx: int, nu: int, robust: bool = False
     v = np.arange(n)[:, None] * blk + np.arange(nu)[None, :]
     x = np.arange(n)[:, None] * blk + nu + np.arange(nx)[None, :]
     nvar = n * blk
+    start = np.r_[0, nx + np.arange(n - 1) * (nx + NG)]
+    gap = start[:, None] + np.arange(nx)[None, :]
+    grip = np.vstack([start[1:, None] + nx + np.arange(NG)[None, :],
+                      (nx + (n - 1) * (nx + NG) + np.arange(NG))[None, :]])
+    nrows = nx + (n - 1) * (nx + NG) + NG
     j, i, k = np.meshgrid(np.arange(1, n), np.arange(nx), np.arange(nx), indexing="ij")
-    rows = [(j * nx + i).ravel()]
-    cols = [x[j - 1, k].ravel()]
+    rows, cols = [gap[j, i].ravel()], [x[j - 1, k].ravel()]
     src = [np.arange((n - 1) * nx * nx)]
+    off = (n - 1) * nx * nx
     j, i, k = np.meshgrid(np.arange(n), np.arange(nx), np.arange(nu), indexing="ij")
-    rows.append((j * nx + i).ravel())
+    rows.append(gap[j, i].ravel())
     cols.append(v[j, k].ravel())
-    src.append((n - 1) * nx * nx + np.arange(n * nx * nu))
+    src.append(off + np.arange(n * nx * nu))
+    off += n * nx * nu
+    j, i, k = np.meshgrid(np.arange(n), np.arange(NG), np.arange(nx), indexing="ij")
+    rows.append(grip[j, i].ravel())
+    cols.append(x[j, k].ravel())
+    src.append(off + np.arange(n * NG * nx))
+    off += n * NG * nx
     j, i = np.meshgrid(np.arange(n), np.arange(nx), indexing="ij")
-    rows.append((j * nx + i).ravel())
+    rows.append(gap[j, i].ravel())
     cols.append(x[j, i].ravel())
-    src.append(np.full(n * nx, (n - 1) * nx * nx + n * nx * nu))
+    src.append(np.full(n * nx, off))
     rows, cols, src = (np.concatenate(a) for a in (rows, cols, src))
     order = ca.DM.triplet(rows.tolist(), cols.tolist(), ca.DM(np.arange(1, len(rows) + 1)),
-                          n * nx, nvar)
+                          nrows, nvar)
     gather = src[np.asarray(order.nonzeros(), int) - 1]
     h_sparsity = ca.Sparsity.diag(nvar)
     qp = ca.conic("mpc_qp", "hpipm", {"h": h_sparsity, "a": order.sparsity()},
-                  {"N": n, "nx": [0] + [nx] * n, "nu": [nu] * n + [0], "ng": [0] * (n + 1),
-                   "hpipm": dict(QP_RETRY if robust else QP_OPTIONS),
+                  {"N": n, "nx": [0] + [nx] * n, "nu": [nu] * n + [0],
+                   "ng": [0] + [NG] * n, "hpipm": dict(QP_RETRY if robust else QP_OPTIONS),
                    "error_on_fail": False})
-    return qp, QpLayout(nvar, v, x, gather, order.sparsity(), h_sparsity)
+    return qp, QpLayout(nvar, v, x, gap, grip, gather, order.sparsity(), h_sparsity)
 
 
 @lru_cache(maxsize=None)
@@ -492,12 +541,14 @@ def assembly_function(st: MpcStructure, n: int, compiled: bool) -> ca.Function:
     theta, h = ca.MX.sym("theta", 10), ca.MX.sym("h")
     x_lo, x_hi, sig, rate = (ca.MX.sym(k, m) for k, m in (("x_lo", nx), ("x_hi", nx),
                                                            ("sigma", nx), ("rate", nu)))
+    grip_max = ca.MX.sym("grip_max", NG)
     F, A, B = sensitivity_function(st, n, False)(X[:, :n], V, theta, h)
+    lam, C = reaction_function(st).map(n)(X[:, 1:], theta)
     inv = 1 / sig
     a_scale, b_scale = inv @ sig.T, inv @ rate.T
     A = [A[:, j * nx:(j + 1) * nx] * a_scale for j in range(n)]
     B = [B[:, j * nu:(j + 1) * nu] * b_scale for j in range(n)]
-    g, hess, lbx, ubx, gaps, over = [], [], [], [], [], []
+    g, hess, lbx, ubx, gaps, over, lg, ug, grip_rows = ([] for _ in range(9))
     coast = None
     for j in range(n):
         defect = (F[:, j] - X[:, j + 1]) * inv
@@ -511,13 +562,27 @@ def assembly_function(st: MpcStructure, n: int, compiled: bool) -> ca.Function:
         ubx += [1 - dv, ca.fmax(hi, coast + RELAX_SLACK)]
         gaps.append(-defect)
         over.append(ca.fmax(lo - coast, coast - hi) * sig)
+        Cj = C[:, j * nx:(j + 1) * nx] * (ca.DM.ones(NG) @ sig.T) / GRIP_SCALE
+        glo, ghi = (-grip_max - lam[:, j]) / GRIP_SCALE, (grip_max - lam[:, j]) / GRIP_SCALE
+        reach = Cj @ coast
+        lg.append(ca.fmin(glo, reach - RELAX_SLACK))
+        ug.append(ca.fmax(ghi, reach + RELAX_SLACK))
+        over.append(ca.fmax(glo - reach, reach - ghi) * GRIP_SCALE)
+        grip_rows.append(Cj)
     source = ca.vertcat(*[ca.vec(A[j].T) for j in range(1, n)],
-                        *[ca.vec(B[j].T) for j in range(n)], ca.MX(-1.0))
+                        *[ca.vec(B[j].T) for j in range(n)],
+                        *[ca.vec(c.T) for c in grip_rows], ca.MX(-1.0))
     a = ca.MX(lay.a_sparsity, source[lay.gather.tolist()])
     relaxed = ca.fmax(ca.mmax(ca.vertcat(*over)), 0)
+    lba, uba = ca.MX.zeros(n * (nx + NG)), ca.MX.zeros(n * (nx + NG))
+    gap_at, grip_at = lay.gap.ravel().tolist(), lay.grip.ravel().tolist()
+    lba[gap_at] = ca.vertcat(*gaps)
+    uba[gap_at] = ca.vertcat(*gaps)
+    lba[grip_at] = ca.vertcat(*lg)
+    uba[grip_at] = ca.vertcat(*ug)
     fn = ca.Function(f"mpc_qp_data_{st.pair}_{st.dependent}_{st.passive or 'all'}_{n}",
-                     [X, V, x_ref, weight, theta, h, x_lo, x_hi, sig, rate],
-                     [ca.diag(ca.vertcat(*hess)), ca.vertcat(*g), a, ca.vertcat(*gaps),
+                     [X, V, x_ref, weight, theta, h, x_lo, x_hi, sig, rate, grip_max],
+                     [ca.diag(ca.vertcat(*hess)), ca.vertcat(*g), a, lba, uba,
                       ca.vertcat(*lbx), ca.vertcat(*ubx), relaxed])
     return _maybe_compiled(fn, compiled)
 
@@ -528,7 +593,8 @@ def _nlp_solver(st: MpcStructure, n: int):
     parameters are x0 (nx), theta (10), x_ref ((N+1) nx, row-major), the nodes' weights
     (N+1), the rate limits, σ
     (nx) and the stage length h (s); its variables, per stage, the rates in their limits
-    and the next node's state in σ; its constraints the gaps."""
+    and the next node's state in σ; its constraints, per stage, the gaps and the next
+    node's grasp reactions (in GRIP_SCALE)."""
     step = step_function(st, False)
     nu = len(st.active)
     nx = 2 * NQ + nu
@@ -543,6 +609,7 @@ def _nlp_solver(st: MpcStructure, n: int):
         f += RATE_WEIGHT * ca.sumsqr(blk[:nu]) / 2
         f += weight[j + 1] * ca.sumsqr((x_next - x_ref[(j + 1) * nx:(j + 2) * nx]) / sig) / 2
         gaps.append((step(x, v, theta, h)[0] - x_next) / sig)
+        gaps.append(reaction_function(st)(x_next, theta)[0] / GRIP_SCALE)
         x = x_next
     p = ca.vertcat(x0, theta, x_ref, weight, rate, sig, h)
     return ca.nlpsol(f"mpc_nlp_{st.pair}_{st.dependent}_{n}", "ipopt",

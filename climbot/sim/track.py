@@ -743,7 +743,7 @@ class _Flight:
         self.opts = opts
         self.theta_m, self.theta_p = model.robot.vector(), plant.robot.vector()
         self.u_ref = np.array(model.limits.ratings())
-        self.model_limits = model.limits
+        self.model_limits, self.model = model.limits, model
         self.u_max = np.array(plant.limits.effort_limits())
         self.lower, self.upper = (np.asarray(b) for b in joint_bounds(plant.limits, margin=False))
         self.engine = (ClimbotPlant if opts.engine == "climbot" else MujocoPlant)(plant, opts)
@@ -821,12 +821,21 @@ class _Flight:
         X2, O2 = engine.run(st, law, refs[k:], c, X1[-1, 2 * NQ:], h)
         return np.vstack([X1[:-1], X2]), np.vstack([O1, O2])
 
+    def _grip_limits(self, seg: Segment) -> np.ndarray:
+        """(4,) the held grippers' largest |R_x|, |R_y| at their sites (N), the model's."""
+        from climbot.model.reactions import site_of
+        out = []
+        for limb in seg.grasping:
+            out.extend(self.model.grippers.limits_xy(*site_of(seg, limb, self.model)))
+        return np.asarray(out, float)
+
     def _step_mpc(self, seg: Segment, st: StepStructure, ref: Reference, h: float):
         """The step's MPC, built before its first period (its Functions are cached)."""
         from climbot.control.mpc import MpcStructure, StepMpc
         periods = max(1, int(round(1.0 / (self.opts.mpc.rate * h))))
         mpc = StepMpc(MpcStructure(st.pair, st.dependent, st.passive), ref, seg.t, seg.u,
-                      self.theta_m, self.model_limits, self.opts.mpc, period=periods * h)
+                      self.theta_m, self.model_limits, self.opts.mpc, period=periods * h,
+                      grip_max=self._grip_limits(seg))
         if self.opts.mpc.estimate:
             mpc.set_masses(self.ahat[:len(ESTIMATED_MASSES)])
         return MpcFlight(mpc, periods, h, self.opts.law)
