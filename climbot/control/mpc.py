@@ -17,7 +17,8 @@ N·m), x_ref the plan (its quintic reference and its efforts, linearly
 interpolated), w_j = 1 up to the step's end, 0 past it and TERMINAL_WEIGHT at
 its last node, and w_v = RATE_WEIGHT a regularisation.  Constraints,
 as the OCP's: |u| ≤ the effort limits and |u̇| ≤ their rate limits; the
-speed limits on every joint; the strokes and motor ranges, at every node j ≥ 1.
+speed limits on every joint; the strokes and motor ranges, and the held grippers'
+reactions within their sites' limits (`reaction_function`), at every node j ≥ 1.
 The strokes and ranges lie a third of the plan's margin inside the hardware's
 stops (`STOP_INSET`), so the rest of the margin is room to recover from a
 disturbance.  A bound that the coasting prediction (the previous rates kept)
