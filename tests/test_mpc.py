@@ -13,7 +13,6 @@ import pytest
 from climbot.cli import main
 from climbot.control.mpc import (RATE_WEIGHT, MpcOptions, MpcStructure, StepMpc,
                                  sensitivity_function, step_function)
-from climbot.control.reference import Reference
 from climbot.control.tracking import structure_for
 from climbot.gait.steps import paper_gait
 from climbot.io.files import read_trajectory
@@ -45,9 +44,8 @@ def _mpc(**kw) -> TrackOptions:
 def _step_mpc(seg, solver: str) -> StepMpc:
     theta = PARAMS.robot.vector()
     st = structure_for(seg.grasping, seg.passive, seg.q[0], theta)
-    return StepMpc(MpcStructure(st.pair, st.dependent, st.passive), Reference.of(seg),
-                   seg.t, seg.u, theta, PARAMS.limits, MpcOptions(solver=solver,
-                                                                  compiled=False))
+    return StepMpc(MpcStructure(st.pair, st.dependent, st.passive), seg, theta,
+                   PARAMS.limits, MpcOptions(solver=solver, compiled=False))
 
 
 def test_the_real_time_iteration_converges_to_ipopts_optimum(cycle):

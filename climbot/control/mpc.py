@@ -266,8 +266,8 @@ class StepMpc:
 
     Args:
         st: the step's structure.
-        reference: the plan's `Reference` of the step (q, q̇, q̈ at any time).
-        plan_t, plan_u: the plan's sample times (s) and six efforts at them.
+        seg: the plan's step (`climbot.model.trajectory.Segment`): its quintic
+            `Reference` (q, q̇, q̈ at any time) and its efforts at its samples.
         theta: the MPC's robot parameters (the model's), `RobotParams.vector()`.
         limits: the model's `Limits` (efforts and their rates, stops, speeds).
         opts: the MPC's options.
@@ -277,13 +277,14 @@ class StepMpc:
             `Grippers.limits_xy` at their sites); None: unlimited.
     """
 
-    def __init__(self, st: MpcStructure, reference, plan_t, plan_u, theta, limits,
-                 opts: MpcOptions, period: float | None = None, grip_max=None):
+    def __init__(self, st: MpcStructure, seg, theta, limits, opts: MpcOptions,
+                 period: float | None = None, grip_max=None):
+        from climbot.control.reference import Reference
         from climbot.model.kinematics import joint_bounds
-        self.st, self.ref, self.opts = st, reference, opts
+        self.st, self.ref, self.opts = st, Reference.of(seg), opts
         self.theta = np.asarray(theta, float)
         self.theta0 = self.theta.copy()
-        self.plan_t, self.plan_u = np.asarray(plan_t, float), np.asarray(plan_u, float)
+        self.plan_t, self.plan_u = np.asarray(seg.t, float), np.asarray(seg.u, float)
         act = st.active
         self.n, self.nu = opts.horizon, len(act)
         self.nx = 2 * NQ + self.nu

@@ -777,7 +777,7 @@ class _Flight:
         mpc = None
         push = self._push_period(t0, t1, h, n)
         if opts.controller == "mpc":
-            mpc = self._step_mpc(seg, st, ref, h)
+            mpc = self._step_mpc(seg, st, h)
             start = time.perf_counter()
             X, OUT = mpc.fly(self.engine, st, c, self.ahat, t0, n, push)
         else:
@@ -829,12 +829,12 @@ class _Flight:
             out.extend(self.model.grippers.limits_xy(*site_of(seg, limb, self.model)))
         return np.asarray(out, float)
 
-    def _step_mpc(self, seg: Segment, st: StepStructure, ref: Reference, h: float):
+    def _step_mpc(self, seg: Segment, st: StepStructure, h: float):
         """The step's MPC, built before its first period (its Functions are cached)."""
         from climbot.control.mpc import MpcStructure, StepMpc
         periods = max(1, int(round(1.0 / (self.opts.mpc.rate * h))))
-        mpc = StepMpc(MpcStructure(st.pair, st.dependent, st.passive), ref, seg.t, seg.u,
-                      self.theta_m, self.model_limits, self.opts.mpc, period=periods * h,
+        mpc = StepMpc(MpcStructure(st.pair, st.dependent, st.passive), seg, self.theta_m,
+                      self.model_limits, self.opts.mpc, period=periods * h,
                       grip_max=self._grip_limits(seg))
         if self.opts.mpc.estimate:
             mpc.set_masses(self.ahat[:len(ESTIMATED_MASSES)])
