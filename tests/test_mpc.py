@@ -280,6 +280,60 @@ def test_the_mpc_keeps_the_grasps_within_what_the_grippers_hold(cycle):
     assert max(g["along_N"] for g in report) > 250  # the limit was near
 
 
+def test_the_horizon_shrinks_to_the_grasp_and_weighs_it_at_the_last_solve(cycle):
+    """Weights: none on node 0 (the measurement), 1 up to the step's end, 0 past it, the
+    terminal weight at the last node at or before the end; in the last stage, at node 1;
+    with node N on the end, at node N; a horizon short of the end has none."""
+    from climbot.control.mpc import TERMINAL_WEIGHT
+    seg = read_trajectory(cycle).segments[0]
+    mpc = _step_mpc(seg, "rti")
+    t_end, dt, n = seg.t[-1], mpc.dt, mpc.n
+    _, w = mpc.targets(t_end - 0.4 * dt)
+    assert w[0] == 0 and w[1] == TERMINAL_WEIGHT and not np.any(w[2:])
+    _, w = mpc.targets(t_end - 5.5 * dt)
+    assert list(w[:7]) == [0, 1, 1, 1, 1, TERMINAL_WEIGHT, 0] and not np.any(w[7:])
+    _, w = mpc.targets(t_end - n * dt)
+    assert w[n] == TERMINAL_WEIGHT and np.all(w[1:n] == 1)
+    _, w = mpc.targets(seg.t[0])
+    assert w[0] == 0 and np.all(w[1:] == 1)
+
+
+def test_a_solve_after_a_short_period_starts_from_the_efforts_reached(cycle):
+    """After a period cut short (at a push), the warm start is the previous solution at
+    the new nodes: node 0's efforts are where the ramp has taken them (u0 + v0·e, exact
+    for a first-order hold), not the next node's."""
+    seg = read_trajectory(cycle).segments[0]
+    mpc = _step_mpc(seg, "rti")
+    q, qd = seg.q[0], seg.qd[0]
+    sol = mpc.solve(seg.t[0], np.r_[q, qd])
+    assert sol.status == "ok"
+    e = 0.3 * mpc.dt
+    X, V = mpc._resampled(seg.t[0] + e)
+    u0, v0 = sol.X[0, 18:], sol.V[0]
+    assert np.allclose(X[0, 18:], u0 + v0 * e, rtol=1e-12, atol=1e-9)
+    # each new stage takes the rate of the old stage its start falls in (the last one's
+    # start, 19.3 stages on, is still inside the old horizon)
+    assert np.array_equal(V[0], sol.V[0]) and np.array_equal(V[1], sol.V[1])
+    assert np.array_equal(V[-1], sol.V[-1])
+
+
+def test_a_push_in_a_steps_last_period_acts_at_the_next_steps_first(cycle):
+    """A push timed after step 1's last period starts is not moved earlier: it acts at
+    step 2's first period, and the flown velocity jumps there and not before."""
+    plan = Trajectory(read_trajectory(cycle).segments[:2])
+    t1 = plan.segments[0].t[-1]
+    quiet = track(plan, PARAMS, PARAMS, _fast_law(sample_every=1))
+    pushed = track(plan, PARAMS, PARAMS, _fast_law(sample_every=1,
+                                                   push=(2.0, 0.0, t1 - 1e-4)))
+    a, b = quiet.trajectory.segments, pushed.trajectory.segments
+    assert np.array_equal(a[0].qd, b[0].qd)
+    assert np.abs(b[1].qd[0] - a[1].qd[0]).max() > 0.05
+
+
+def _fast_law(**kw) -> TrackOptions:
+    return TrackOptions(controller="adaptive", compiled=False, **kw)
+
+
 @pytest.mark.parametrize("argv, words", [
     (["--controller", "mpc", "--mpc-rate", "0"], "--mpc-rate 0.0 Hz is invalid"),
     (["--controller", "mpc", "--mpc-rate", "2000"], "--mpc-rate 2000.0 Hz is invalid"),
@@ -287,6 +341,7 @@ def test_the_mpc_keeps_the_grasps_within_what_the_grippers_hold(cycle):
     (["--controller", "mpc", "--mpc-solver", "osqp"], "invalid choice: 'osqp'"),
     (["--push", "1"], "--push '1' is invalid"),
     (["--push=3,-1"], "--push '3,-1' is invalid"),
+    (["--push=3,99"], "--push 3,0,99 is invalid: at 99 s it comes after the climb's last"),
 ])
 def test_bad_mpc_input_exits_2_in_one_line(cycle, tmp_path, capsys, argv, words):
     out = tmp_path / "o"

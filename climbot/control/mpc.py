@@ -34,7 +34,8 @@ Solvers (`MpcOptions.solver`):
     structure-exploiting QP (HPIPM, Riccati-based interior point) gives the
     step; `assembly_function` builds all its data in one compiled call.
   * "ipopt": IPOPT solves the same multiple-shooting NLP to convergence from the
-    shifted solution (limited-memory Hessian): the reference.
+    shifted solution (limited-memory Hessian): the reference.  Its bounds are hard
+    (no relaxation), so after a push it can be infeasible where "rti" is not.
 
 Everything is built once per step structure and horizon (lru_cache, and
 compiled with gcc when asked).  Nothing here reads a clock except to record
@@ -305,10 +306,10 @@ class StepMpc:
         rating = np.asarray(limits.ratings(), float)[act]
         self.sigma = np.r_[np.full(NQ, opts.sigma_q), np.full(NQ, opts.sigma_v),
                            rating / math.sqrt(opts.effort_weight)]
-        self.rollout = rollout_function(st, self.n, opts.compiled)
         self.X_prev: np.ndarray | None = None
         self.V_prev: np.ndarray | None = None
-        self.relaxed = 0.0
+        self.t_prev = math.nan
+        self.relaxed = self.relaxed_grip = 0.0
         self.retries = 0
         if opts.solver == "rti":
             self._qp, self._layout = _qp_solver(self.n, self.nx, self.nu)
@@ -327,17 +328,21 @@ class StepMpc:
 
     def targets(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """x_ref (N+1, 18 + nu) at the nodes from t (s), the plan's q, q̇ and active efforts
-        (linearly interpolated), and the nodes' weights: 1 up to the step's end, 0 past it
-        (a shrinking horizon: the grasp switches there), TERMINAL_WEIGHT at the node
-        nearest the end."""
+        (linearly interpolated; past the end, the end's), and the nodes' weights (node 0,
+        the measurement, has none): 1 up to the step's end and 0 past it (a shrinking
+        horizon: the grasp switches there), TERMINAL_WEIGHT at the last node at or before
+        the end, or at node 1 when the end comes within the first stage.  A horizon that
+        ends before the step's has no terminal weight."""
         times = t + self.dt * np.arange(self.n + 1)
         q, qd, _ = self.ref.at(times)
         u = np.stack([np.interp(times, self.plan_t, self.plan_u[:, j])
                       for j in self.st.active], axis=1)
         t_end = self.plan_t[-1]
-        weights = np.where(times <= t_end + 1e-9 * max(1.0, t_end), 1.0, 0.0)
-        last = int(np.flatnonzero(weights)[-1])
-        if last < self.n:
+        tol = 1e-9 * max(1.0, t_end)
+        weights = np.where(times <= t_end + tol, 1.0, 0.0)
+        weights[0] = 0.0
+        last = max(1, int(np.flatnonzero(times <= t_end + tol)[-1]))
+        if last < self.n or times[-1] >= t_end - tol:
             weights[last] = TERMINAL_WEIGHT
         return np.hstack([q, qd, u]), weights
 
@@ -348,9 +353,11 @@ class StepMpc:
         x_ref, weights = self.targets(t)
         if self.X_prev is None:
             X_bar, V_bar = x_ref.copy(), np.diff(x_ref[:, 2 * NQ:], axis=0) / self.dt
-        else:
+        elif abs(t - self.t_prev - self.dt) <= 1e-9 * self.dt:
             X_bar = np.vstack([self.X_prev[1:], self.X_prev[-1:]])
             V_bar = np.vstack([self.V_prev[1:], np.zeros((1, self.nu))])
+        else:
+            X_bar, V_bar = self._resampled(t)
         X_bar[0, :2 * NQ] = x
         start = time.perf_counter()
         if self.opts.solver == "rti":
@@ -361,25 +368,38 @@ class StepMpc:
         if status == "ok" and not (np.all(np.isfinite(X)) and np.all(np.isfinite(V))):
             status = "non-finite solution"
         if status == "ok":
-            self.X_prev, self.V_prev = X, V
+            self.X_prev, self.V_prev, self.t_prev = X, V, t
         return MpcSolve(X, V, wall, iters, status)
 
-    def prediction(self, sol: MpcSolve, periods: int, h: float) -> np.ndarray:
-        """The reference an inner loop of period h (s) tracks over the next `periods`
-        periods: (periods, 81), per period q, q̇, q̈ at its start, middle and end, from the
-        solve's first stage (RK4 at h/2 with its effort rate held)."""
+    def _resampled(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The previous solution at this solve's nodes, when less than a stage has passed
+        (a period cut short, at a push): the states interpolated between its nodes (the
+        efforts exactly: they ramp), the rates of the stages that hold each new stage's
+        start, zero past its horizon."""
+        old = self.t_prev + self.dt * np.arange(self.n + 1)
+        times = t + self.dt * np.arange(self.n + 1)
+        X = np.column_stack([np.interp(times, old, col) for col in self.X_prev.T])
+        idx = np.floor((times[:-1] - self.t_prev) / self.dt + 1e-9).astype(int)
+        V = np.where((idx < self.n)[:, None], self.V_prev[np.minimum(idx, self.n - 1)], 0.0)
+        return X, V
+
+    def prediction(self, sol: MpcSolve, chunk: int, periods: int, h: float) -> np.ndarray:
+        """The reference an inner loop of period h (s) tracks over the next `chunk` (at
+        most `periods`, a stage's) periods: (chunk, 81), per period q, q̇, q̈ at its start,
+        middle and end, from the solve's first stage (RK4 at h/2 with its effort rate
+        held).  One rollout of a whole stage serves every chunk: no build in the loop."""
         fine = rollout_function(self.st, 2 * periods + 1, self.opts.compiled)
         X, QDD = fine(sol.X[0], np.tile(sol.V[0][:, None], 2 * periods + 1), self.theta, h / 2)
         X = np.vstack([sol.X[0], np.asarray(X).T[:-1]])
-        half = np.hstack([X[:, :2 * NQ], np.asarray(QDD).T])
+        half = np.hstack([X[:, :2 * NQ], np.asarray(QDD).T])[:2 * chunk + 1]
         return np.hstack([half[0:-1:2], half[1::2], half[2::2]])
 
     def _rti(self, X_bar, V_bar, x_ref, weights):
         lay = self._layout
-        h, g, a, lba, uba, lbx, ubx, relaxed = self._assemble(
+        h, g, a, lba, uba, lbx, ubx, relaxed, relaxed_grip = self._assemble(
             X_bar.T, V_bar.T, x_ref.T, weights, self.theta, self.dt, self.x_lo, self.x_hi,
             self.sigma, self.rate_max, self.grip_max)
-        self.relaxed = float(relaxed)
+        self.relaxed, self.relaxed_grip = float(relaxed), float(relaxed_grip)
         iterations = 0
         for qp in (self._qp, self._qp_robust):
             w = np.asarray(qp(h=h, g=g, a=a, lba=lba, uba=uba, lbx=lbx, ubx=ubx)["x"]
@@ -526,8 +546,8 @@ def _qp_solver(n: int, nx: int, nu: int, robust: bool = False
 def assembly_function(st: MpcStructure, n: int, compiled: bool) -> ca.Function:
     """assemble(X (nx, N+1), V (nu, N), x_ref (nx, N+1), weights (N+1), theta, h, x_lo,
     x_hi, σ (nx), rate limits (nu)) -> the QP's H, g, A, gaps, lbx, ubx (in `_qp_solver`'s
-    layout and sparsity, scaled: states in σ, rates in their limits) and the largest
-    bound relaxation (m, rad, ...).
+    layout and sparsity, scaled: states in σ, rates in their limits), and the largest
+    relaxation of a state bound (m, rad, m/s, N ...) and of a grasp row (N).
 
     One call does the stages' sensitivities and the whole QP, so that only the small
     inputs cross from numpy (converting the 10,800 matrix values to a DM took 0.7 ms a
@@ -550,7 +570,7 @@ def assembly_function(st: MpcStructure, n: int, compiled: bool) -> ca.Function:
     a_scale, b_scale = inv @ sig.T, inv @ rate.T
     A = [A[:, j * nx:(j + 1) * nx] * a_scale for j in range(n)]
     B = [B[:, j * nu:(j + 1) * nu] * b_scale for j in range(n)]
-    g, hess, lbx, ubx, gaps, over, lg, ug, grip_rows = ([] for _ in range(9))
+    g, hess, lbx, ubx, gaps, over, over_grip, lg, ug, grip_rows = ([] for _ in range(10))
     coast = None
     for j in range(n):
         defect = (F[:, j] - X[:, j + 1]) * inv
@@ -569,13 +589,14 @@ def assembly_function(st: MpcStructure, n: int, compiled: bool) -> ca.Function:
         reach = Cj @ coast
         lg.append(ca.fmin(glo, reach - RELAX_SLACK))
         ug.append(ca.fmax(ghi, reach + RELAX_SLACK))
-        over.append(ca.fmax(glo - reach, reach - ghi) * GRIP_SCALE)
+        over_grip.append(ca.fmax(glo - reach, reach - ghi) * GRIP_SCALE)
         grip_rows.append(Cj)
     source = ca.vertcat(*[ca.vec(A[j].T) for j in range(1, n)],
                         *[ca.vec(B[j].T) for j in range(n)],
                         *[ca.vec(c.T) for c in grip_rows], ca.MX(-1.0))
     a = ca.MX(lay.a_sparsity, source[lay.gather.tolist()])
     relaxed = ca.fmax(ca.mmax(ca.vertcat(*over)), 0)
+    relaxed_grip = ca.fmax(ca.mmax(ca.vertcat(*over_grip)), 0)
     lba, uba = ca.MX.zeros(n * (nx + NG)), ca.MX.zeros(n * (nx + NG))
     gap_at, grip_at = lay.gap.ravel().tolist(), lay.grip.ravel().tolist()
     lba[gap_at] = ca.vertcat(*gaps)
@@ -585,7 +606,7 @@ def assembly_function(st: MpcStructure, n: int, compiled: bool) -> ca.Function:
     fn = ca.Function(f"mpc_qp_data_{st.pair}_{st.dependent}_{st.passive or 'all'}_{n}",
                      [X, V, x_ref, weight, theta, h, x_lo, x_hi, sig, rate, grip_max],
                      [ca.diag(ca.vertcat(*hess)), ca.vertcat(*g), a, lba, uba,
-                      ca.vertcat(*lbx), ca.vertcat(*ubx), relaxed])
+                      ca.vertcat(*lbx), ca.vertcat(*ubx), relaxed, relaxed_grip])
     return _maybe_compiled(fn, compiled)
 
 
@@ -625,7 +646,6 @@ def prepare_step(st, opts: MpcOptions, dt: float = 1e-3) -> None:
     """Build (and compile) the MPC's Functions of a tracking step structure (a
     `climbot.control.tracking.StepStructure`) for control period dt (s), before a run."""
     mst = MpcStructure(st.pair, st.dependent, st.passive)
-    rollout_function(mst, opts.horizon, opts.compiled)
     rollout_function(mst, 2 * max(1, int(round(1.0 / (opts.rate * dt)))) + 1, opts.compiled)
     if opts.solver == "rti":
         assembly_function(mst, opts.horizon, opts.compiled)

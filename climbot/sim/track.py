@@ -652,7 +652,9 @@ class MpcFlight:
     """
 
     def __init__(self, mpc, periods: int, h: float, law: str):
+        from climbot.control.mpc import rollout_function
         self.mpc, self.periods, self.h, self.law = mpc, periods, h, law
+        rollout_function(mpc.st, 2 * periods + 1, mpc.opts.compiled)  # built before flying
         self.walls: list[float] = []
         self.iterations: list[int] = []
         self.relaxed: list[float] = []
@@ -679,7 +681,7 @@ class MpcFlight:
             sol = self.mpc.solve(t0 + k * self.h, np.r_[q, qd])
             self.walls.append(sol.wall)
             self.iterations.append(sol.iterations)
-            self.relaxed.append(self.mpc.relaxed)
+            self.relaxed.append((self.mpc.relaxed, self.mpc.relaxed_grip))
             if sol.status != "ok":
                 self.failure = (f"the MPC's solve at t = {t0 + k * self.h:.4f} s failed: "
                                 f"{sol.status}")
@@ -691,7 +693,7 @@ class MpcFlight:
             if k in (0, (n // 2) // self.periods * self.periods):
                 times = t0 + k * self.h + self.mpc.dt * np.arange(len(sol.X))
                 self.horizons.append((times, sol.X[:, :NQ].copy()))
-            refs = self.mpc.prediction(sol, chunk, self.h)
+            refs = self.mpc.prediction(sol, chunk, self.periods, self.h)
             X, OUT = engine.run(st, self.law, refs, c, ahat, self.h)
             ahat = X[-1, 2 * NQ:]
             if self.law == "adaptive":
@@ -709,7 +711,8 @@ class MpcFlight:
     def record(self) -> dict:
         """The step's solves: count, wall times (median, p95, max, ms), iterations,
         overruns of the MPC period, QP retries, the solves whose bounds were relaxed to
-        the coasting prediction with the largest relaxation (m, rad, m/s ...), the median
+        the coasting prediction with the largest relaxation of a state bound (m, rad,
+        m/s, N ...) and of a grasp reaction's (N), the median
         over the solves of how far the plant's q ended from the previous solve's
         prediction one MPC period on (m or rad: the MPC's model error), and the masses it
         planned with at the end (kg)."""
@@ -729,8 +732,10 @@ class MpcFlight:
                 else math.nan,
                 "planned_masses_end": dict(zip(ESTIMATED_MASSES,
                                                self.mpc.theta[MASS_INDEX].tolist())),
-                "relaxed_solves": int(np.sum(np.asarray(self.relaxed) > 0)),
-                "largest_relaxation": float(max(self.relaxed, default=0.0)),
+                "relaxed_solves": int(sum(max(r) > 0 for r in self.relaxed)),
+                "largest_relaxation": float(max((r[0] for r in self.relaxed), default=0.0)),
+                "largest_grip_relaxation_N": float(max((r[1] for r in self.relaxed),
+                                                       default=0.0)),
                 "failure": self.failure, "_walls_ms": walls}
 
 
@@ -795,15 +800,19 @@ class _Flight:
                       grip_p, _grippers_along(sym, rq[:m + 1], theta_m), mpc)
 
     def _push_period(self, t0: float, t1: float, h: float, n: int):
-        """(k, impulse) if the push falls in this step: the period k at whose start it
-        acts (the first at or after its time) and its generalised impulse (9); else None."""
+        """(k, impulse) if the push acts in this step: at the start of period k, the first
+        at or after its time (a push after a step's last period starts acts at the next
+        step's first), with its generalised impulse (9); else None."""
         push = self.opts.push
-        if not push or self.pushed or not t0 <= push[2] < t1:
+        if not push or self.pushed or push[2] >= t1:
+            return None
+        k = max(0, int(math.ceil((push[2] - t0) / h - 1e-9)))
+        if k >= n:  # after this step's last period starts: at the next step's first
             return None
         self.pushed = True
         impulse = np.zeros(NQ)
         impulse[0:2] = push[0:2]
-        return min(n - 1, max(0, int(math.ceil((push[2] - t0) / h - 1e-9)))), impulse
+        return k, impulse
 
     def _run_laws(self, st: StepStructure, refs, c, h: float, push):
         """The step's periods under a law, split at the push if there is one."""
@@ -889,6 +898,13 @@ def track(traj: Trajectory, model: Params, plant: Params, opts: TrackOptions,
     if not traj.segments:
         raise InputError(f"{source or 'the trajectory'}: no steps to track")
     check_periods(traj, opts)
+    last = traj.segments[-1]
+    t_last = float(last.t[0]) + (periods(last.t, opts.dt) - 1) * (
+        float(last.t[-1] - last.t[0]) / periods(last.t, opts.dt))
+    if opts.push and opts.push[2] > t_last + 1e-9:
+        raise InputError(f"push = {','.join(f'{v:g}' for v in opts.push)} is invalid: at "
+                         f"{opts.push[2]:g} s it comes after the climb's last control period "
+                         f"starts ({t_last:.6g} s); give AT <= {t_last:.6g}", "push")
     flight = _Flight(traj, model, plant, opts)
     segments, records, series = [], [], {"t": [], "grip_err": [], "u": [],
                                          "u_max": flight.u_max, "planned": traj,
