@@ -227,10 +227,12 @@ def test_after_a_push_the_bounds_give_way_to_what_cannot_be_avoided(cycle):
     """A 3 N·s push up the truss in step 1 carries the prediction past a bound whatever the
     efforts do: those solves relax the bound to the coasting prediction, and the QP is
     still solved (without the relaxation the solve at the push fails, even in HPIPM's
-    robust mode: minimum step length).  Unpushed, no solve is relaxed."""
+    robust mode: minimum step length).  Unpushed, no solve is relaxed.  (The inner law is
+    computed torque, exact on this plant: the adaptive law's transient as it starts
+    estimating relaxes a bound by 3e-4 (m, rad, m/s or N ...) in one solve.)"""
     plan = Trajectory(read_trajectory(cycle).segments[:1])
-    quiet = track(plan, PARAMS, PARAMS, _mpc())
-    pushed = track(plan, PARAMS, PARAMS, _mpc(push=(0.0, 3.0, 0.5)))
+    quiet = track(plan, PARAMS, PARAMS, _mpc(mpc={"inner": "ctm"}))
+    pushed = track(plan, PARAMS, PARAMS, _mpc(push=(0.0, 3.0, 0.5), mpc={"inner": "ctm"}))
     assert quiet.steps[0]["mpc"]["relaxed_solves"] == 0
     rec = pushed.steps[0]["mpc"]
     assert pushed.status != "mpc_failed", pushed.reason
@@ -240,10 +242,9 @@ def test_after_a_push_the_bounds_give_way_to_what_cannot_be_avoided(cycle):
 
 def test_with_estimate_the_mpc_plans_with_the_masses_it_learns(cycle):
     """Pistons 10 % heavier and 1 kg on the chassis, unknown to the model, over the first
-    two steps: with --estimate the adaptive law under the MPC learns the masses (the
-    chassis estimate moves towards its true 6 kg), the MPC plans with them and predicts
-    the plant one period on better for it, and the gripper error is smaller than the
-    MPC's without."""
+    two steps: the adaptive law under the MPC learns the masses (the chassis estimate
+    moves towards its true 6 kg).  With --estimate the second step's MPC plans with what
+    the first learnt, as its step began; without, it plans with the model's masses."""
     from dataclasses import replace
     from climbot.sim.track import with_payload
     plan = Trajectory(read_trajectory(cycle).segments[:2])
@@ -251,33 +252,47 @@ def test_with_estimate_the_mpc_plans_with_the_masses_it_learns(cycle):
     plain = track(plan, PARAMS, plant, _mpc(payload=1.0))
     learnt = track(plan, PARAMS, plant, _mpc(payload=1.0, mpc={"estimate": True}))
     assert learnt.status == "ok", learnt.reason
-    end = learnt.steps[-1]
-    assert end["estimate_end"]["m_chassis"] > PARAMS.robot.m_chassis + 0.3
-    assert end["mpc"]["planned_masses_end"] == pytest.approx(
-        {k: end["estimate_end"][k] for k in end["mpc"]["planned_masses_end"]}, rel=1e-9)
-    assert plain.steps[-1]["mpc"]["planned_masses_end"]["m_chassis"] == PARAMS.robot.m_chassis
+    first, end = learnt.steps
+    assert first["estimate_end"]["m_chassis"] > PARAMS.robot.m_chassis + 0.3
+    assert first["mpc"]["planned_masses"]["m_chassis"] == PARAMS.robot.m_chassis
+    assert end["mpc"]["planned_masses"] == pytest.approx(
+        {k: first["estimate_end"][k] for k in end["mpc"]["planned_masses"]}, rel=1e-9)
+    assert plain.steps[-1]["mpc"]["planned_masses"]["m_chassis"] == PARAMS.robot.m_chassis
+
+
+def test_the_adaptive_inner_law_corrects_what_the_mpcs_model_gets_wrong(cycle):
+    """The same plant: computed torque of the model under the MPC (mpc_inner = ctm) errs
+    by the unmodelled gravity, the adaptive law (the default) learns it, and its gripper
+    error is less than half."""
+    from dataclasses import replace
+    from climbot.sim.track import with_payload
+    plan = Trajectory(read_trajectory(cycle).segments[:2])
+    plant = with_payload(replace(PARAMS, robot=replace(PARAMS.robot, m_piston=2.2)), 1.0)
+    ctm = track(plan, PARAMS, plant, _mpc(payload=1.0, mpc={"inner": "ctm"}))
+    adaptive = track(plan, PARAMS, plant, _mpc(payload=1.0))
     rms = lambda r: max(s["gripper_rms_m"] for s in r.steps)  # noqa: E731
-    assert rms(learnt) < rms(plain) / 2
-    # planning with the learnt masses, the MPC predicts the plant better one period on
-    miss = lambda r: r.steps[-1]["mpc"]["prediction_miss_m"]  # noqa: E731
-    assert miss(learnt) < miss(plain) / 2
+    assert adaptive.status == "ok", adaptive.reason
+    assert rms(adaptive) < rms(ctm) / 2
 
 
 def test_the_mpc_keeps_the_grasps_within_what_the_grippers_hold(cycle):
     """An 8 kg payload, the masses learnt (--estimate) and the rates free: the MPC bounds
-    each held gripper's reaction at its site's limits, and every grasp of the climb
-    holds (unbounded, gripper a takes 300.6 N along its pole in step 3, over the 300 N it
-    holds, and the flight is `slipped`)."""
+    each held gripper's predicted reaction at its site's limits less the margin, and every
+    grasp of the climb holds.  Bounded at the limits themselves (grip_margin 0), the flown
+    reaction passes what it predicted, and the flight slips."""
     from climbot.model.reactions import gripper_report
     from climbot.sim.track import with_payload
     plan = read_trajectory(cycle)
-    res = track(plan, PARAMS, with_payload(PARAMS, 8.0),
-                _mpc(payload=8.0, mpc={"estimate": True, "rate_limits": False}))
+    plant = with_payload(PARAMS, 8.0)
+    mpc = {"estimate": True, "rate_limits": False}
+    res = track(plan, PARAMS, plant, _mpc(payload=8.0, mpc=mpc))
     summary = res.summary()
     assert summary["status"] == "ok", summary["reason"]
     report = gripper_report(res.trajectory, res.plant)
     assert all(g["holds"] for g in report)
-    assert max(g["along_N"] for g in report) > 250  # the limit was near
+    assert max(g["along_N"] for g in report) > 0.97 * PARAMS.grippers.along_limit
+    edge = track(plan, PARAMS, plant, _mpc(payload=8.0, mpc={**mpc, "grip_margin": 0.0}))
+    assert edge.summary()["status"] == "slipped"
 
 
 def test_the_horizon_shrinks_to_the_grasp_and_weighs_it_at_the_last_solve(cycle):
@@ -339,6 +354,9 @@ def _fast_law(**kw) -> TrackOptions:
     (["--controller", "mpc", "--mpc-rate", "2000"], "--mpc-rate 2000.0 Hz is invalid"),
     (["--controller", "mpc", "--mpc-horizon", "1"], "--mpc-horizon 1 is invalid"),
     (["--controller", "mpc", "--mpc-solver", "osqp"], "invalid choice: 'osqp'"),
+    (["--controller", "mpc", "--mpc-grip-margin", "1"], "--mpc-grip-margin 1.0 is invalid"),
+    (["--controller", "mpc", "--mpc-inner", "ctm", "--estimate"],
+     "--mpc-inner 'ctm' cannot estimate"),
     (["--push", "1"], "--push '1' is invalid"),
     (["--push=3,-1"], "--push '3,-1' is invalid"),
     (["--push=3,99"], "--push 3,0,99 is invalid: at 99 s it comes after the climb's last"),

@@ -48,8 +48,9 @@ def add_parser(sub) -> None:
 
 
 def mpc_args(p) -> None:
-    """--mpc-rate, --mpc-horizon, --mpc-solver (`climbot.control.mpc.MpcOptions`)."""
-    from climbot.control.mpc import MPC_SOLVERS, MpcOptions
+    """--mpc-rate, --mpc-horizon, --mpc-solver, --mpc-inner, --estimate, --mpc-free-rates,
+    --mpc-grip-margin (`climbot.control.mpc.MpcOptions`)."""
+    from climbot.control.mpc import MPC_INNER, MPC_SOLVERS, MpcOptions
     d = MpcOptions()
     p.add_argument("--mpc-rate", type=float, default=d.rate, metavar="HZ",
                    help=f"with --controller mpc: solves per second (default {d.rate:g}); "
@@ -60,19 +61,28 @@ def mpc_args(p) -> None:
     p.add_argument("--mpc-solver", default=d.solver, choices=MPC_SOLVERS,
                    help="with --controller mpc: rti, one HPIPM QP per solve (default), or "
                         "ipopt, re-solved to convergence (the reference, slow)")
+    p.add_argument("--mpc-inner", default=d.inner, choices=MPC_INNER,
+                   help="with --controller mpc: the 1 kHz law that tracks the prediction: "
+                        "adaptive (default; it learns the masses the model lacks) or ctm "
+                        "(computed torque of the model)")
     p.add_argument("--estimate", action="store_true",
-                   help="with --controller mpc: the adaptive law tracks the MPC's prediction "
-                        "and every solve plans with its mass estimates")
+                   help="with --controller mpc: each step's MPC plans with the masses the "
+                        "adaptive inner law has learnt by the step's start")
     p.add_argument("--mpc-free-rates", action="store_true",
                    help="with --controller mpc: let the efforts change faster than the "
                         "actuators' rate limits (as the laws do; neither plant enforces them)")
+    p.add_argument("--mpc-grip-margin", type=float, default=d.grip_margin, metavar="F",
+                   help=f"with --controller mpc: the fraction of each gripper's hold kept "
+                        f"in reserve for what the prediction misses (default "
+                        f"{d.grip_margin:g})")
 
 
 def mpc_options(args):
     """The MpcOptions of parsed arguments (compiled unless --interpreted)."""
     from climbot.control.mpc import MpcOptions
     return MpcOptions(rate=args.mpc_rate, horizon=args.mpc_horizon, solver=args.mpc_solver,
-                      rate_limits=not args.mpc_free_rates, estimate=args.estimate,
+                      rate_limits=not args.mpc_free_rates, inner=args.mpc_inner,
+                      estimate=args.estimate, grip_margin=args.mpc_grip_margin,
                       compiled=not getattr(args, "interpreted", False))
 
 

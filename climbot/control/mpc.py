@@ -58,6 +58,8 @@ from climbot.runtime.errors import InputError
 
 MPC_SOLVERS = ("rti", "ipopt")
 """How each MPC period is solved: one QP (real-time iteration) or IPOPT to convergence."""
+MPC_INNER = ("adaptive", "ctm")
+"""The laws that can track the MPC's prediction in the 1 kHz loop, the default first."""
 MAX_RATE = 1000.0
 """Hz: the MPC rate cannot exceed the 1 kHz inner loop's (it runs once per inner period
 at most)."""
@@ -87,8 +89,20 @@ class MpcOptions:
         rate_limits: hold |u̇| within the actuators' rate limits, as the plan does.  Off,
             the rates are bounded at RATE_FREE times them (the laws know no rate limit,
             and neither plant enforces one).
-        estimate: the inner loop runs the adaptive law on the MPC's prediction, and each
-            solve plans with its mass estimates (chassis, cylinders, pistons) in θ.
+        inner: the law that tracks the prediction in the 1 kHz loop: "adaptive" (it learns
+            the masses the model lacks, and corrects the feed-forward the MPC's model gets
+            wrong) or "ctm" (computed torque of the model: exact when the plant is the
+            model).
+        estimate: each step's MPC plans with the adaptive inner law's mass estimates
+            (chassis, cylinders, pistons) in θ, as learnt up to the step's start, and holds
+            them over the step.  (Updated at every solve, the estimates and the plan
+            drive each other: on docs/commands/track.md's robustness grid that climbed
+            at 8 of 16 points, and at 10 with the estimates low-passed at 0.3 s; held per
+            step it climbs at 10 too, with fewer solver failures.)
+        grip_margin: the fraction of each held gripper's hold that the MPC keeps in
+            reserve: it bounds the reactions it predicts at (1 − grip_margin) times the
+            limits, because the flown reactions exceed the predicted ones by what the
+            prediction misses (the inner law's corrections, the motion between nodes).
         compiled: compile the MPC's Functions with gcc (cached on disk).
     """
 
@@ -99,7 +113,9 @@ class MpcOptions:
     sigma_v: float = 1e-3
     effort_weight: float = 1.0
     rate_limits: bool = True
+    inner: str = "adaptive"
     estimate: bool = False
+    grip_margin: float = 0.02
     compiled: bool = True
 
     def __post_init__(self):
@@ -114,6 +130,15 @@ class MpcOptions:
         if self.solver not in MPC_SOLVERS:
             raise InputError(f"mpc_solver = {self.solver!r} is invalid: use one of "
                              f"{', '.join(MPC_SOLVERS)}", "mpc_solver")
+        if self.inner not in MPC_INNER:
+            raise InputError(f"mpc_inner = {self.inner!r} is invalid: use one of "
+                             f"{', '.join(MPC_INNER)}", "mpc_inner")
+        if self.estimate and self.inner != "adaptive":
+            raise InputError(f"mpc_inner = {self.inner!r} cannot estimate the masses: "
+                             f"--estimate needs mpc_inner = adaptive", "mpc_inner")
+        if not (isinstance(self.grip_margin, (int, float)) and 0 <= self.grip_margin < 1):
+            raise InputError(f"mpc_grip_margin = {self.grip_margin!r} is invalid: use a "
+                             f"fraction of the grippers' hold in [0, 1)", "mpc_grip_margin")
         for name in ("sigma_q", "sigma_v", "effort_weight"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):

@@ -119,7 +119,7 @@ class TrackOptions:
             at time `at` (s), the held grasps taking their share (a plastic impact): the
             same push for every controller and plant.
         mpc: the model-predictive controller's settings (controller "mpc": it re-plans
-            every 1 / mpc.rate seconds, and "ctm" tracks its prediction at dt between).
+            every 1 / mpc.rate seconds, and mpc.inner tracks its prediction at dt between).
         large: allow more control periods than `climbot.runtime.caps.CAPS` does.
     """
 
@@ -141,11 +141,10 @@ class TrackOptions:
 
     @property
     def law(self) -> str:
-        """The law the 1 kHz loop runs: the controller's; under the MPC, "ctm" tracking its
-        prediction, or with mpc.estimate the adaptive law, whose mass estimates the MPC
-        then plans with."""
+        """The law the 1 kHz loop runs: the controller's; under the MPC, mpc.inner tracking
+        its prediction."""
         if self.controller == "mpc":
-            return "adaptive" if self.mpc.estimate else "ctm"
+            return self.mpc.inner
         return self.controller
 
     def __post_init__(self):
@@ -184,6 +183,36 @@ class TrackOptions:
         if self.engine == "mujoco":
             from climbot.sim.mujoco_twin import require_mujoco
             require_mujoco("the MuJoCo plant (--plant-engine mujoco)")
+
+
+CONTROLLER_MODIFIERS = {"estimate": {"estimate": True}, "free-rates": {"rate_limits": False},
+                        "ctm": {"inner": "ctm"}}
+"""What may follow "mpc+" in a controller spec (`with_controller`): its MpcOptions."""
+
+
+def with_controller(opts: TrackOptions, spec: str) -> TrackOptions:
+    """The options with the controller of a spec: a name of TRACK_CONTROLLERS, and after
+    mpc any of "+estimate", "+free-rates" and "+ctm" (the inner law), e.g.
+    "mpc+estimate": what `climbot sweep --vary track.controller=adaptive,mpc+estimate`
+    compares.  The spec says all three: what it leaves out is MpcOptions' default (plain
+    "mpc" does not estimate, whatever opts.mpc did); the MPC's rate, horizon, solver and
+    grip margin are opts'.
+
+    Raises:
+        InputError: naming the spec and what is valid.
+    """
+    name, *mods = [part.strip() for part in str(spec).split("+")]
+    valid = (f"use one of {', '.join(TRACK_CONTROLLERS)}, mpc followed by any of "
+             f"{', '.join('+' + m for m in CONTROLLER_MODIFIERS)} (e.g. mpc+estimate)")
+    if name not in TRACK_CONTROLLERS or (mods and name != "mpc") or any(
+            m not in CONTROLLER_MODIFIERS for m in mods) or len(set(mods)) < len(mods):
+        raise InputError(f"controller {spec!r} is invalid: {valid}", "controller")
+    default = MpcOptions()
+    changes = {"estimate": default.estimate, "rate_limits": default.rate_limits,
+               "inner": default.inner}
+    for m in mods:
+        changes.update(CONTROLLER_MODIFIERS[m])
+    return replace(opts, controller=name, mpc=replace(opts.mpc, **changes))
 
 
 def with_payload(plant: Params, payload: float) -> Params:
@@ -642,7 +671,7 @@ class _Flown:
 class MpcFlight:
     """One step flown under the MPC: a solve every `periods` control periods from the
     plant's state, and the inner law (`TrackOptions.law`) tracking its prediction in
-    between; with the adaptive inner law, each solve plans with its latest masses.
+    between.
 
     The loop runs in lockstep with the plant: simulated time does not wait for a solve,
     and a solve's result does not depend on its wall time.  A solve slower than the MPC
@@ -696,8 +725,6 @@ class MpcFlight:
             refs = self.mpc.prediction(sol, chunk, self.periods, self.h)
             X, OUT = engine.run(st, self.law, refs, c, ahat, self.h)
             ahat = X[-1, 2 * NQ:]
-            if self.law == "adaptive":
-                self.mpc.set_masses(ahat[:len(ESTIMATED_MASSES)])
             xs.append(X if not xs else X[1:])
             outs.append(OUT)
             k += len(OUT)
@@ -715,7 +742,7 @@ class MpcFlight:
         m/s, N ...) and of a grasp reaction's (N), the median
         over the solves of how far the plant's q ended from the previous solve's
         prediction one MPC period on (m or rad: the MPC's model error), and the masses it
-        planned with at the end (kg)."""
+        planned the step with (kg)."""
         walls = np.asarray(self.walls) * 1e3
         period = self.periods * self.h
         return {"solver": self.mpc.opts.solver, "period_s": period,
@@ -730,7 +757,7 @@ class MpcFlight:
                 "qp_retries": int(getattr(self.mpc, "retries", 0)),
                 "prediction_miss_m": float(np.median(self.misses)) if self.misses
                 else math.nan,
-                "planned_masses_end": dict(zip(ESTIMATED_MASSES,
+                "planned_masses": dict(zip(ESTIMATED_MASSES,
                                                self.mpc.theta[MASS_INDEX].tolist())),
                 "relaxed_solves": int(sum(max(r) > 0 for r in self.relaxed)),
                 "largest_relaxation": float(max((r[0] for r in self.relaxed), default=0.0)),
@@ -831,15 +858,17 @@ class _Flight:
         return np.vstack([X1[:-1], X2]), np.vstack([O1, O2])
 
     def _grip_limits(self, seg: Segment) -> np.ndarray:
-        """(4,) the held grippers' largest |R_x|, |R_y| at their sites (N), the model's."""
+        """(4,) the held grippers' |R_x|, |R_y| that the MPC may predict at their sites
+        (N): the model's limits less `MpcOptions.grip_margin` of them."""
         from climbot.model.reactions import site_of
         out = []
         for limb in seg.grasping:
             out.extend(self.model.grippers.limits_xy(*site_of(seg, limb, self.model)))
-        return np.asarray(out, float)
+        return (1 - self.opts.mpc.grip_margin) * np.asarray(out, float)
 
     def _step_mpc(self, seg: Segment, st: StepStructure, h: float):
-        """The step's MPC, built before its first period (its Functions are cached)."""
+        """The step's MPC, built before its first period (its Functions are cached); with
+        mpc.estimate it plans with the masses learnt up to now (`MpcOptions.estimate`)."""
         from climbot.control.mpc import MpcStructure, StepMpc
         periods = max(1, int(round(1.0 / (self.opts.mpc.rate * h))))
         mpc = StepMpc(MpcStructure(st.pair, st.dependent, st.passive), seg, self.theta_m,
