@@ -48,6 +48,7 @@ import numpy as np
 
 from climbot.gait.boundary import BoundaryError, boundary_configurations
 from climbot.gait.schedules import PAPER_PASSIVE, schedule_label
+from climbot.io.markdown import value_text
 from climbot.model.closure import UnreachableError
 from climbot.model.density import follow_lengths
 from climbot.model.kinematics import EFFORTS
@@ -72,8 +73,9 @@ TRACK_COLUMNS = ["status", "reason", "targets_reached", "gripper_rms_m", "grippe
                  "largest_reaction_N", "peak_over_limit", "saturated_s", "J",
                  "solve_time_s", "key"]
 """The record columns of a tracking sweep (status: climbed, missed_grasp, diverged)."""
-TRACK_AXES = ("track.payload",)
-"""Axes of a tracking sweep that are not scenario values."""
+TRACK_AXES = ("track.payload", "track.controller")
+"""Axes of a tracking sweep that are not scenario values: the unknown payload (kg) and the
+controller (`climbot.sim.track.with_controller`'s specs, e.g. adaptive,mpc+estimate)."""
 
 
 def parse_vary(text: str) -> tuple[str, list[float]]:
@@ -82,8 +84,27 @@ def parse_vary(text: str) -> tuple[str, list[float]]:
     if not sep or "." not in name:
         raise ScenarioError(f"--vary {text!r} is invalid: write SECTION.KEY=AXIS, e.g. "
                             f"robot.m_piston=1:3:5 or limits.d_max=0.08,0.1,0.12")
+    if name.strip() == "track.controller":
+        return name.strip(), parse_controllers(axis)
     return name.strip(), parse_axis(name.strip(), axis,
                                     allow_zero=name.strip() in TRACK_AXES)
+
+
+def parse_controllers(text: str) -> list[str]:
+    """The controller axis of --vary track.controller=a,b,...: each a spec of
+    `climbot.sim.track.with_controller`, given once."""
+    from climbot.sim.track import TrackOptions, with_controller
+    specs = [v.strip() for v in text.split(",")]
+    for spec in specs:
+        try:
+            with_controller(TrackOptions(), spec)
+        except InputError as exc:
+            raise ScenarioError(f"--vary track.controller={text!r}: {exc}") from None
+    twice = sorted(v for v, n in collections.Counter(specs).items() if n > 1)
+    if twice:
+        raise ScenarioError(f"--vary track.controller={text!r} gives {', '.join(twice)} "
+                            f"twice: give each controller once")
+    return specs
 
 
 def parse_axis(name: str, text: str, allow_zero: bool = False) -> list[float]:
@@ -262,17 +283,25 @@ def solve_point(task: dict) -> dict:
             "solve_time_s": elapsed, **{f"peak_{n}": peaks[n] for n in EFFORTS}}
 
 
+def track_options(t: TrackSweep, values: dict):
+    """The TrackOptions of a tracked point: the sweep's, with its payload and controller
+    axes' values."""
+    from climbot.sim.track import with_controller
+    opts = replace(t.options, payload=float(values.get("track.payload", t.options.payload)))
+    if "track.controller" in values:
+        opts = with_controller(opts, values["track.controller"])
+    return opts
+
+
 def track_point(task: dict) -> dict:
     """Worker: fly the sweep's trajectory on this point's plant; its record (never raises
     on a failed climb: that is the result)."""
-    from dataclasses import replace as _replace
-
     from climbot.io.files import read_trajectory
     from climbot.sim.track import track, with_payload
     t0 = time.perf_counter()
     t = task["sweep"].track
-    payload = float(task["values"].get("track.payload", t.options.payload))
-    opts = _replace(t.options, payload=payload)
+    opts = track_options(t, task["values"])
+    payload = opts.payload
     record = {**task["values"], "key": task["key"], "status": "", "reason": ""}
     try:
         plant = with_payload(task["scenario"].params, payload)
@@ -528,7 +557,7 @@ def _check_geometry(base, params, track: "TrackSweep") -> None:
 
 def _point_line(record: dict, names: list, opts: SweepOptions) -> str:
     """A finished point's progress line: where, status and its main figure or reason."""
-    where = " ".join(f"{n}={record[n]:g}" for n in names)
+    where = " ".join(f"{n}={value_text(record[n])}" for n in names)
     if opts.track is not None:
         detail = (f", gripper RMS {record['gripper_rms_m']:.2e} m"
                   if record.get("gripper_rms_m") is not None else "") + (
@@ -606,7 +635,9 @@ def _solve_waves(todo_waves: list, arrived, base: Scenario, opts: SweepOptions,
         # process for a serial run), so that the ETA counts the solves only
         if opts.track is not None:
             from climbot.sim.track import prepare
-            prepare(opts.track.trajectory, opts.track.model, opts.track.options)
+            ways = {repr(o): o for o in (track_options(opts.track, t["values"]) for t in todo)}
+            for o in ways.values():
+                prepare(opts.track.trajectory, opts.track.model, o)
         else:
             gait = base.climb()
             gait_problem(gait, 0, len(gait.steps) - 1, _ocp(base, opts),

@@ -279,6 +279,56 @@ def test_a_tracking_sweep_maps_failure_and_resumes(cycle, tmp_path, capsys):
     assert "add --track TRAJECTORY" in capsys.readouterr().err
 
 
+def test_a_controller_axis_flies_each_controller_on_the_same_grid(cycle, tmp_path, capsys):
+    """--vary track.controller=fbl,adaptive beside a payload axis: each record is what a
+    direct run of its controller gives, maps.png has both side by side, and a bad spec or
+    a --controller beside the axis is refused (exit 2) before any flight."""
+    out = tmp_path / "sw"
+    argv = ["sweep", "--track", str(cycle), "--interpreted", "--vary",
+            "track.controller=fbl,adaptive", "--vary", "track.payload=0,3", "--out", str(out)]
+    assert main(argv) == 0
+    rows = list(csv.DictReader(io.StringIO((out / "sweep.csv").read_text())))
+    assert [(r["track.controller"], r["track.payload"]) for r in rows] == [
+        ("fbl", "0.0"), ("fbl", "3.0"), ("adaptive", "0.0"), ("adaptive", "3.0")]
+    plan = read_trajectory(cycle)
+    for row in rows[1::2]:
+        direct = track(plan, PARAMS, with_payload(PARAMS, 3.0),
+                       _fast(controller=row["track.controller"], payload=3.0)).summary()
+        assert row["status"] == ("climbed" if direct["climbed"] else direct["status"])
+        assert float(row["gripper_rms_m"]) == pytest.approx(
+            direct["tracking"]["gripper_rms_m"], rel=1e-12)
+    assert rows[1]["gripper_rms_m"] != rows[3]["gripper_rms_m"]
+    assert_picture(out / "maps.png")
+    capsys.readouterr()
+    bad = ["sweep", "--track", str(cycle), "--out", str(tmp_path / "bad"), "--vary"]
+    assert main(bad + ["track.controller=adaptive,mpc+fast"]) == 2
+    err = capsys.readouterr().err
+    assert "'mpc+fast'" in err and "+estimate" in err and len(err.strip().splitlines()) == 1
+    assert main(bad + ["track.controller=adaptive,adaptive"]) == 2
+    assert "twice" in capsys.readouterr().err
+    assert main(bad + ["track.controller=adaptive,mpc", "--controller", "fbl"]) == 2
+    assert "--controller" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
+
+
+def test_a_controller_spec_says_every_mpc_choice():
+    """with_controller: the modifiers after mpc set its options, what a spec leaves out
+    is the default (whatever the base options said), and a modifier on a law is refused."""
+    from climbot.control.mpc import MpcOptions
+    from climbot.runtime.errors import InputError
+    from climbot.sim.track import with_controller
+    base = TrackOptions(mpc=MpcOptions(estimate=True, rate_limits=False, rate=50.0))
+    full = with_controller(base, "mpc+estimate+free-rates")
+    assert full.controller == "mpc" and full.mpc.estimate and not full.mpc.rate_limits
+    plain = with_controller(base, "mpc")
+    assert not plain.mpc.estimate and plain.mpc.rate_limits and plain.mpc.rate == 50.0
+    assert with_controller(base, "mpc+ctm").law == "ctm"
+    assert with_controller(base, "fbl").law == "fbl"
+    for bad in ("adaptive+estimate", "mpc+estimate+estimate", "mpc+ctm+estimate", "pid"):
+        with pytest.raises(InputError):
+            with_controller(base, bad)
+
+
 @pytest.mark.slow
 def test_the_compiled_loop_flies_what_the_interpreted_one_does(cycle):
     """The compiled horizon (gcc, what `climbot track` uses) against the interpreted SX:

@@ -78,6 +78,24 @@ def _kind_flags(args, parser_flags) -> None:
             setattr(args, name, default)
 
 
+def _controller_axis_alone(args) -> None:
+    """--vary track.controller names each controller in full: refuse the flags it
+    replaces."""
+    from climbot.control.mpc import MpcOptions
+    if not any((text or "").split("=")[0].strip() == "track.controller"
+               for text in args.vary or ()):
+        return
+    given = [flag for flag, on in (("--controller", args.controller is not None),
+                                   ("--estimate", args.estimate),
+                                   ("--mpc-free-rates", args.mpc_free_rates),
+                                   ("--mpc-inner", args.mpc_inner != MpcOptions().inner))
+             if on]
+    if given:
+        raise InputError(f"{', '.join(given)} and --vary track.controller both choose the "
+                         f"controller: name each in the axis instead (e.g. "
+                         f"track.controller=adaptive,mpc,mpc+estimate+free-rates)")
+
+
 def _tracking(args, scenario):
     """The TrackSweep of --track (None without it), and the scenario the plant starts as."""
     if not args.track:
@@ -97,7 +115,7 @@ def _tracking(args, scenario):
 
 def _axes(args, scenario, track) -> dict:
     """The grid's axes, {key: values}, each key and first value checked at once."""
-    from ocp.sweep import parse_axis, parse_vary
+    from ocp.sweep import TRACK_AXES, parse_axis, parse_vary
     axes = {}
     for name in TRUSS_KEYS:
         text = getattr(args, f"{name}_axis")
@@ -111,10 +129,10 @@ def _axes(args, scenario, track) -> dict:
     if not axes:
         axes["truss.W"] = [scenario.params.truss.W]
     for key, values in axes.items():  # an unknown key or a bad value fails here, at once
-        if key == "track.payload":
+        if key in TRACK_AXES:
             if track is None:
-                raise InputError("--vary track.payload is an axis of a tracking sweep only: "
-                                 "add --track TRAJECTORY")
+                raise InputError(f"--vary {key} is an axis of a tracking sweep only: "
+                                 f"add --track TRAJECTORY")
             continue
         scenario.with_values({key: values[0]}, reach=False)
     return axes
@@ -122,8 +140,9 @@ def _axes(args, scenario, track) -> dict:
 
 def _announce(args, scenario, axes: dict, size: int, track) -> None:
     shown = lambda v: (f"{v}" if len(v) <= 8 else  # noqa: E731
-                       f"[{v[0]:g} .. {v[-1]:g}, {len(v)} values]")
-    what = (f"tracking {args.track} with {args.controller} on the {args.plant_engine} plant"
+                       f"[{v[0]} .. {v[-1]}, {len(v)} values]")
+    with_ = ("each controller of the axis" if "track.controller" in axes else args.controller)
+    what = (f"tracking {args.track} with {with_} on the {args.plant_engine} plant"
             if track else f"schedules: {args.schedules}, N = {scenario.options.N}")
     info(f"climbot sweep: {size} points ("
          + ", ".join(f"{k} {shown(v)}" for k, v in axes.items())
@@ -137,6 +156,7 @@ def run(args) -> int:
     from ocp.sweep import SweepOptions, grid_points, run_sweep
     from ocp.transcription import resolve_backend
     check_workers(args.workers)
+    _controller_axis_alone(args)
     _kind_flags(args, lambda name: "--" + name.replace("_", "-"))
     track, scenario = _tracking(args, scenario_of(args))
     axes = _axes(args, scenario, track)

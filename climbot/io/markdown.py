@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 
+def value_text(value) -> str:
+    """A sweep axis' value as text: a number by :g, a name (a controller's) as it is."""
+    return f"{value:g}" if isinstance(value, (int, float)) else str(value)
+
+
 def cell(value) -> str:
     """One table cell: a `|` is escaped (`\\|`, which would otherwise end the cell), a
     newline becomes a space, and None an empty cell."""

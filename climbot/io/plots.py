@@ -20,6 +20,7 @@ import numpy as np  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
+from climbot.io.markdown import value_text  # noqa: E402
 from climbot.io.style import (CHASSIS_COLOUR, LIMB_COLOURS, LIMIT_COLOUR,  # noqa: E402
                               MEASURE_NAMES, OBSTACLE_COLOUR, SERIES, TRUSS_COLOUR,
                               axis_label, figure, limb_title, mark_steps, save, styled,
@@ -383,13 +384,14 @@ def plot_manipulation(results: dict, out: Path) -> list[Path]:
 
 
 
-def _sweep_maps(records: list[dict], axes: list[str], out: Path, panels, text: str
-                ) -> list[Path]:
+def _sweep_maps(records: list[dict], axes: list[str], out: Path, panels, text: str,
+                columns: int = 3) -> list[Path]:
     """maps.png over the first two axes (the others at their first value), in rows of
-    three panels.  `panels(grid, rows)` returns (title, values, cmap, categories) per
-    panel, where grid(value_of_record) is the (y, x) array of a record's value; a panel
-    with categories (a list of names) holds their indices and is drawn as categories:
-    one colour and legend entry each on a map, one row each on a line."""
+    `columns` panels.  `panels(grid, rows)` returns (title, values, cmap, categories) per
+    panel, where grid(value_of_record, keep=all) is the (y, x) array of a record's value
+    over the records `keep` takes; a panel with categories (a list of names) holds their
+    indices and is drawn as categories: one colour and legend entry each on a map, one
+    row each on a line."""
     out = Path(out)
     xname = axes[0]
     yname = axes[1] if len(axes) > 1 else None
@@ -398,16 +400,16 @@ def _sweep_maps(records: list[dict], axes: list[str], out: Path, panels, text: s
     xs = sorted({r[xname] for r in rows})
     ys = sorted({r[yname] for r in rows}) if yname else [0.0]
 
-    def grid(value):
+    def grid(value, keep=lambda r: True):
         g = np.full((len(ys), len(xs)), np.nan)
-        for r in rows:
+        for r in filter(keep, rows):
             v = value(r)
             g[ys.index(r[yname]) if yname else 0, xs.index(r[xname])] = (
                 np.nan if v is None else v)
         return g
 
     chosen = panels(grid, rows)
-    ncols = min(3, len(chosen))
+    ncols = min(columns, len(chosen))
     nrows = math.ceil(len(chosen) / ncols)
     fig, axs = figure(nrows, ncols, figsize=(4.6 * ncols, 3.7 * nrows + 0.6), squeeze=False)
     for ax in axs.flat[len(chosen):]:
@@ -421,7 +423,7 @@ def _sweep_maps(records: list[dict], axes: list[str], out: Path, panels, text: s
             ax.set_ylabel(axis_label(yname))
         ax.set_title(name)
         ax.set_xlabel(axis_label(xname))
-    title(fig, text + (" at " + ", ".join(f"{k} = {v:g}" for k, v in rest.items())
+    title(fig, text + (" at " + ", ".join(f"{k} = {value_text(v)}" for k, v in rest.items())
                        if rest else "") + f": {len(rows)} points")
     return [save(fig, out / "maps.png", dpi=100)]
 
@@ -438,7 +440,7 @@ def _sweep_line(ax, xs, values, categories) -> None:
                    zorder=3)
     ax.set_yticks(range(len(categories)), categories)
     ax.set_ylim(-0.6, len(categories) - 0.4)
-    ax.set_xticks(xs, [f"{x:g}" for x in xs])
+    ax.set_xticks(xs, [value_text(x) for x in xs])
 
 
 def _sweep_image(fig, ax, xs, ys, g, cmap, categories) -> None:
@@ -455,8 +457,8 @@ def _sweep_image(fig, ax, xs, ys, g, cmap, categories) -> None:
                   norm=BoundaryNorm(np.arange(len(categories) + 1) - 0.5, len(categories)))
         ax.legend(handles=[Patch(color=c, label=n) for c, n in zip(colours, categories)],
                   loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, frameon=False)
-    ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])
-    ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
+    ax.set_xticks(range(len(xs)), [value_text(v) for v in xs])
+    ax.set_yticks(range(len(ys)), [value_text(v) for v in ys])
 
 
 @styled
@@ -614,13 +616,27 @@ def plot_tracking(result, path: Path) -> Path:
 @styled
 def plot_track_sweep(records: list[dict], axes: list[str], out: Path) -> list[Path]:
     """Maps of a tracking sweep: the outcome (as categories), the gripper error, the
-    largest grasp reaction and the largest peak effort over its limit (`_sweep_maps`)."""
+    largest grasp reaction and the largest peak effort over its limit (`_sweep_maps`).
+    With a controller axis (track.controller) and others, the outcome and the gripper
+    error of each controller, side by side over the other axes."""
+    rms = lambda r: None if not r.get("gripper_rms_m") else np.log10(r["gripper_rms_m"])  # noqa: E731
+    if "track.controller" in axes and len(axes) > 1:
+        names = list(dict.fromkeys(r["track.controller"] for r in records))
+        outcomes = sorted({r["status"] for r in records})
+
+        def by_controller(grid, rows):
+            of = lambda c: (lambda r: r["track.controller"] == c)  # noqa: E731
+            return ([(f"{c}: outcome", grid(lambda r: outcomes.index(r["status"]), of(c)),
+                      None, outcomes) for c in names]
+                    + [(f"{c}: log10 gripper RMS (m)", grid(rms, of(c)), "viridis", None)
+                       for c in names])
+        return _sweep_maps(records, [a for a in axes if a != "track.controller"], out,
+                           by_controller, "Tracking sweep", columns=len(names))
+
     def panels(grid, rows):
         outcomes = sorted({r["status"] for r in rows})
         return [("outcome", grid(lambda r: outcomes.index(r["status"])), None, outcomes),
-                ("log10 gripper RMS error (m)",
-                 grid(lambda r: None if not r.get("gripper_rms_m") else
-                      np.log10(r["gripper_rms_m"])), "viridis", None),
+                ("log10 gripper RMS error (m)", grid(rms), "viridis", None),
                 ("largest grasp reaction (N)", grid(lambda r: r.get("largest_reaction_N")),
                  "magma", None),
                 ("largest peak effort / limit", grid(lambda r: r.get("peak_over_limit")),
