@@ -67,7 +67,12 @@ QP_RETRY = {"iter_max": 200, "mode": "robust"}
 """A QP that QP_OPTIONS does not solve is solved again from scratch with these (HPIPM's
 most careful mode); only if that fails too is the solve a failure.  Retries are
 counted."""
-QP_OPTIONS = {"iter_max": 50, "mode": "speed_abs"}
+QP_TOLERANCE = 1e-4
+"""HPIPM's exit tolerance on the duality measure (complementarity) of the scaled QP, its
+"speed_abs" mode's only exit test (the mode's default is 1e-8).  A real-time iteration
+takes one QP step of an NLP whose linearisation is itself approximate: at 1e-4 the QP
+takes 3 iterations instead of 4 at 200 Hz, and the flown cycle is the same to 0.1 µm."""
+QP_OPTIONS = {"iter_max": 50, "mode": "speed_abs", "res_m_max": QP_TOLERANCE}
 """HPIPM's options: 50 interior-point iterations at most, in its fastest mode (absolute
 tolerances, fewer residual evaluations per iteration).  On the main job's first step the
 QP took 1.52 ms a solve in "speed_abs", 1.92 in "speed" and 2.19 in "balance".  "speed"
