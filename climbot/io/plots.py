@@ -391,7 +391,8 @@ def _sweep_maps(records: list[dict], axes: list[str], out: Path, panels, text: s
     panel, where grid(value_of_record, keep=all) is the (y, x) array of a record's value
     over the records `keep` takes; a panel with categories (a list of names) holds their
     indices and is drawn as categories: one colour and legend entry each on a map, one
-    row each on a line."""
+    row each on a line.  A fifth element (vmin, vmax), where given, fixes a map's colour
+    scale, so that panels side by side share it."""
     out = Path(out)
     xname = axes[0]
     yname = axes[1] if len(axes) > 1 else None
@@ -414,12 +415,12 @@ def _sweep_maps(records: list[dict], axes: list[str], out: Path, panels, text: s
     fig, axs = figure(nrows, ncols, figsize=(4.6 * ncols, 3.7 * nrows + 0.6), squeeze=False)
     for ax in axs.flat[len(chosen):]:
         ax.axis("off")
-    for ax, (name, g, cmap, categories) in zip(axs.flat, chosen):
+    for ax, (name, g, cmap, categories, *limits) in zip(axs.flat, chosen):
         if yname is None:
             _sweep_line(ax, xs, g[0], categories)
             ax.set_ylabel(name)
         else:
-            _sweep_image(fig, ax, xs, ys, g, cmap, categories)
+            _sweep_image(fig, ax, xs, ys, g, cmap, categories, *limits)
             ax.set_ylabel(axis_label(yname))
         ax.set_title(name)
         ax.set_xlabel(axis_label(xname))
@@ -443,13 +444,15 @@ def _sweep_line(ax, xs, values, categories) -> None:
     ax.set_xticks(xs, [value_text(x) for x in xs])
 
 
-def _sweep_image(fig, ax, xs, ys, g, cmap, categories) -> None:
-    """Two axes of a sweep: a map, with a colour bar for values or a legend of the
-    categories (each its own colour, a point with no value left white)."""
+def _sweep_image(fig, ax, xs, ys, g, cmap, categories, limits=(None, None)) -> None:
+    """Two axes of a sweep: a map, with a colour bar for values (over `limits`, or the
+    values' own range) or a legend of the categories (each its own colour, a point with
+    no value left white)."""
     from matplotlib.colors import BoundaryNorm, ListedColormap
     ax.grid(False)
     if categories is None:
-        im = ax.imshow(g, origin="lower", aspect="auto", cmap=cmap)
+        im = ax.imshow(g, origin="lower", aspect="auto", cmap=cmap, vmin=limits[0],
+                       vmax=limits[1])
         fig.colorbar(im, ax=ax, shrink=0.85)
     else:
         colours = [plt.get_cmap("tab10")(i) for i in range(len(categories))]
@@ -618,7 +621,7 @@ def plot_track_sweep(records: list[dict], axes: list[str], out: Path) -> list[Pa
     """Maps of a tracking sweep: the outcome (as categories), the gripper error, the
     largest grasp reaction and the largest peak effort over its limit (`_sweep_maps`).
     With a controller axis (track.controller) and others, the outcome and the gripper
-    error of each controller, side by side over the other axes."""
+    error of each controller, side by side over the other axes, on one colour scale."""
     rms = lambda r: None if not r.get("gripper_rms_m") else np.log10(r["gripper_rms_m"])  # noqa: E731
     if "track.controller" in axes and len(axes) > 1:
         names = list(dict.fromkeys(r["track.controller"] for r in records))
@@ -626,9 +629,12 @@ def plot_track_sweep(records: list[dict], axes: list[str], out: Path) -> list[Pa
 
         def by_controller(grid, rows):
             of = lambda c: (lambda r: r["track.controller"] == c)  # noqa: E731
+            errors = {c: grid(rms, of(c)) for c in names}
+            finite = np.concatenate([e[np.isfinite(e)] for e in errors.values()])
+            scale = (finite.min(), finite.max()) if finite.size else (None, None)
             return ([(f"{c}: outcome", grid(lambda r: outcomes.index(r["status"]), of(c)),
                       None, outcomes) for c in names]
-                    + [(f"{c}: log10 gripper RMS (m)", grid(rms, of(c)), "viridis", None)
+                    + [(f"{c}: log10 gripper RMS (m)", errors[c], "viridis", None, scale)
                        for c in names])
         return _sweep_maps(records, [a for a in axes if a != "track.controller"], out,
                            by_controller, "Tracking sweep", columns=len(names))
