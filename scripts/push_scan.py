@@ -9,7 +9,7 @@
 --vary track.controller`), on a plant equal to the model, every step flown
 (--continue-on-miss).  Each cell gives the outcome, the targets reached and the largest
 excursion past a joint's range.  The JSON is written after every flight, atomically, and
-a rerun resumes from it.
+a rerun resumes from it (the same trajectory and plant only: another is refused).
 """
 
 from __future__ import annotations
@@ -64,7 +64,13 @@ def main(argv=None) -> int:
     out = {"trajectory": args.trajectory, "engine": args.plant_engine,
            "versions": versions(), "flights": {}}
     if args.json.exists():
-        out["flights"] = json.loads(args.json.read_text()).get("flights", {})
+        earlier = json.loads(args.json.read_text())
+        if (earlier.get("trajectory"), earlier.get("engine")) != (args.trajectory,
+                                                                  args.plant_engine):
+            print(f"{args.json} holds flights of {earlier.get('trajectory')} on the "
+                  f"{earlier.get('engine')} plant: give another --json", file=sys.stderr)
+            return 2
+        out["flights"] = earlier.get("flights", {})
     args.json.parent.mkdir(parents=True, exist_ok=True)
     for spec, opts in variants.items():
         prepare(args.trajectory, model, opts)
