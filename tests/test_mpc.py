@@ -349,6 +349,48 @@ def _fast_law(**kw) -> TrackOptions:
     return TrackOptions(controller="adaptive", compiled=False, **kw)
 
 
+def test_noise_is_in_the_reading_only_and_a_seed_repeats_it(cycle):
+    """--noise 1e-4,1e-3 with the plant equal to the model: the law reads a state 0.1 mm
+    and 1 mm/s off, so the flight leaves the noiseless one by more than the noiseless
+    error, but the plant moves with the true state: its held grippers stay on their
+    anchors to 1e-9 m (noise added to the plant's state would move them by 0.1 mm).  The
+    same seed flies the same climb to the bit, another seed another one."""
+    plan = Trajectory(read_trajectory(cycle).segments[:2])
+    quiet = track(plan, PARAMS, PARAMS, _fast_law())
+    noisy = [track(plan, PARAMS, PARAMS, _fast_law(noise=(1e-4, 1e-3), noise_seed=seed))
+             for seed in (0, 0, 1)]
+    q = lambda r: np.vstack([s.q for s in r.trajectory.segments])  # noqa: E731
+    assert np.array_equal(q(noisy[0]), q(noisy[1]))
+    assert np.abs(q(noisy[0]) - q(noisy[2])).max() > 1e-6
+    for r in noisy:
+        assert r.status == "ok"
+        assert max(s["grasp_drift_m"] for s in r.steps) < 1e-9
+        assert max(s["gripper_rms_m"] for s in r.steps) > 3 * max(
+            s["gripper_rms_m"] for s in quiet.steps)
+    assert noisy[2].summary()["noise"] == {"sigma_q": 1e-4, "sigma_v": 1e-3, "seed": 1}
+    assert quiet.summary()["noise"] is None
+
+
+def test_the_mpc_solves_from_the_same_noisy_reading_as_its_inner_law(cycle, monkeypatch):
+    """Each MPC solve starts from the plant's state plus that period's draw of the
+    noise: the first solve's start is the plan's first state off by the seed's first
+    draw, scaled by the standard deviations."""
+    starts = []
+    real = StepMpc.solve
+
+    def spy(self, t, x):
+        starts.append(np.array(x))
+        return real(self, t, x)
+
+    monkeypatch.setattr(StepMpc, "solve", spy)
+    seg = read_trajectory(cycle).segments[0]
+    res = track(Trajectory((seg,)), PARAMS, PARAMS, _mpc(noise=(1e-4, 1e-3), noise_seed=7))
+    first = np.random.default_rng(7).standard_normal(18) * np.repeat([1e-4, 1e-3], 9)
+    assert np.allclose(starts[0], np.r_[seg.q[0], seg.qd[0]] + first, rtol=0, atol=1e-12)
+    assert res.status == "ok", res.reason
+    assert res.steps[0]["grasp_drift_m"] < 1e-9
+
+
 @pytest.mark.parametrize("argv, words", [
     (["--controller", "mpc", "--mpc-rate", "0"], "--mpc-rate 0.0 Hz is invalid"),
     (["--controller", "mpc", "--mpc-rate", "2000"], "--mpc-rate 2000.0 Hz is invalid"),
@@ -358,6 +400,9 @@ def _fast_law(**kw) -> TrackOptions:
     (["--controller", "mpc", "--mpc-inner", "ctm", "--estimate"],
      "--mpc-inner 'ctm' cannot estimate"),
     (["--push", "1"], "--push '1' is invalid"),
+    (["--noise", "1e-4"], "--noise '1e-4' is invalid"),
+    (["--noise=-1e-4,1e-3"], "--noise '-1e-4,1e-3' is invalid"),
+    (["--noise", "1e-4,1e-3", "--noise-seed", "-1"], "--noise-seed -1 is invalid"),
     (["--push=3,-1"], "--push '3,-1' is invalid"),
     (["--push=3,99"], "--push 3,0,99 is invalid: at 99 s it comes after the climb's last"),
 ])

@@ -37,6 +37,14 @@ def add_parser(sub) -> None:
                    help="an impulse of J N·s along +x (or JX,JY,AT: any direction) at the "
                         "chassis centroid at time AT s, the grasps holding; the same for "
                         "every controller")
+    p.add_argument("--noise", default=None, metavar="SQ,SV",
+                   help="white Gaussian measurement errors of standard deviation SQ on every "
+                        "coordinate the controller reads (m or rad) and SV on every rate "
+                        "(m/s or rad/s), drawn anew each control period; the same for every "
+                        "controller")
+    p.add_argument("--noise-seed", type=int, default=0, metavar="N",
+                   help="seed of the measurement noise (default 0): the same seed, the same "
+                        "noise")
     mpc_args(p)
     large_arg(p, "track control steps")
     p.add_argument("--continue-on-miss", action="store_true",
@@ -101,6 +109,20 @@ def _push(text: str | None) -> tuple:
     return values
 
 
+def _noise(text: str | None) -> tuple:
+    if text is None:
+        return ()
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 2 or not all(math.isfinite(v) and v >= 0 for v in values):
+        raise InputError(f"--noise {text!r} is invalid: give SQ,SV, the standard deviations "
+                         f"of the reading in m or rad and in m/s or rad/s, each >= 0, e.g. "
+                         f"1e-4,1e-3")
+    return values
+
+
 def _wrench(text: str | None) -> tuple:
     if text is None:
         return (0.0, 0.0, 0.0)
@@ -122,7 +144,8 @@ def run(args) -> int:
                         payload=args.payload, wrench=_wrench(args.wrench),
                         continue_on_miss=args.continue_on_miss,
                         compiled=not args.interpreted, large=args.large,
-                        push=_push(args.push), mpc=mpc_options(args))
+                        push=_push(args.push), noise=_noise(args.noise),
+                        noise_seed=args.noise_seed, mpc=mpc_options(args))
     robot = load(args.robot, "robot").params if args.robot else None
     given = flight_input(Path(args.trajectory), robot, out=args.out)
     traj, model = given.trajectory, given.model

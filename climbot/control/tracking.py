@@ -221,20 +221,23 @@ def plant_function(pair: str, dependent: str) -> ca.Function:
 
 @lru_cache(maxsize=None)
 def loop_function(st: StepStructure, controller: str, hold: str) -> ca.Function:
-    """One control period, law and plant: (x, ref, c) -> x_next, out (NOUT).
+    """One control period, law and plant: (x, ref, c, w) -> x_next, out (NOUT).
 
-    ref (81) is the reference at t_k, t_k + dt/2 and t_k + dt.  With hold "zoh" the law
-    is evaluated at t_k and its command held (the estimate steps by Euler); with
-    "continuous" it is evaluated at every RK4 stage, with the reference at the stage's
-    time, and the estimate is integrated with the state (no hold: the limit dt → 0 of a
-    digital loop, what the plant-equals-model check uses)."""
+    ref (81) is the reference at t_k, t_k + dt/2 and t_k + dt.  w (18) is the
+    measurement's error over the period: the law reads q + w[:9] and q̇ + w[9:] (m or
+    rad, m/s or rad/s; zeros for a perfect sensor), the plant integrates the true state.
+    With hold "zoh" the law is evaluated at t_k and its command held (the estimate steps
+    by Euler); with "continuous" it is evaluated at every RK4 stage, with the reference
+    at the stage's time and the same w, and the estimate is integrated with the state (no
+    hold: the limit dt → 0 of a digital loop, what the plant-equals-model check uses)."""
     if hold not in HOLDS:
         raise InputError(f"hold = {hold!r} is invalid: use one of {', '.join(HOLDS)}")
     law, plant = control_function(st, controller), plant_function(st.pair, st.dependent)
     x, ref, c = ca.SX.sym("x", NX), ca.SX.sym("ref", 3 * NREF), ca.SX.sym("c", NC)
+    w = ca.SX.sym("w", 2 * NQ)
     q, qd, ahat = x[0:9], x[9:18], x[18:]
     dt = _unpack(c)[11]
-    u, u_cmd, ahat_dot = law(q, qd, ahat, ref[:NREF], c)
+    u, u_cmd, ahat_dot = law(q + w[:NQ], qd + w[NQ:], ahat, ref[:NREF], c)
     q_next, qd_next, qdd, lam = plant(q, qd, u, c)
     if hold == "zoh":
         x_next = ca.vertcat(q_next, qd_next, ahat + dt * ahat_dot)
@@ -243,7 +246,7 @@ def loop_function(st: StepStructure, controller: str, hold: str) -> ca.Function:
         th_p, f_p = _unpack(c)[1], _unpack(c)[4]
 
         def rhs(xx, r):
-            uu, _, ad = law(xx[0:9], xx[9:18], xx[18:], r, c)
+            uu, _, ad = law(xx[0:9] + w[:NQ], xx[9:18] + w[NQ:], xx[18:], r, c)
             return ca.vertcat(xx[9:18], fd(xx[0:9], xx[9:18], uu, f_p, th_p), ad)
         r0, rm, r1 = ref[:NREF], ref[NREF:2 * NREF], ref[2 * NREF:]
         k1 = rhs(x, r0)
@@ -252,8 +255,9 @@ def loop_function(st: StepStructure, controller: str, hold: str) -> ca.Function:
         k4 = rhs(x + dt * k3, r1)
         x_next = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return ca.Function(f"loop_{hold}_{controller}_{st.pair}_{st.passive or 'all'}_"
-                       f"{st.dependent}", [x, ref, c], [x_next, ca.vertcat(u, u_cmd, qdd, lam)],
-                       ["x", "ref", "c"], ["x_next", "out"])
+                       f"{st.dependent}", [x, ref, c, w],
+                       [x_next, ca.vertcat(u, u_cmd, qdd, lam)],
+                       ["x", "ref", "c", "w"], ["x_next", "out"])
 
 
 CHUNKS = (100, 10, 1)
@@ -262,7 +266,7 @@ CHUNKS = (100, 10, 1)
 
 @lru_cache(maxsize=None)
 def horizon_functions(st: StepStructure, controller: str, hold: str, compiled: bool) -> dict:
-    """{periods: Function (x0, refs, c) -> X, OUT} for each of CHUNKS (`mapaccum`s of the
+    """{periods: Function (x0, refs, c, w) -> X, OUT} for each of CHUNKS (`mapaccum`s of the
     loop), compiled or not."""
     loop = loop_function(st, controller, hold)
     out = {n: loop.mapaccum(f"{loop.name()}_x{n}", n) if n > 1 else loop for n in CHUNKS}

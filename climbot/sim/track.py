@@ -120,6 +120,12 @@ class TrackOptions:
             same push for every controller and plant.
         mpc: the model-predictive controller's settings (controller "mpc": it re-plans
             every 1 / mpc.rate seconds, and mpc.inner tracks its prediction at dt between).
+        noise: () or (sigma_q, sigma_v): white Gaussian errors of the state the controller
+            reads at each control period, with these standard deviations on every
+            coordinate (m or rad) and on every rate (m/s or rad/s): the chassis pose as a
+            pose sensor's and the joints as encoders'.  The plant moves with the true
+            state; the MPC solves from the same noisy reading as the inner law.
+        noise_seed: the seed of the noise's generator: the same seed, the same noise.
         large: allow more control periods than `climbot.runtime.caps.CAPS` does.
     """
 
@@ -137,6 +143,8 @@ class TrackOptions:
     mujoco: MujocoSettings = field(default_factory=MujocoSettings)
     mpc: MpcOptions = field(default_factory=MpcOptions)
     push: tuple = ()
+    noise: tuple = ()
+    noise_seed: int = 0
     large: bool = False
 
     @property
@@ -171,6 +179,13 @@ class TrackOptions:
                           or self.push[2] < 0):
             raise InputError(f"push = {self.push!r} is invalid: give JX,JY,AT (N·s, N·s, s "
                              f"with AT >= 0) or J,AT", "push")
+        if self.noise and (len(self.noise) != 2 or not all(
+                math.isfinite(float(v)) and float(v) >= 0 for v in self.noise)):
+            raise InputError(f"noise = {self.noise!r} is invalid: give SIGMA_Q,SIGMA_V (m or "
+                             f"rad, m/s or rad/s), each >= 0", "noise")
+        if not (isinstance(self.noise_seed, int) and self.noise_seed >= 0):
+            raise InputError(f"noise_seed = {self.noise_seed!r} is invalid: use an integer "
+                             f">= 0", "noise_seed")
         if not (math.isfinite(self.capture) and self.capture > 0):
             raise InputError(f"capture = {self.capture!r} m must be > 0")
         if not (isinstance(self.sample_every, int) and self.sample_every >= 1):
@@ -251,8 +266,9 @@ class ClimbotPlant:
             self._buffers[key] = {n: BufferCall(f) for n, f in fns.items()}
         return self._buffers[key]
 
-    def run(self, st, controller, refs, c, ahat, h):
-        """Periods of one step: X (n+1, NX) states at t_k, OUT (n, NOUT)."""
+    def run(self, st, controller, refs, c, ahat, h, noise):
+        """Periods of one step: X (n+1, NX) true states at t_k, OUT (n, NOUT); noise (n, 18)
+        is what the law's reading of (q, q̇) is off by in each period."""
         calls = self._calls(st, controller)
         x = np.concatenate([self.q, self.qd, ahat])
         xs, outs = [x[None, :]], []
@@ -263,6 +279,7 @@ class ClimbotPlant:
             call.inputs[0][:, 0] = x
             call.inputs[1][:] = refs[k:k + m].T
             call.inputs[2][:] = c[:, None]
+            call.inputs[3][:] = noise[k:k + m].T
             X, OUT = (o.reshape(-1, m, order="F").T.copy() for o in call())
             xs.append(X)
             outs.append(OUT)
@@ -390,7 +407,7 @@ class MujocoPlant:
             self._law[key] = BufferCall(compile_function(law) if self.opts.compiled else law)
         return self._law[key]
 
-    def run(self, st, controller, refs, c, ahat, h):
+    def run(self, st, controller, refs, c, ahat, h, noise):
         mj, m, d = self._mj, self.model, self.data
         law = self.prepare(st, controller)
         m.opt.timestep = h / self.opts.mujoco.substeps
@@ -402,7 +419,8 @@ class MujocoPlant:
         for k in range(n):
             q, qd = d.qpos[self.perm].copy(), d.qvel[self.perm].copy()
             X[k] = np.concatenate([q, qd, ahat])
-            for i, value in enumerate((q, qd, ahat, refs[k, :NREF], c)):
+            read = (q + noise[k, :NQ], qd + noise[k, NQ:], ahat, refs[k, :NREF], c)
+            for i, value in enumerate(read):
                 law.inputs[i][:, 0] = value
             u, u_cmd, ahat_dot = (o.ravel().copy() for o in law())
             applied = np.zeros(m.nv)
@@ -515,6 +533,8 @@ class TrackResult:
             "dt": o.dt, "payload_kg": o.payload, "wrench": list(map(float, o.wrench)),
             "push": {"impulse_Ns": list(map(float, o.push[:2])), "at_s": float(o.push[2])}
             if o.push else None,
+            "noise": {"sigma_q": float(o.noise[0]), "sigma_v": float(o.noise[1]),
+                      "seed": o.noise_seed} if o.noise else None,
             "capture_m": o.capture, "gains": o.gains.__dict__,
             "mujoco": o.mujoco.__dict__ if o.engine == "mujoco" else None,
             "model_params": params_to_dict(self.model),
@@ -692,10 +712,11 @@ class MpcFlight:
         self.failure = ""
 
     def fly(self, engine, st: StepStructure, c: np.ndarray, ahat: np.ndarray, t0: float,
-            n: int, push=None) -> tuple[np.ndarray, np.ndarray]:
+            n: int, noise: np.ndarray, push=None) -> tuple[np.ndarray, np.ndarray]:
         """n control periods from t0 (s): X (n+1, NX), OUT (n, NOUT), fewer if a solve
-        fails (`failure` says why).  push: (k, impulse) applied at period k's start, where
-        a solve then starts from the pushed state."""
+        fails (`failure` says why).  noise (n, 18): the reading's error in each period,
+        the solves' and the inner law's alike.  push: (k, impulse) applied at period k's
+        start, where a solve then starts from the pushed state."""
         xs, outs, k = [], [], 0
         expected = None
         while k < n:
@@ -707,7 +728,7 @@ class MpcFlight:
             q, qd = engine.state()
             if expected is not None:
                 self.misses.append(float(np.abs(q - expected).max()))
-            sol = self.mpc.solve(t0 + k * self.h, np.r_[q, qd])
+            sol = self.mpc.solve(t0 + k * self.h, np.r_[q, qd] + noise[k])
             self.walls.append(sol.wall)
             self.iterations.append(sol.iterations)
             self.relaxed.append((self.mpc.relaxed, self.mpc.relaxed_grip))
@@ -723,7 +744,7 @@ class MpcFlight:
                 times = t0 + k * self.h + self.mpc.dt * np.arange(len(sol.X))
                 self.horizons.append((times, sol.X[:, :NQ].copy()))
             refs = self.mpc.prediction(sol, chunk, self.periods, self.h)
-            X, OUT = engine.run(st, self.law, refs, c, ahat, self.h)
+            X, OUT = engine.run(st, self.law, refs, c, ahat, self.h, noise[k:k + chunk])
             ahat = X[-1, 2 * NQ:]
             xs.append(X if not xs else X[1:])
             outs.append(OUT)
@@ -785,6 +806,14 @@ class _Flight:
                                     [0.0] * 3])
         self.wall, self.flown = 0.0, 0.0
         self.pushed = False
+        self.rng = np.random.default_rng(opts.noise_seed)
+        self.noise_scale = np.repeat(np.asarray(opts.noise, float), NQ) if opts.noise else None
+
+    def _noise(self, n: int) -> np.ndarray:
+        """(n, 18) the reading's errors over a step's n periods (zeros without noise)."""
+        if self.noise_scale is None:
+            return np.zeros((n, 2 * NQ))
+        return self.rng.standard_normal((n, 2 * NQ)) * self.noise_scale
 
     def fly(self, seg: Segment) -> _Flown:
         """Fly one step from the plant's state, at the control period that puts every
@@ -808,13 +837,14 @@ class _Flight:
         self.engine.prepare(st, opts.law)
         mpc = None
         push = self._push_period(t0, t1, h, n)
+        noise = self._noise(n)
         if opts.controller == "mpc":
             mpc = self._step_mpc(seg, st, h)
             start = time.perf_counter()
-            X, OUT = mpc.fly(self.engine, st, c, self.ahat, t0, n, push)
+            X, OUT = mpc.fly(self.engine, st, c, self.ahat, t0, n, noise, push)
         else:
             start = time.perf_counter()
-            X, OUT = self._run_laws(st, refs, c, h, push)
+            X, OUT = self._run_laws(st, refs, c, h, noise, push)
         self.wall += time.perf_counter() - start
         m = len(OUT)
         diverged = not np.all(np.isfinite(X[:m + 1, :2 * NQ]))
@@ -841,20 +871,20 @@ class _Flight:
         impulse[0:2] = push[0:2]
         return k, impulse
 
-    def _run_laws(self, st: StepStructure, refs, c, h: float, push):
+    def _run_laws(self, st: StepStructure, refs, c, h: float, noise, push):
         """The step's periods under a law, split at the push if there is one."""
         law, engine = self.opts.controller, self.engine
         if push is None:
-            return engine.run(st, law, refs, c, self.ahat, h)
+            return engine.run(st, law, refs, c, self.ahat, h, noise)
         k, impulse = push
         if k == 0:
             engine.impulse(impulse)
-            return engine.run(st, law, refs, c, self.ahat, h)
-        X1, O1 = engine.run(st, law, refs[:k], c, self.ahat, h)
+            return engine.run(st, law, refs, c, self.ahat, h, noise)
+        X1, O1 = engine.run(st, law, refs[:k], c, self.ahat, h, noise[:k])
         if len(O1) < k or not np.all(np.isfinite(X1)):
             return X1, O1
         engine.impulse(impulse)
-        X2, O2 = engine.run(st, law, refs[k:], c, X1[-1, 2 * NQ:], h)
+        X2, O2 = engine.run(st, law, refs[k:], c, X1[-1, 2 * NQ:], h, noise[k:])
         return np.vstack([X1[:-1], X2]), np.vstack([O1, O2])
 
     def _grip_limits(self, seg: Segment) -> np.ndarray:
