@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -85,8 +86,10 @@ def main(argv=None) -> int:
                 "steps": len(plan.segments),
                 "climbed": summary["climbed"],
                 "reached": summary["tracking"]["targets_reached"],
-                "past_stop_mm": 1e3 * max([s["joint_limit_excess"] for s in res.steps
-                                           if s["joint_limit_excess"] >= 0] or [0.0])}
+                "past_stop_mm": 1e3 * max([s.get("joint_limit_excess", math.nan)
+                                            for s in res.steps
+                                            if s.get("joint_limit_excess", math.nan) >= 0]
+                                           or [0.0])}
             atomic_write_json(args.json, out)
             print(f"{key}: {_cell(out['flights'][key])}", flush=True)
     print(f"\n| push (Jx, Jy, at) | {' | '.join(specs)} |")

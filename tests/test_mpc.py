@@ -349,6 +349,32 @@ def _fast_law(**kw) -> TrackOptions:
     return TrackOptions(controller="adaptive", compiled=False, **kw)
 
 
+def test_the_adaptive_law_does_not_learn_a_push_as_a_change_of_mass(cycle):
+    """A 6 N·s push along x at 0.5 s, the plant equal to the model: with the normaliser
+    (`Gains.adapt_power`, 10 W) the mass estimates stay within half of the model's and
+    the law reaches both targets; the plain gradient (P_a → ∞) takes the push for a model
+    error, ends the step with a mass estimate more than twice the model's, and misses
+    the next grasp."""
+    from climbot.control.laws import Gains
+    from climbot.control.tracking import ESTIMATED_MASSES
+    plan = Trajectory(read_trajectory(cycle).segments[:2])
+    runs = {p: track(plan, PARAMS, PARAMS, _fast_law(push=(6.0, 0.0, 0.5),
+                                                     continue_on_miss=True,
+                                                     gains=Gains(adapt_power=p)))
+            for p in (Gains().adapt_power, 1e12)}
+    model = {n: getattr(PARAMS.robot, n) for n in ESTIMATED_MASSES}
+
+    def worst(res):
+        return max(abs(s["estimate_end"][n] / model[n] - 1) for s in res.steps
+                   for n in ESTIMATED_MASSES)
+
+    slowed, plain = runs.values()
+    assert slowed.status == "ok" and all(s["target_reached"] for s in slowed.steps)
+    assert worst(slowed) < 0.5
+    assert worst(plain) > 1.0
+    assert plain.status == "missed_grasp"
+
+
 def test_noise_is_in_the_reading_only_and_a_seed_repeats_it(cycle):
     """--noise 1e-4,1e-3 with the plant equal to the model: the law reads a state 0.1 mm
     and 1 mm/s off, so the flight leaves the noiseless one by more than the noiseless

@@ -68,15 +68,22 @@ class Gains:
             channel: critically damped for ω_a = kd / 2.  (A single scalar rate
             for all channels puts a lightly damped 630 rad/s mode into the Mz
             channel, which acts on limb c's small inertia.)
+        adapt_power: P_a, W: a climb's adaptive law (`climbot.control.tracking`) slows its
+            estimates by 1 / (1 + sᵀ K_D s / P_a), so that a push, which makes the
+            sliding variable s jump, is not learnt as a change of the masses.  Over
+            docs/commands/track.md's 24 pushes the adaptive law climbs at 11 with 10 W
+            and at 2 without the normaliser, and on the robustness grid at 14 of 16
+            with either.
     """
 
     omega: float = 50.0
     lam: float = 20.0
     kd: float = 100.0
     adapt_omega: float = 50.0
+    adapt_power: float = 10.0
 
     def __post_init__(self):
-        for name in ("omega", "lam", "kd", "adapt_omega"):
+        for name in ("omega", "lam", "kd", "adapt_omega", "adapt_power"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise InputError(f"Gains.{name} = {value!r} is invalid: it must be > 0")

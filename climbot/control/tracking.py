@@ -28,11 +28,16 @@ optimiser's effort measure picks).  Laws, with e = q_n − q_n,ref:
     centroid is a chassis mass error) and the moving gripper's wrench F.
         q̇_r = q̇_ref − Λe, s = q̇_n − q̇_r,
         τ_n = D(q; â) q̈_r + C(q, q̇; â) q̇_r + g(q; â) + Jᵀ F̂ − K_D s,
-        d/dt (m̂, F̂) = −Γ Yᵀ s,   Y = [∂τ_free/∂m, Jᵀ],
+        d/dt (m̂, F̂) = −Γ Yᵀ s / (1 + sᵀ K_D s / P_a),   Y = [∂τ_free/∂m, Jᵀ],
     exact because the dynamics are linear in the masses.  K_D = kd D0 and
     Γ = ω_a² (Y0ᵀ D0⁻¹ Y0 + 0.01 diag(Y0ᵀ D0⁻¹ Y0))⁻¹ from the regressor at
     rest at the step's start, so each excited parameter channel adapts at
-    about ω_a (the same rule as the manipulation study's Γ_F).
+    about ω_a (the same rule as the manipulation study's Γ_F).  The normaliser
+    slows the adaptation when the power sᵀ K_D s that the damping spends exceeds
+    P_a (`Gains.adapt_power`, 10 W): a model error grows s slowly and stays far
+    below it (about 1e-4 W at the main job's plant), while a push makes s jump
+    (tens of W), and the plain gradient (P_a → ∞, paper Eq. 27) takes it for a
+    model error (the chassis estimate reached −552 kg after a 6 N·s push).
 
 The controller is a discrete law at the period dt (1 ms: a 1 kHz loop): it
 reads the state at t_k, its command saturates at the actuators' effort
@@ -101,18 +106,19 @@ def structure_for(pair: str, passive: str, q0: np.ndarray, theta: list[float]) -
 
 def _unpack(c):
     """Constant inputs: theta_m (10), theta_p (10), u_ref (6), u_max (6), F_plant (3),
-    K_P, K_V, K_D (25 each), Γ (36), ω, Λ, dt, the grasp sites of the pair (4, m)."""
-    sizes = [10, 10, 6, 6, 3, 25, 25, 25, NA * NA, 1, 1, 1, 4]
+    K_P, K_V, K_D (25 each), Γ (36), ω, Λ, dt, the grasp sites of the pair (4, m), P_a
+    (`Gains.adapt_power`, W)."""
+    sizes = [10, 10, 6, 6, 3, 25, 25, 25, NA * NA, 1, 1, 1, 4, 1]
     parts, i = [], 0
     for n in sizes:
         parts.append(c[i:i + n])
         i += n
-    th_m, th_p, u_ref, u_max, f_p, kp, kv, kd, gam, omega, lam, dt, sites = parts
+    th_m, th_p, u_ref, u_max, f_p, kp, kv, kd, gam, omega, lam, dt, sites, power = parts
     return (th_m, th_p, u_ref, u_max, f_p, ca.reshape(kp, 5, 5), ca.reshape(kv, 5, 5),
-            ca.reshape(kd, 5, 5), ca.reshape(gam, NA, NA), omega, lam, dt, sites)
+            ca.reshape(kd, 5, 5), ca.reshape(gam, NA, NA), omega, lam, dt, sites, power)
 
 
-NC = 10 + 10 + 6 + 6 + 3 + 25 * 3 + NA * NA + 3 + 4
+NC = 10 + 10 + 6 + 6 + 3 + 25 * 3 + NA * NA + 3 + 4 + 1
 
 
 def pack_constants(theta_m, theta_p, u_ref, u_max, f_plant, kp, kv, kd, gamma, gains: Gains,
@@ -125,7 +131,8 @@ def pack_constants(theta_m, theta_p, u_ref, u_max, f_plant, kp, kv, kd, gamma, g
     return np.concatenate([theta_m, theta_p, u_ref, u_max, f_plant,
                            np.asarray(kp).ravel(order="F"), np.asarray(kv).ravel(order="F"),
                            np.asarray(kd).ravel(order="F"), np.asarray(gamma).ravel(order="F"),
-                           [gains.omega, gains.lam, dt], np.asarray(sites).ravel()]
+                           [gains.omega, gains.lam, dt], np.asarray(sites).ravel(),
+                           [gains.adapt_power]]
                           ).astype(float)
 
 
@@ -153,7 +160,7 @@ def control_function(st: StepStructure, controller: str) -> ca.Function:
     ind = st.independent
     q, qd = ca.SX.sym("q", NQ), ca.SX.sym("qd", NQ)
     ahat, ref, c = ca.SX.sym("ahat", NA), ca.SX.sym("ref", NREF), ca.SX.sym("c", NC)
-    th_m, _, u_ref, u_max, _, kp, kv, kd, gam, omega, lam, _, sites = _unpack(c)
+    th_m, _, u_ref, u_max, _, kp, kv, kd, gam, omega, lam, _, sites, power = _unpack(c)
     q_r, v_r, a_r = ref[0:9], ref[9:18], ref[18:27]
     e, edot = q[ind] - q_r[ind], qd[ind] - v_r[ind]
     ahat_dot = ca.SX.zeros(NA)
@@ -178,7 +185,8 @@ def control_function(st: StepStructure, controller: str) -> ca.Function:
         tau, tau_free, s = slotine_li(D, C, g, J, qd[ind], v_r[ind], a_r[ind], e, edot,
                                       ahat[3:6], kd, lam)
         y_m = ca.jacobian(tau_free, masses)
-        ahat_dot = -gam @ (ca.horzcat(y_m, J.T).T @ s)
+        slowed = 1 / (1 + (s.T @ kd @ s) / power)
+        ahat_dot = -slowed * (gam @ (ca.horzcat(y_m, J.T).T @ s))
         subst = lambda expr: ca.substitute(expr, masses, ahat[0:3])  # noqa: E731
         tau, ahat_dot, G = subst(tau), subst(ahat_dot), subst(G)
     u_cmd = _efforts(st, tau, G, u_ref)
@@ -201,7 +209,7 @@ def plant_function(pair: str, dependent: str) -> ca.Function:
     sym = symbolic_model()
     part = sym.forward_dynamics_function(pair, dependent)
     q, qd, u, c = ca.SX.sym("q", NQ), ca.SX.sym("qd", NQ), ca.SX.sym("u", 6), ca.SX.sym("c", NC)
-    _, th_p, _, _, f_p, *_, dt, _ = _unpack(c)
+    _, th_p, _, _, f_p, *_, dt, _, _ = _unpack(c)
     acc = lambda qq, vv: part(qq, vv, u, f_p, th_p)  # noqa: E731
     a1 = acc(q, qd)
     dep = [i for i in range(NQ) if i not in independent_indices(dependent)]
