@@ -35,8 +35,8 @@ optimiser's effort measure picks).  Laws, with e = q_n − q_n,ref:
     about ω_a (the same rule as the manipulation study's Γ_F).  The normaliser
     slows the adaptation when the power sᵀ K_D s that the damping spends exceeds
     P_a (`Gains.adapt_power`, 10 W): a model error grows s slowly and stays far
-    below it (about 1e-4 W at the main job's plant), while a push makes s jump
-    (tens of W), and the plain gradient (P_a → ∞, paper Eq. 27) takes it for a
+    below it (at most 0.085 W on the main job's plant), while a push makes s jump
+    (300-560 W after 6 N·s), and the plain gradient (P_a → ∞, paper Eq. 27) takes it for a
     model error (the chassis estimate reached −552 kg after a 6 N·s push).
 
 The controller is a discrete law at the period dt (1 ms: a 1 kHz loop): it
