@@ -15,7 +15,8 @@ from hypothesis import strategies as st
 
 from climbot.model.collision import (Clearances, clearances, dense_configurations,
                                      inside_polygon, limb_axes, segment_distance,
-                                     segment_polygon_distance, separating_line)
+                                     segment_distance_sx, segment_polygon_distance,
+                                     separating_line)
 from climbot.model.params import CollisionModel, Obstacle
 from climbot.model.trajectory import Segment, Trajectory
 
@@ -227,6 +228,31 @@ def test_segment_distance_is_the_brute_force_minimum(p0, p1, q0, q1):
     assert brute <= d + step + 1e-9  # and the grid comes within its spacing of it
     if d > 0:
         assert np.linalg.norm(cp - cq) == pytest.approx(d, abs=1e-9)
+
+
+_SX_DISTANCE = ca.Function("d", (p := [ca.SX.sym(n, 2) for n in "abcd"]),
+                           [segment_distance_sx(*p)])
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(point, point, point, point)
+def test_the_symbolic_segment_distance_is_the_brute_force_minimum(p0, p1, q0, q1):
+    """What the MPC constrains (`segment_distance_sx`, SX with fmin/fmax and if_else)
+    against the brute-force minimum over points of both segments, as the numeric one;
+    and its gradient against central differences where the distance is positive."""
+    if min(np.linalg.norm(p1 - p0), np.linalg.norm(q1 - q0)) < 1e-3:
+        return
+    d = float(_SX_DISTANCE(p0, p1, q0, q1))
+    brute = _brute(p0, p1, q0, q1)
+    step = (np.linalg.norm(p1 - p0) + np.linalg.norm(q1 - q0)) / 400
+    assert d <= brute + 2e-9 and brute <= d + step + 2e-9
+    if d > 1e-3:
+        args = [ca.SX.sym(n, 2) for n in "abcd"]
+        grad = ca.Function("g", args, [ca.gradient(segment_distance_sx(*args), args[0])])
+        fd = [(float(_SX_DISTANCE(p0 + e, p1, q0, q1)) - float(_SX_DISTANCE(p0 - e, p1, q0,
+                                                                            q1))) / 2e-7
+              for e in (np.array([1e-7, 0.0]), np.array([0.0, 1e-7]))]
+        assert np.allclose(np.asarray(grad(p0, p1, q0, q1)).ravel(), fd, atol=1e-5)
 
 
 @settings(max_examples=200, deadline=None, derandomize=True)

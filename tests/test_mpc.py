@@ -375,6 +375,39 @@ def test_the_adaptive_law_does_not_learn_a_push_as_a_change_of_mass(cycle):
     assert plain.status == "missed_grasp"
 
 
+def test_the_mpc_keeps_the_limbs_apart_where_the_plan_brings_them_close(cycle):
+    """The steps whose plan brings the moving limb within SEP_WATCH of the limb gap (by
+    `segment_distance` of the axes at the samples) are the ones whose MPC keeps the
+    limbs apart.  On step 2, where limb a passes b at the 0.05 m gap, a 3 N·s push along
+    x at 1.3 s carries them 0.5 mm closer with the OCP's collisions off in the model;
+    with them on, the MPC's separation rows hold them at the gap, less the plan's own
+    0.11 mm between its samples."""
+    from dataclasses import replace
+    from climbot.control.mpc import SEP_WATCH, keeps_limbs_apart, limb_gap_of
+    from climbot.model.collision import clearances, limb_axes_along, segment_distance
+    from climbot.model.dynamics import model_for
+    plan = read_trajectory(cycle)
+    gap = PARAMS.collision.limb_gap
+    theta = PARAMS.robot.vector()
+    for seg in plan.segments:
+        st = structure_for(seg.grasping, seg.passive, seg.q[0], theta)
+        moving = next(k for k in "abc" if k not in seg.grasping)
+        near = min(segment_distance(*axes[moving], *axes[k])[0]
+                   for axes in limb_axes_along(model_for(PARAMS), seg.q) for k in seg.grasping)
+        mst = MpcStructure(st.pair, st.dependent, st.passive)
+        assert keeps_limbs_apart(mst, seg, theta, gap) == (near < gap + SEP_WATCH)
+        assert not keeps_limbs_apart(mst, seg, theta, None)
+    assert limb_gap_of(replace(PARAMS.collision, enabled=False)) is None
+    step2 = Trajectory(plan.segments[1:2])
+    flown = {}
+    for on in (True, False):
+        model = replace(PARAMS, collision=replace(PARAMS.collision, enabled=on))
+        res = track(step2, model, model, _mpc(push=(3.0, 0.0, 1.3)))
+        flown[on] = clearances(model_for(PARAMS), res.trajectory, PARAMS.collision).limb_limb
+    assert flown[True] > gap - 1.5e-4
+    assert flown[False] < gap - 3e-4
+
+
 def test_noise_is_in_the_reading_only_and_a_seed_repeats_it(cycle):
     """--noise 1e-4,1e-3 with the plant equal to the model: the law reads a state 0.1 mm
     and 1 mm/s off, so the flight leaves the noiseless one by more than the noiseless

@@ -272,6 +272,46 @@ def reaction_function(st: MpcStructure) -> ca.Function:
                        [x, theta], [lam, ca.jacobian(lam, x)])
 
 
+@lru_cache(maxsize=None)
+def separation_function(st: MpcStructure) -> ca.Function:
+    """separation(x, theta) -> d (NSEP: the distances between the moving limb's axis and
+    each held limb's, chassis vertex to gripper, in `climbot.model.collision.LIMB_PAIRS`'
+    order, m), D (NSEP x nx, its Jacobian in x): what the OCP's separating lines keep at
+    least the limb gap.  (The held limbs' axes end at fixed grippers: the flown run is
+    checked for them, as for every pair.)"""
+    from climbot.model.collision import LIMB_PAIRS, segment_distance_sx
+    from climbot.model.params import LIMBS
+    moving = next(k for k in LIMBS if k not in st.pair)
+    sym = symbolic_model()
+    nx = 2 * NQ + len(st.active)
+    x, theta = ca.SX.sym("x", nx), ca.SX.sym("theta", 10)
+    vert, grip = sym.vertices(x[:NQ], theta), sym.grippers(x[:NQ], theta)
+    axis = {k: (vert[:, i], grip[:, i]) for i, k in enumerate(LIMBS)}
+    d = ca.vertcat(*[segment_distance_sx(*axis[i], *axis[j]) for i, j in LIMB_PAIRS
+                     if moving in (i, j)])
+    return ca.Function(f"mpc_separation_{st.pair}_{st.dependent}_{st.passive or 'all'}",
+                       [x, theta], [d, ca.jacobian(d, x)])
+
+
+def limb_gap_of(collision) -> float | None:
+    """The limb gap an MPC keeps (m), from the model's `CollisionModel`: None when the OCP
+    does not keep limbs apart (collisions off, or limbs in different planes)."""
+    return collision.limb_gap if collision.enabled and collision.planar else None
+
+
+def keeps_limbs_apart(st: MpcStructure, seg, theta, limb_gap: float | None) -> bool:
+    """Whether the step's MPC keeps its limbs apart: a limb gap is given and the plan's
+    moving limb comes within SEP_WATCH of it at a sample (elsewhere no disturbance this
+    MPC survives brings the limbs together, and the rows would cost every solve)."""
+    if limb_gap is None:
+        return False
+    nx = 2 * NQ + len(st.active)
+    q = np.asarray(seg.q, float)
+    x = np.hstack([q, np.zeros((len(q), nx - NQ))])
+    d = np.asarray(separation_function(st).map(len(q))(x.T, theta)[0])
+    return bool(d.min() < limb_gap + SEP_WATCH)
+
+
 @dataclass
 class MpcSolve:
     """One MPC solve.
@@ -306,10 +346,13 @@ class StepMpc:
             number of control periods nearest it).
         grip_max: (4,) the held grippers' largest |R_x|, |R_y| (N, in the pair's order,
             `Grippers.limits_xy` at their sites); None: unlimited.
+        limb_gap: the least distance between two limb axes at every node, m (the OCP's,
+            `limb_gap_of`); None: the limbs are not kept apart.  Only a step whose plan
+            comes near it keeps them apart (`keeps_limbs_apart`).
     """
 
     def __init__(self, st: MpcStructure, seg, theta, limits, opts: MpcOptions,
-                 period: float | None = None, grip_max=None):
+                 period: float | None = None, grip_max=None, limb_gap: float | None = None):
         from climbot.control.reference import Reference
         from climbot.model.kinematics import joint_bounds
         self.st, self.ref, self.opts = st, Reference.of(seg), opts
@@ -339,14 +382,17 @@ class StepMpc:
         self.X_prev: np.ndarray | None = None
         self.V_prev: np.ndarray | None = None
         self.t_prev = math.nan
-        self.relaxed = self.relaxed_grip = 0.0
+        self.sep_min = -SEP_FAR if limb_gap is None else float(limb_gap)
+        self.separated = keeps_limbs_apart(st, seg, self.theta, limb_gap)
+        nsep = NSEP if self.separated else 0
+        self.relaxed = self.relaxed_grip = self.relaxed_sep = 0.0
         self.retries = 0
         if opts.solver == "rti":
-            self._qp, self._layout = _qp_solver(self.n, self.nx, self.nu)
-            self._qp_robust = _qp_solver(self.n, self.nx, self.nu, robust=True)[0]
-            self._assemble = assembly_function(st, self.n, opts.compiled)
+            self._qp, self._layout = _qp_solver(self.n, self.nx, self.nu, nsep=nsep)
+            self._qp_robust = _qp_solver(self.n, self.nx, self.nu, True, nsep)[0]
+            self._assemble = assembly_function(st, self.n, opts.compiled, self.separated)
         else:
-            self._nlp = _nlp_solver(st, self.n)
+            self._nlp = _nlp_solver(st, self.n, self.separated)
 
     def set_masses(self, masses) -> None:
         """Plan with these masses (kg: chassis, cylinder, piston; each at least
@@ -426,10 +472,11 @@ class StepMpc:
 
     def _rti(self, X_bar, V_bar, x_ref, weights):
         lay = self._layout
-        h, g, a, lba, uba, lbx, ubx, relaxed, relaxed_grip = self._assemble(
+        h, g, a, lba, uba, lbx, ubx, relaxed, relaxed_grip, relaxed_sep = self._assemble(
             X_bar.T, V_bar.T, x_ref.T, weights, self.theta, self.dt, self.x_lo, self.x_hi,
-            self.sigma, self.rate_max, self.grip_max)
+            self.sigma, self.rate_max, self.grip_max, self.sep_min)
         self.relaxed, self.relaxed_grip = float(relaxed), float(relaxed_grip)
+        self.relaxed_sep = float(relaxed_sep)
         iterations = 0
         for qp in (self._qp, self._qp_robust):
             w = np.asarray(qp(h=h, g=g, a=a, lba=lba, uba=uba, lbx=lbx, ubx=ubx)["x"]
@@ -448,8 +495,11 @@ class StepMpc:
         n, nx, nu = self.n, self.nx, self.nu
         p = np.concatenate([X_bar[0], self.theta, x_ref.ravel(), weights, self.rate_max,
                             self.sigma, [self.dt]])
-        lbg = np.tile(np.r_[np.zeros(nx), -self.grip_max / GRIP_SCALE], n)
-        ubg = np.tile(np.r_[np.zeros(nx), self.grip_max / GRIP_SCALE], n)
+        nsep = NSEP if self.separated else 0
+        lbg = np.tile(np.r_[np.zeros(nx), -self.grip_max / GRIP_SCALE,
+                            np.full(nsep, self.sep_min / SEP_SCALE)], n)
+        ubg = np.tile(np.r_[np.zeros(nx), self.grip_max / GRIP_SCALE,
+                            np.full(nsep, SEP_FAR / SEP_SCALE)], n)
         w0 = np.concatenate([np.r_[V_bar[j] / self.rate_max, X_bar[j + 1] / self.sigma]
                              for j in range(n)])
         lbw = np.concatenate([np.r_[-np.ones(nu), self.x_lo / self.sigma]] * n)
@@ -497,14 +547,15 @@ _HPIPM_STATUS = {1: "maximum iterations", 2: "minimum step length", 3: "NaN in t
 @dataclass(frozen=True)
 class QpLayout:
     """Where the horizon's QP keeps its parts.  Variables [v0, x1, v1, ..., v_{N-1}, x_N]
-    (steps, scaled), rows [gap0, gap1, grip1, ..., gap_{N-1}, grip_{N-1}, grip_N] as
+    (steps, scaled), rows [gap0, gap1, node1, ..., gap_{N-1}, node_{N-1}, node_N] as
     HPIPM's interface expects: the gaps A_j x_j + B_j v_j − x_{j+1} (x0 is the
-    measurement: no step) and at every node the grasp reactions' rows C_j x_j.
+    measurement: no step) and at every node its rows C_j x_j, NG grasp reactions then
+    nsep limb separations (NSEP in a separated step, else none).
 
     Attributes:
         v, x: (N, nu) and (N, nx) indices of the rates v_j and the states x_{j+1}.
-        gap, grip: (N, nx) and (N, NG) indices of the gap rows of stage j and the grasp
-            rows of node j + 1.
+        gap, grip: (N, nx) and (N, NG + nsep) indices of the gap rows of stage j and the rows
+            of node j + 1 (grasps, then separations).
         gather: indices into [A_1..A_{N-1}, B_0..B_{N-1}, C_1..C_N (each row-major), −1]
             of the constraint matrix's nonzeros, in its column-major order.
     """
@@ -525,23 +576,35 @@ NG = 4
 """Grasp rows per node: R_x and R_y of each held gripper."""
 GRIP_SCALE = 100.0
 """N: the grasp rows' unit in the QP (their bounds are hundreds of newtons)."""
+NSEP = 2
+"""Separation rows per node of a separated step (`separated`): the moving limb's axis
+against each held limb's."""
+SEP_WATCH = 0.1
+"""m: a step's MPC keeps the limbs apart when its plan brings the moving limb within this
+of the limb gap.  On the main job's cycle: steps 2-4 (0.050-0.087 m against the 0.05 m
+gap), not 1 and 5 (0.19 and 0.20 m).  The rows cost 8 % of a solve at 200 Hz."""
+SEP_SCALE = 0.01
+"""m: the separation rows' unit in the QP."""
+SEP_FAR = 10.0
+"""m: the separation rows' upper bound (never reached: finite for HPIPM, as FREE_BOUND),
+and minus the lower one when the limbs need not be kept apart."""
 
 
 @lru_cache(maxsize=None)
-def _qp_solver(n: int, nx: int, nu: int, robust: bool = False
+def _qp_solver(n: int, nx: int, nu: int, robust: bool = False, nsep: int = 0
                ) -> tuple[ca.Function, QpLayout]:
     """The HPIPM conic of the horizon's QP and its layout.  (It is called with DM
     arguments: through a `BufferCall`, CasADi 3.8.2's HPIPM interface returns its
     solution on the first call only, and zeros after.)"""
-    blk = nu + nx
+    blk, nr = nu + nx, NG + nsep
     v = np.arange(n)[:, None] * blk + np.arange(nu)[None, :]
     x = np.arange(n)[:, None] * blk + nu + np.arange(nx)[None, :]
     nvar = n * blk
-    start = np.r_[0, nx + np.arange(n - 1) * (nx + NG)]
+    start = np.r_[0, nx + np.arange(n - 1) * (nx + nr)]
     gap = start[:, None] + np.arange(nx)[None, :]
-    grip = np.vstack([start[1:, None] + nx + np.arange(NG)[None, :],
-                      (nx + (n - 1) * (nx + NG) + np.arange(NG))[None, :]])
-    nrows = nx + (n - 1) * (nx + NG) + NG
+    grip = np.vstack([start[1:, None] + nx + np.arange(nr)[None, :],
+                      (nx + (n - 1) * (nx + nr) + np.arange(nr))[None, :]])
+    nrows = nx + (n - 1) * (nx + nr) + nr
     j, i, k = np.meshgrid(np.arange(1, n), np.arange(nx), np.arange(nx), indexing="ij")
     rows, cols = [gap[j, i].ravel()], [x[j - 1, k].ravel()]
     src = [np.arange((n - 1) * nx * nx)]
@@ -551,11 +614,11 @@ def _qp_solver(n: int, nx: int, nu: int, robust: bool = False
     cols.append(v[j, k].ravel())
     src.append(off + np.arange(n * nx * nu))
     off += n * nx * nu
-    j, i, k = np.meshgrid(np.arange(n), np.arange(NG), np.arange(nx), indexing="ij")
+    j, i, k = np.meshgrid(np.arange(n), np.arange(nr), np.arange(nx), indexing="ij")
     rows.append(grip[j, i].ravel())
     cols.append(x[j, k].ravel())
-    src.append(off + np.arange(n * NG * nx))
-    off += n * NG * nx
+    src.append(off + np.arange(n * nr * nx))
+    off += n * nr * nx
     j, i = np.meshgrid(np.arange(n), np.arange(nx), indexing="ij")
     rows.append(gap[j, i].ravel())
     cols.append(x[j, i].ravel())
@@ -567,17 +630,21 @@ def _qp_solver(n: int, nx: int, nu: int, robust: bool = False
     h_sparsity = ca.Sparsity.diag(nvar)
     qp = ca.conic("mpc_qp", "hpipm", {"h": h_sparsity, "a": order.sparsity()},
                   {"N": n, "nx": [0] + [nx] * n, "nu": [nu] * n + [0],
-                   "ng": [0] + [NG] * n, "hpipm": dict(QP_RETRY if robust else QP_OPTIONS),
+                   "ng": [0] + [nr] * n, "hpipm": dict(QP_RETRY if robust else QP_OPTIONS),
                    "error_on_fail": False})
     return qp, QpLayout(nvar, v, x, gap, grip, gather, order.sparsity(), h_sparsity)
 
 
 @lru_cache(maxsize=None)
-def assembly_function(st: MpcStructure, n: int, compiled: bool) -> ca.Function:
+def assembly_function(st: MpcStructure, n: int, compiled: bool, separated: bool = False
+                      ) -> ca.Function:
     """assemble(X (nx, N+1), V (nu, N), x_ref (nx, N+1), weights (N+1), theta, h, x_lo,
-    x_hi, σ (nx), rate limits (nu)) -> the QP's H, g, A, gaps, lbx, ubx (in `_qp_solver`'s
-    layout and sparsity, scaled: states in σ, rates in their limits), and the largest
-    relaxation of a state bound (m, rad, m/s, N ...) and of a grasp row (N).
+    x_hi, σ (nx), rate limits (nu), grip_max (NG), sep_min (m)) -> the QP's H, g, A,
+    gaps, lbx, ubx (in `_qp_solver`'s layout and sparsity, scaled: states in σ, rates in
+    their limits), and the largest relaxation of a state bound (m, rad, m/s, N ...), of
+    a grasp row (N) and of a separation row (m).  In a `separated` step the separations
+    are linearised at the nodes, d_j + D_j δx_j ≥ sep_min, for the moving limb against
+    each held one.
 
     One call does the stages' sensitivities and the whole QP, so that only the small
     inputs cross from numpy (converting the 10,800 matrix values to a DM took 0.7 ms a
@@ -587,20 +654,24 @@ def assembly_function(st: MpcStructure, n: int, compiled: bool) -> ca.Function:
     carries a joint past a bound whatever the efforts do), and the cost brings it back."""
     nu = len(st.active)
     nx = 2 * NQ + nu
-    _, lay = _qp_solver(n, nx, nu)
+    nsep = NSEP if separated else 0
+    _, lay = _qp_solver(n, nx, nu, nsep=nsep)
     X, V = ca.MX.sym("X", nx, n + 1), ca.MX.sym("V", nu, n)
     x_ref, weight = ca.MX.sym("x_ref", nx, n + 1), ca.MX.sym("weight", n + 1)
     theta, h = ca.MX.sym("theta", 10), ca.MX.sym("h")
     x_lo, x_hi, sig, rate = (ca.MX.sym(k, m) for k, m in (("x_lo", nx), ("x_hi", nx),
                                                            ("sigma", nx), ("rate", nu)))
-    grip_max = ca.MX.sym("grip_max", NG)
+    grip_max, sep_min = ca.MX.sym("grip_max", NG), ca.MX.sym("sep_min")
     F, A, B = sensitivity_function(st, n, False)(X[:, :n], V, theta, h)
     lam, C = reaction_function(st).map(n)(X[:, 1:], theta)
+    if separated:
+        dist, DS = separation_function(st).map(n)(X[:, 1:], theta)
     inv = 1 / sig
     a_scale, b_scale = inv @ sig.T, inv @ rate.T
     A = [A[:, j * nx:(j + 1) * nx] * a_scale for j in range(n)]
     B = [B[:, j * nu:(j + 1) * nu] * b_scale for j in range(n)]
-    g, hess, lbx, ubx, gaps, over, over_grip, lg, ug, grip_rows = ([] for _ in range(10))
+    g, hess, lbx, ubx, gaps, over, over_grip, over_sep, lg, ug, grip_rows = (
+        [] for _ in range(11))
     coast = None
     for j in range(n):
         defect = (F[:, j] - X[:, j + 1]) * inv
@@ -620,34 +691,48 @@ def assembly_function(st: MpcStructure, n: int, compiled: bool) -> ca.Function:
         lg.append(ca.fmin(glo, reach - RELAX_SLACK))
         ug.append(ca.fmax(ghi, reach + RELAX_SLACK))
         over_grip.append(ca.fmax(glo - reach, reach - ghi) * GRIP_SCALE)
-        grip_rows.append(Cj)
+        if not separated:
+            grip_rows.append(Cj)
+            continue
+        Sj = DS[:, j * nx:(j + 1) * nx] * (ca.DM.ones(NSEP) @ sig.T) / SEP_SCALE
+        slo, shi = (sep_min - dist[:, j]) / SEP_SCALE, (SEP_FAR - dist[:, j]) / SEP_SCALE
+        reach = Sj @ coast
+        lg.append(ca.fmin(slo, reach - RELAX_SLACK))
+        ug.append(shi)
+        over_sep.append(ca.fmax(slo - reach, 0) * SEP_SCALE)
+        grip_rows.append(ca.vertcat(Cj, Sj))
     source = ca.vertcat(*[ca.vec(A[j].T) for j in range(1, n)],
                         *[ca.vec(B[j].T) for j in range(n)],
                         *[ca.vec(c.T) for c in grip_rows], ca.MX(-1.0))
     a = ca.MX(lay.a_sparsity, source[lay.gather.tolist()])
     relaxed = ca.fmax(ca.mmax(ca.vertcat(*over)), 0)
     relaxed_grip = ca.fmax(ca.mmax(ca.vertcat(*over_grip)), 0)
-    lba, uba = ca.MX.zeros(n * (nx + NG)), ca.MX.zeros(n * (nx + NG))
+    relaxed_sep = ca.mmax(ca.vertcat(*over_sep)) if separated else ca.MX(0)
+    lba, uba = ca.MX.zeros(n * (nx + NG + nsep)), ca.MX.zeros(n * (nx + NG + nsep))
     gap_at, grip_at = lay.gap.ravel().tolist(), lay.grip.ravel().tolist()
     lba[gap_at] = ca.vertcat(*gaps)
     uba[gap_at] = ca.vertcat(*gaps)
     lba[grip_at] = ca.vertcat(*lg)
     uba[grip_at] = ca.vertcat(*ug)
-    fn = ca.Function(f"mpc_qp_data_{st.pair}_{st.dependent}_{st.passive or 'all'}_{n}",
-                     [X, V, x_ref, weight, theta, h, x_lo, x_hi, sig, rate, grip_max],
+    fn = ca.Function(f"mpc_qp_data_{st.pair}_{st.dependent}_{st.passive or 'all'}_{n}"
+                     f"{'_sep' if separated else ''}",
+                     [X, V, x_ref, weight, theta, h, x_lo, x_hi, sig, rate, grip_max,
+                      sep_min],
                      [ca.diag(ca.vertcat(*hess)), ca.vertcat(*g), a, lba, uba,
-                      ca.vertcat(*lbx), ca.vertcat(*ubx), relaxed, relaxed_grip])
+                      ca.vertcat(*lbx), ca.vertcat(*ubx), relaxed, relaxed_grip,
+                      relaxed_sep])
     return _maybe_compiled(fn, compiled)
 
 
 @lru_cache(maxsize=None)
-def _nlp_solver(st: MpcStructure, n: int):
+def _nlp_solver(st: MpcStructure, n: int, separated: bool = False):
     """IPOPT on the multiple-shooting NLP of `StepMpc` (limited-memory Hessian).  Its
     parameters are x0 (nx), theta (10), x_ref ((N+1) nx, row-major), the nodes' weights
     (N+1), the rate limits, σ
     (nx) and the stage length h (s); its variables, per stage, the rates in their limits
     and the next node's state in σ; its constraints, per stage, the gaps and the next
-    node's grasp reactions (in GRIP_SCALE)."""
+    node's grasp reactions (in GRIP_SCALE) and, if `separated`, limb separations (in
+    SEP_SCALE)."""
     step = step_function(st, False)
     nu = len(st.active)
     nx = 2 * NQ + nu
@@ -663,6 +748,8 @@ def _nlp_solver(st: MpcStructure, n: int):
         f += weight[j + 1] * ca.sumsqr((x_next - x_ref[(j + 1) * nx:(j + 2) * nx]) / sig) / 2
         gaps.append((step(x, v, theta, h)[0] - x_next) / sig)
         gaps.append(reaction_function(st)(x_next, theta)[0] / GRIP_SCALE)
+        if separated:
+            gaps.append(separation_function(st)(x_next, theta)[0] / SEP_SCALE)
         x = x_next
     p = ca.vertcat(x0, theta, x_ref, weight, rate, sig, h)
     return ca.nlpsol(f"mpc_nlp_{st.pair}_{st.dependent}_{n}", "ipopt",
@@ -672,10 +759,13 @@ def _nlp_solver(st: MpcStructure, n: int):
                       "print_time": False})
 
 
-def prepare_step(st, opts: MpcOptions, dt: float = 1e-3) -> None:
+def prepare_step(st, opts: MpcOptions, dt: float, seg, theta, limb_gap: float | None
+                 ) -> None:
     """Build (and compile) the MPC's Functions of a tracking step structure (a
-    `climbot.control.tracking.StepStructure`) for control period dt (s), before a run."""
+    `climbot.control.tracking.StepStructure`) for the plan's step `seg`, the model's
+    parameters theta and limb gap (m), at control period dt (s), before a run."""
     mst = MpcStructure(st.pair, st.dependent, st.passive)
     rollout_function(mst, 2 * max(1, int(round(1.0 / (opts.rate * dt)))) + 1, opts.compiled)
     if opts.solver == "rti":
-        assembly_function(mst, opts.horizon, opts.compiled)
+        assembly_function(mst, opts.horizon, opts.compiled,
+                          keeps_limbs_apart(mst, seg, theta, limb_gap))

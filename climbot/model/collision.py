@@ -48,6 +48,26 @@ def segment_distance(p0, p1, q0, q1) -> tuple[float, np.ndarray, np.ndarray]:
     return float(np.linalg.norm(cp - cq)), cp, cq
 
 
+def segment_distance_sx(p0, p1, q0, q1, eps: float = 1e-9):
+    """Distance between segments p0-p1 and q0-q1 as an SX expression (m), for constraints:
+    `segment_distance`'s closest points (Ericson 5.1.9) for segments of nonzero length,
+    their clamping by fmin/fmax and if_else.  Its gradient in the end points is the
+    envelope theorem's, nᵀ(∂P/∂· − ∂Q/∂·) at the closest points, almost everywhere; the
+    distance is sqrt(|P − Q|² + eps²), so the gradient stays finite where they meet."""
+    import casadi as ca
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a, e, f = ca.dot(d1, d1), ca.dot(d2, d2), ca.dot(d2, r)
+    c, b = ca.dot(d1, r), ca.dot(d1, d2)
+    denom = a * e - b * b
+    clip = lambda v: ca.fmin(ca.fmax(v, 0.0), 1.0)  # noqa: E731
+    s = ca.if_else(denom > 1e-18 * a * e, clip((b * f - c * e) / denom), 0.0)
+    t = (b * s + f) / e
+    s = ca.if_else(t < 0.0, clip(-c / a), ca.if_else(t > 1.0, clip((b - c) / a), s))
+    t = clip(t)
+    gap = p0 + s * d1 - (q0 + t * d2)
+    return ca.sqrt(ca.dot(gap, gap) + eps ** 2)
+
+
 def _segments_cross(p0, p1, q0, q1) -> bool:
     def orient(a, b, c):
         return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])

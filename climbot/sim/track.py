@@ -652,8 +652,8 @@ def prepare(path, model: Params, opts: TrackOptions) -> None:
             from climbot.runtime.compiled import compile_function
             compile_function(control_function(st, opts.law))
         if opts.controller == "mpc":
-            from climbot.control.mpc import prepare_step
-            prepare_step(st, opts.mpc, opts.dt)
+            from climbot.control.mpc import limb_gap_of, prepare_step
+            prepare_step(st, opts.mpc, opts.dt, seg, theta, limb_gap_of(model.collision))
 
 
 def periods(t: np.ndarray, dt: float) -> int:
@@ -731,7 +731,8 @@ class MpcFlight:
             sol = self.mpc.solve(t0 + k * self.h, np.r_[q, qd] + noise[k])
             self.walls.append(sol.wall)
             self.iterations.append(sol.iterations)
-            self.relaxed.append((self.mpc.relaxed, self.mpc.relaxed_grip))
+            self.relaxed.append((self.mpc.relaxed, self.mpc.relaxed_grip,
+                                 self.mpc.relaxed_sep))
             if sol.status != "ok":
                 self.failure = (f"the MPC's solve at t = {t0 + k * self.h:.4f} s failed: "
                                 f"{sol.status}")
@@ -760,7 +761,7 @@ class MpcFlight:
         """The step's solves: count, wall times (median, p95, max, ms), iterations,
         overruns of the MPC period, QP retries, the solves whose bounds were relaxed to
         the coasting prediction with the largest relaxation of a state bound (m, rad,
-        m/s, N ...) and of a grasp reaction's (N), the median
+        m/s, N ...), of a grasp reaction's (N) and of a limb separation's (m), the median
         over the solves of how far the plant's q ended from the previous solve's
         prediction one MPC period on (m or rad: the MPC's model error), and the masses it
         planned the step with (kg)."""
@@ -784,6 +785,8 @@ class MpcFlight:
                 "largest_relaxation": float(max((r[0] for r in self.relaxed), default=0.0)),
                 "largest_grip_relaxation_N": float(max((r[1] for r in self.relaxed),
                                                        default=0.0)),
+                "largest_separation_relaxation_m": float(max(
+                    (r[2] for r in self.relaxed), default=0.0)),
                 "failure": self.failure, "_walls_ms": walls}
 
 
@@ -899,11 +902,12 @@ class _Flight:
     def _step_mpc(self, seg: Segment, st: StepStructure, h: float):
         """The step's MPC, built before its first period (its Functions are cached); with
         mpc.estimate it plans with the masses learnt up to now (`MpcOptions.estimate`)."""
-        from climbot.control.mpc import MpcStructure, StepMpc
+        from climbot.control.mpc import MpcStructure, StepMpc, limb_gap_of
         periods = max(1, int(round(1.0 / (self.opts.mpc.rate * h))))
         mpc = StepMpc(MpcStructure(st.pair, st.dependent, st.passive), seg, self.theta_m,
                       self.model_limits, self.opts.mpc, period=periods * h,
-                      grip_max=self._grip_limits(seg))
+                      grip_max=self._grip_limits(seg),
+                      limb_gap=limb_gap_of(self.model.collision))
         if self.opts.mpc.estimate:
             mpc.set_masses(self.ahat[:len(ESTIMATED_MASSES)])
         return MpcFlight(mpc, periods, h, self.opts.law)
