@@ -94,13 +94,18 @@ def mpc_options(args):
                       compiled=not getattr(args, "interpreted", False))
 
 
+def _floats(text: str) -> tuple:
+    """The comma-separated numbers of a flag's value, or () if one is not a number."""
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        return ()
+
+
 def _push(text: str | None) -> tuple:
     if text is None:
         return ()
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        values = ()
+    values = _floats(text)
     if len(values) == 2:
         values = (values[0], 0.0, values[1])
     if len(values) != 3 or not all(math.isfinite(v) for v in values) or values[2] < 0:
@@ -112,10 +117,7 @@ def _push(text: str | None) -> tuple:
 def _noise(text: str | None) -> tuple:
     if text is None:
         return ()
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        values = ()
+    values = _floats(text)
     if len(values) != 2 or not all(math.isfinite(v) and v >= 0 for v in values):
         raise InputError(f"--noise {text!r} is invalid: give SQ,SV, the standard deviations "
                          f"of the reading in m or rad and in m/s or rad/s, each >= 0, e.g. "
@@ -126,10 +128,7 @@ def _noise(text: str | None) -> tuple:
 def _wrench(text: str | None) -> tuple:
     if text is None:
         return (0.0, 0.0, 0.0)
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        values = ()
+    values = _floats(text)
     if len(values) != 3 or not all(math.isfinite(v) for v in values):
         raise InputError(f"--wrench {text!r} is invalid: give FX,FY,MZ in N, N and N·m, "
                          f"e.g. 0,-10,0")
