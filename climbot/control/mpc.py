@@ -17,8 +17,9 @@ N·m), x_ref the plan (its quintic reference and its efforts, linearly
 interpolated), w_j = 1 up to the step's end, 0 past it and TERMINAL_WEIGHT at
 its last node, and w_v = RATE_WEIGHT a regularisation.  Constraints,
 as the OCP's: |u| ≤ the effort limits and |u̇| ≤ their rate limits; the
-speed limits on every joint; the strokes and motor ranges, and the held grippers'
-reactions within their sites' limits (`reaction_function`), at every node j ≥ 1.
+speed limits on every joint; the strokes and motor ranges, the held grippers'
+reactions within their sites' limits (`reaction_function`), and, where the plan brings
+the limbs near, the limb gap (`separation_function`), at every node j ≥ 1.
 The strokes and ranges lie a third of the plan's margin inside the hardware's
 stops (`STOP_INSET`), so the rest of the margin is room to recover from a
 disturbance.  A bound that the coasting prediction (the previous rates kept)
@@ -642,9 +643,8 @@ def assembly_function(st: MpcStructure, n: int, compiled: bool, separated: bool 
     x_hi, σ (nx), rate limits (nu), grip_max (NG), sep_min (m)) -> the QP's H, g, A,
     gaps, lbx, ubx (in `_qp_solver`'s layout and sparsity, scaled: states in σ, rates in
     their limits), and the largest relaxation of a state bound (m, rad, m/s, N ...), of
-    a grasp row (N) and of a separation row (m).  In a `separated` step the separations
-    are linearised at the nodes, d_j + D_j δx_j ≥ sep_min, for the moving limb against
-    each held one.
+    a grasp row (N) and of a separation row (m).  A `separated` step adds the limb
+    separations, linearised at the nodes: `_separation_rows`.
 
     One call does the stages' sensitivities and the whole QP, so that only the small
     inputs cross from numpy (converting the 10,800 matrix values to a DM took 0.7 ms a
@@ -664,13 +664,11 @@ def assembly_function(st: MpcStructure, n: int, compiled: bool, separated: bool 
     grip_max, sep_min = ca.MX.sym("grip_max", NG), ca.MX.sym("sep_min")
     F, A, B = sensitivity_function(st, n, False)(X[:, :n], V, theta, h)
     lam, C = reaction_function(st).map(n)(X[:, 1:], theta)
-    if separated:
-        dist, DS = separation_function(st).map(n)(X[:, 1:], theta)
     inv = 1 / sig
     a_scale, b_scale = inv @ sig.T, inv @ rate.T
     A = [A[:, j * nx:(j + 1) * nx] * a_scale for j in range(n)]
     B = [B[:, j * nu:(j + 1) * nu] * b_scale for j in range(n)]
-    g, hess, lbx, ubx, gaps, over, over_grip, over_sep, lg, ug, grip_rows = (
+    g, hess, lbx, ubx, gaps, over, over_grip, lg, ug, grip_rows, coasts = (
         [] for _ in range(11))
     coast = None
     for j in range(n):
@@ -691,23 +689,20 @@ def assembly_function(st: MpcStructure, n: int, compiled: bool, separated: bool 
         lg.append(ca.fmin(glo, reach - RELAX_SLACK))
         ug.append(ca.fmax(ghi, reach + RELAX_SLACK))
         over_grip.append(ca.fmax(glo - reach, reach - ghi) * GRIP_SCALE)
-        if not separated:
-            grip_rows.append(Cj)
-            continue
-        Sj = DS[:, j * nx:(j + 1) * nx] * (ca.DM.ones(NSEP) @ sig.T) / SEP_SCALE
-        slo, shi = (sep_min - dist[:, j]) / SEP_SCALE, (SEP_FAR - dist[:, j]) / SEP_SCALE
-        reach = Sj @ coast
-        lg.append(ca.fmin(slo, reach - RELAX_SLACK))
-        ug.append(shi)
-        over_sep.append(ca.fmax(slo - reach, 0) * SEP_SCALE)
-        grip_rows.append(ca.vertcat(Cj, Sj))
+        grip_rows.append(Cj)
+        coasts.append(coast)
+    relaxed_sep = ca.MX(0)
+    if separated:
+        rows, s_lo, s_hi, relaxed_sep = _separation_rows(st, X, theta, sep_min, sig, coasts)
+        grip_rows = [ca.vertcat(c, r) for c, r in zip(grip_rows, rows)]
+        lg = [ca.vertcat(a, b) for a, b in zip(lg, s_lo)]
+        ug = [ca.vertcat(a, b) for a, b in zip(ug, s_hi)]
     source = ca.vertcat(*[ca.vec(A[j].T) for j in range(1, n)],
                         *[ca.vec(B[j].T) for j in range(n)],
                         *[ca.vec(c.T) for c in grip_rows], ca.MX(-1.0))
     a = ca.MX(lay.a_sparsity, source[lay.gather.tolist()])
     relaxed = ca.fmax(ca.mmax(ca.vertcat(*over)), 0)
     relaxed_grip = ca.fmax(ca.mmax(ca.vertcat(*over_grip)), 0)
-    relaxed_sep = ca.mmax(ca.vertcat(*over_sep)) if separated else ca.MX(0)
     lba, uba = ca.MX.zeros(n * (nx + NG + nsep)), ca.MX.zeros(n * (nx + NG + nsep))
     gap_at, grip_at = lay.gap.ravel().tolist(), lay.grip.ravel().tolist()
     lba[gap_at] = ca.vertcat(*gaps)
@@ -722,6 +717,24 @@ def assembly_function(st: MpcStructure, n: int, compiled: bool, separated: bool 
                       ca.vertcat(*lbx), ca.vertcat(*ubx), relaxed, relaxed_grip,
                       relaxed_sep])
     return _maybe_compiled(fn, compiled)
+
+
+def _separation_rows(st: MpcStructure, X, theta, sep_min, sig, coasts) -> tuple:
+    """The separation rows of nodes 1..N (`assembly_function`): per node S_j (NSEP x nx,
+    in σ and SEP_SCALE), its lower bounds (sep_min − d_j, relaxed to the coasting
+    prediction), its upper bounds, and the largest relaxation (m)."""
+    n, nx = len(coasts), X.shape[0]
+    dist, DS = separation_function(st).map(n)(X[:, 1:], theta)
+    rows, lo, hi, over = [], [], [], []
+    for j, coast in enumerate(coasts):
+        Sj = DS[:, j * nx:(j + 1) * nx] * (ca.DM.ones(NSEP) @ sig.T) / SEP_SCALE
+        low = (sep_min - dist[:, j]) / SEP_SCALE
+        reach = Sj @ coast
+        rows.append(Sj)
+        lo.append(ca.fmin(low, reach - RELAX_SLACK))
+        hi.append((SEP_FAR - dist[:, j]) / SEP_SCALE)
+        over.append(ca.fmax(low - reach, 0) * SEP_SCALE)
+    return rows, lo, hi, ca.mmax(ca.vertcat(*over))
 
 
 @lru_cache(maxsize=None)
