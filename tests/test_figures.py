@@ -209,6 +209,27 @@ def test_a_two_axis_sweep_maps_categories_with_a_legend(tmp_path):
     assert status.get_ylabel() == "truss.W (m)"
 
 
+def test_side_by_side_controllers_share_one_colour_scale_for_their_errors(tmp_path):
+    """A tracking sweep with a controller axis: each controller's gripper-error map uses
+    the same colour limits, the smallest and largest error of all controllers, so that a
+    colour means one error everywhere (each map's own range would paint both the same)."""
+    records = []
+    for c, base in (("adaptive", 1e-5), ("mpc", 1e-3)):
+        for i, m in enumerate((2.0, 3.0)):
+            for j, pay in enumerate((0.0, 4.0)):
+                records.append({"robot.m_piston": m, "track.payload": pay,
+                                "track.controller": c, "status": "climbed" if j == 0
+                                else "missed_grasp", "gripper_rms_m": base * 10 ** (i + j)})
+    plots.plot_track_sweep(records, ["robot.m_piston", "track.payload", "track.controller"],
+                           tmp_path)
+    fig = DRAWN[-1]
+    maps = [ax for ax in fig.axes if ax.get_title().endswith("log10 gripper RMS (m)")]
+    assert [ax.get_title().split(":")[0] for ax in maps] == ["adaptive", "mpc"]
+    limits = {ax.images[0].get_clim() for ax in maps}
+    assert limits == {(-5.0, -1.0)}
+    assert_picture(tmp_path / "maps.png")
+
+
 def _front(references):
     pts = [{"valid": True, "time": 0.5 + 0.1 * k, "effort": 3.0 - 0.4 * k} for k in range(5)]
     return {"x": "time", "y": "effort", "units": {"time": "s", "effort": "s"},

@@ -430,6 +430,19 @@ def test_noise_is_in_the_reading_only_and_a_seed_repeats_it(cycle):
     assert quiet.summary()["noise"] is None
 
 
+def test_mujocos_law_reads_the_same_noise(cycle):
+    """The same seed on MuJoCo's plant: its flight follows climbot's noisy one to 1e-5 m
+    (the plants' own agreement), and leaves MuJoCo's noiseless one."""
+    pytest.importorskip("mujoco")
+    plan = Trajectory(read_trajectory(cycle).segments[:1])
+    noise = {"noise": (1e-4, 1e-3), "noise_seed": 3}
+    a, b, quiet = (track(plan, PARAMS, PARAMS, _fast_law(engine=e, **kw)) for e, kw in
+                   (("climbot", noise), ("mujoco", noise), ("mujoco", {})))
+    qa, qb, q0 = (r.trajectory.segments[0].q for r in (a, b, quiet))
+    assert np.abs(qa - qb).max() < 1e-5
+    assert np.abs(qb - q0).max() > 1e-5
+
+
 def test_the_mpc_solves_from_the_same_noisy_reading_as_its_inner_law(cycle, monkeypatch):
     """Each MPC solve starts from the plant's state plus that period's draw of the
     noise: the first solve's start is the plan's first state off by the seed's first
