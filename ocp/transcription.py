@@ -164,7 +164,8 @@ class CollisionStructure:
     def of(cls, collision) -> "CollisionStructure":
         if not collision.enabled:
             return cls()
-        return cls(collision.planar, tuple(len(o.vertices) for o in collision.obstacles))
+        return cls(collision.limbs_kept_apart,
+                   tuple(len(o.vertices) for o in collision.obstacles))
 
     @property
     def n_lines(self) -> int:

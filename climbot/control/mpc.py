@@ -297,7 +297,7 @@ def separation_function(st: MpcStructure) -> ca.Function:
 def limb_gap_of(collision) -> float | None:
     """The limb gap an MPC keeps (m), from the model's `CollisionModel`: None when the OCP
     does not keep limbs apart (collisions off, or limbs in different planes)."""
-    return collision.limb_gap if collision.enabled and collision.planar else None
+    return collision.limb_gap if collision.limbs_kept_apart else None
 
 
 def keeps_limbs_apart(st: MpcStructure, seg, theta, limb_gap: float | None) -> bool:

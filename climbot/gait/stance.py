@@ -317,7 +317,7 @@ class Reach:
         if self.pose(t.start) is None or self.pose(t.end) is None:
             return False
         col = self.params.collision
-        if col.enabled and col.planar and (self.crossed(t.start) or self.crossed(t.end)):
+        if col.limbs_kept_apart and (self.crossed(t.start) or self.crossed(t.end)):
             self.pruned.add(t.relative()[0])
             return False
         return True

@@ -301,6 +301,12 @@ class CollisionModel:
         object.__setattr__(self, "obstacles", obstacles)
 
     @property
+    def limbs_kept_apart(self) -> bool:
+        """Whether the OCPs (and the MPC) keep the limb pairs apart: collisions on and the
+        limbs in one plane."""
+        return self.enabled and self.planar
+
+    @property
     def limb_gap(self) -> float:
         """Smallest distance between two limb axes, m: 2 radius + clearance."""
         return 2 * self.limb_radius + self.clearance
