@@ -154,6 +154,16 @@ def test_tracking_draws_the_plan_and_fits_the_efforts_not_their_limits(cycle, tm
                                  "from its target"), tmp_path / "missed.png")
     assert DRAWN[-1].get_suptitle().startswith("NOT A RESULT: missed_grasp")
     assert_picture(tmp_path / "missed.png")
+    pushed = _tracked(cycle)
+    pushed.options.push, pushed.options.noise = (0.0, -6.0, 3.5), (1e-4, 1e-3)
+    plots.plot_tracking(pushed, tmp_path / "slipped.png",
+                        ("slipped", "step 4: gripper b takes 300.3 N along it"))
+    fig = DRAWN[-1]
+    assert fig.get_suptitle().startswith("NOT A RESULT: slipped")
+    assert "pushed (0, -6) N·s at 3.5 s" in fig.get_suptitle()
+    assert "noise 0.0001 m, 0.001 m/s" in fig.get_suptitle()
+    marks = [line for line in _data_axes(fig)[0].lines if line.get_label().startswith("push")]
+    assert len(marks) == 1 and np.allclose(marks[0].get_xdata(), 3.5)
 
 
 def test_an_effort_near_its_limit_shows_the_limit_line(cycle, tmp_path):

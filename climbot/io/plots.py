@@ -563,14 +563,18 @@ def _fit(ax, arrays, limit: float | None, unit: str) -> None:
 
 
 @styled
-def plot_tracking(result, path: Path) -> Path:
+def plot_tracking(result, path: Path, verdict: tuple | None = None) -> Path:
     """tracking.png of a `climbot.sim.track.TrackResult`: the moving gripper's error
-    against the reference, with the capture distance and, under the MPC, its predicted
-    error over the horizon from a few solves (top); each effort applied (in its
-    limb's colour) against the planned one (black, dashed) and its limit (red, dashed, when
-    in view) below; the steps marked and numbered."""
+    against the reference, with the capture distance, the push's time if there was one
+    and, under the MPC, its predicted error over the horizon from a few solves (top);
+    each effort applied (in its limb's colour) against the planned one (black, dashed)
+    and its limit (red, dashed, when in view) below; the steps marked and numbered.
+    verdict: (status, reason) of the run's summary (which adds a slip or a collision to
+    the loop's own status); default the result's."""
     s = result.series
     o = result.options
+    status, reason = verdict if verdict is not None else (result.status, result.reason)
+    push, noise = getattr(o, "push", ()), getattr(o, "noise", ())
     fig = plt.figure(figsize=(13, 9), layout="constrained")
     axd = fig.subplot_mosaic([["err"] * 3, EFFORTS[:3], EFFORTS[3:]],
                              height_ratios=[1.3, 1, 1])
@@ -588,6 +592,9 @@ def plot_tracking(result, path: Path) -> Path:
         top.plot(ht[:1], np.maximum(herr[:1], 1e-12), "o", ms=3, color=SERIES[1])
     top.axhline(o.capture, color=LIMIT_COLOUR, ls="--", lw=1,
                 label=f"capture distance {o.capture * 1e3:g} mm")
+    if push:
+        top.axvline(push[2], color="0.3", ls=":", lw=1.2,
+                    label=f"push ({push[0]:g}, {push[1]:g}) N·s")
     mark_steps(top, steps)
     top.set_title("the moving gripper against its reference", pad=14)
     top.set_xlabel("t (s)")
@@ -610,9 +617,13 @@ def plot_tracking(result, path: Path) -> Path:
                         Line2D([], [], color=LIMIT_COLOUR, ls="--", lw=1,
                                label="effort limit")],
                loc="outside lower center", ncols=3)
-    text = f"{o.controller} on the {o.engine} plant, payload {o.payload:g} kg: {result.status}"
-    title(fig, text + (f"\n{result.reason}" if result.reason else ""), result.status,
-          result.status == "ok")
+    text = f"{o.controller} on the {o.engine} plant, payload {o.payload:g} kg"
+    if push:
+        text += f", pushed ({push[0]:g}, {push[1]:g}) N·s at {push[2]:g} s"
+    if noise:
+        text += f", noise {noise[0]:g} m, {noise[1]:g} m/s"
+    text += f": {status}"
+    title(fig, text + (f"\n{reason}" if reason else ""), status, status == "ok")
     return save(fig, path)
 
 

@@ -584,7 +584,7 @@ class TrackResult:
             write_report_page(out)
             return summary
         write_run(out, self.trajectory, summary)
-        plot_tracking(self, out / "tracking.png")
+        plot_tracking(self, out / "tracking.png", (summary["status"], summary["reason"]))
         write_report_page(out)
         return summary
 
