@@ -12,10 +12,12 @@ import pytest
 
 from climbot.cli import main
 from climbot.control.mpc import (RATE_WEIGHT, MpcOptions, MpcStructure, StepMpc,
-                                 sensitivity_function, step_function)
+                                 manifold_function, reduced_indices, sensitivity_function,
+                                 step_function)
 from climbot.control.tracking import structure_for
 from climbot.gait.steps import paper_gait
 from climbot.io.files import read_trajectory
+from climbot.model.dynamics import symbolic_model
 from climbot.model.params import Params
 from climbot.model.trajectory import Trajectory
 from climbot.sim.track import TrackOptions, track
@@ -49,21 +51,31 @@ def _step_mpc(seg, solver: str) -> StepMpc:
 
 
 def test_the_real_time_iteration_converges_to_ipopts_optimum(cycle):
-    """From a state 0.01 m/s off the plan, RTI steps repeated at one instant converge to
-    IPOPT's optimum of the same multiple-shooting NLP: the same cost to 1e-6, never below
-    it, both trajectories dynamically consistent and their nodes within 0.05 σ.  (RTI's
-    linearisation is RK4's map of the midpoint Jacobian, not the exact one: the steps
-    contract linearly, by about 0.65 each, to a point near the optimum.)"""
+    """From a state 0.01 m/s off the plan (on the grasps, as a grasped robot's), RTI steps
+    repeated at one instant converge to IPOPT's optimum of the same multiple-shooting NLP.
+    The QP's states are those the grasps leave free, and its nodes hold the grasps, so
+    its gaps close in those states; in the dependent ones each stage keeps RK4's own
+    drift off the grasps, which IPOPT's full-state nodes follow.  So: the independent
+    gaps close to 1e-6, the nodes hold the grasps to 1e-9, each RK4 step's end put back
+    on the grasps is the next node to 1e-4 σ (a hundredth of its gap), and the cost and nodes agree with IPOPT's to
+    within what that drift allows (1e-3 of the cost: 4e-4 was measured; 0.05 σ).  (RTI's linearisation is RK4's map of the
+    midpoint Jacobian, not the exact one: the steps contract linearly, by about 0.65
+    each, to a point near the optimum.)"""
     seg = read_trajectory(cycle).segments[0]
     rti, ipopt = _step_mpc(seg, "rti"), _step_mpc(seg, "ipopt")
     t = seg.t[0] + 0.3
     q, qd, _ = rti.ref.at(t)
-    x0 = np.r_[q[0], qd[0] + 0.01]
+    x0 = np.r_[q[0], qd[0] + 0.01, np.zeros(rti.nu)]
+    held = np.asarray(symbolic_model().grippers(seg.q[0], rti.theta))
+    anchors = np.concatenate([held[:, "abc".index(k)] for k in rti.st.pair])
+    x0 = np.asarray(manifold_function(rti.st)(x0, rti.theta, anchors)[0]).ravel()[:18]
     x_ref, w = rti.targets(t)
     start = x_ref.copy()
     start[0, :18] = x0
     V0 = np.diff(x_ref[:, 18:], axis=0) / rti.dt
     X, V = start.copy(), V0.copy()
+    free = reduced_indices(rti.st)
+    grasp = symbolic_model().grasp(rti.st.pair)
 
     def cost(X, V):
         return 0.5 * np.sum(w[1:, None] * ((X[1:] - x_ref[1:]) / rti.sigma) ** 2) + \
@@ -71,22 +83,31 @@ def test_the_real_time_iteration_converges_to_ipopts_optimum(cycle):
 
     sens = sensitivity_function(rti.st, rti.n, False)
 
-    def gap(X, V):
+    def gaps_of(X, V):
         F = np.asarray(sens(X[:-1].T, V.T, rti.theta, rti.dt)[0]).T
-        return np.abs((F - X[1:]) / rti.sigma).max()
+        return (F - X[1:]) / rti.sigma, F
+
+    def off_grasps(x):
+        return max(np.abs(np.asarray(grasp.constraint(x[:9], anchors, rti.theta))).max(),
+                   np.abs(np.asarray(grasp.jacobian(x[:9], rti.theta)) @ x[9:18]).max())
 
     gaps = []
     for _ in range(40):
         X, V, _, status = rti._rti(X, V, x_ref, w)
         assert status == "ok"
-        gaps.append(gap(X, V))
+        gaps.append(np.abs(gaps_of(X, V)[0][:, free]).max())
     assert gaps[-1] < 1e-6 and gaps[-1] < gaps[10] / 100
+    _, F = gaps_of(X, V)
+    assert max(off_grasps(x) for x in X) < 1e-9
+    assert 1e-9 < max(off_grasps(f) for f in F) < 1e-5  # RK4's drift, m and m/s
+    on = np.asarray(manifold_function(rti.st).map(rti.n)(F.T, rti.theta, anchors)[0]).T
+    raw, left = (np.abs((y - X[1:]) / rti.sigma).max() for y in (F, on))
+    assert left < 1e-4 and left < raw / 100  # the gaps are that drift alone
     Xi, Vi, _, status = ipopt._ipopt(start, V0, x_ref, w)
     assert status == "ok"
 
-    assert gap(Xi, Vi) < 1e-8
-    assert cost(Xi, Vi) <= cost(X, V) * (1 + 1e-9)
-    assert cost(X, V) < cost(Xi, Vi) * (1 + 1e-6)
+    assert np.abs(gaps_of(Xi, Vi)[0]).max() < 1e-8
+    assert abs(cost(X, V) - cost(Xi, Vi)) < 1e-3 * cost(Xi, Vi)
     assert np.abs((X - Xi) / rti.sigma).max() < 0.05
     assert np.all(X[0] == start[0])  # the measured state is not moved
 
@@ -378,10 +399,11 @@ def test_the_adaptive_law_does_not_learn_a_push_as_a_change_of_mass(cycle):
 def test_the_mpc_keeps_the_limbs_apart_where_the_plan_brings_them_close(cycle):
     """The steps whose plan brings the moving limb within SEP_WATCH of the limb gap (by
     `segment_distance` of the axes at the samples) are the ones whose MPC keeps the
-    limbs apart.  On step 2, where limb a passes b at the 0.05 m gap, a 3 N·s push along
-    x at 1.3 s carries them 0.5 mm closer with the OCP's collisions off in the model;
+    limbs apart.  On step 2, where limb a passes b at the 0.05 m gap, a 5 N·s push along
+    x at 1.3 s carries them 0.9 mm inside it with the OCP's collisions off in the model;
     with them on, the MPC's separation rows hold them at the gap, less the plan's own
-    0.11 mm between its samples."""
+    0.11 mm between its samples.  (A 3 N·s push took them 0.5 mm inside with the
+    full-state QP, and 0.06 mm with the reduced one, which recovers sooner.)"""
     from dataclasses import replace
     from climbot.control.mpc import SEP_WATCH, keeps_limbs_apart, limb_gap_of
     from climbot.model.collision import clearances, limb_axes_along, segment_distance
@@ -402,7 +424,7 @@ def test_the_mpc_keeps_the_limbs_apart_where_the_plan_brings_them_close(cycle):
     flown = {}
     for on in (True, False):
         model = replace(PARAMS, collision=replace(PARAMS.collision, enabled=on))
-        res = track(step2, model, model, _mpc(push=(3.0, 0.0, 1.3)))
+        res = track(step2, model, model, _mpc(push=(5.0, 0.0, 1.3)))
         flown[on] = clearances(model_for(PARAMS), res.trajectory, PARAMS.collision).limb_limb
     assert flown[True] > gap - 1.5e-4
     assert flown[False] < gap - 3e-4

@@ -33,7 +33,13 @@ Solvers (`MpcOptions.solver`):
     the Jacobian at the stage's Euler midpoint (its Taylor series to 4th order,
     exact for linear dynamics) and d_j the nonlinear RK4 step's gap.  One
     structure-exploiting QP (HPIPM, Riccati-based interior point) gives the
-    step; `assembly_function` builds all its data in one compiled call.
+    step; `assembly_function` builds all its data in one compiled call.  The
+    QP's states are the 10 + nu that the grasps leave free (z = the independent
+    coordinates, their speeds and the efforts: `manifold_function`), not the
+    18 + nu of x: the linearisation points are put on the grasps, and a step
+    δx_j = T_j δz_j keeps them to first order.  HPIPM's Riccati recursion costs
+    about the cube of the states: 0.67 against 1.14 ms a solve at 200 Hz on the
+    main job's cycle, for 0.07 ms more of data.
   * "ipopt": IPOPT solves the same multiple-shooting NLP to convergence from the
     shifted solution (limited-memory Hessian): the reference.  Its bounds are hard
     (no relaxation), so after a push it can be infeasible where "rti" is not.
@@ -55,6 +61,7 @@ import numpy as np
 
 from climbot.model.dynamics import symbolic_model
 from climbot.model.kinematics import EFFORT_COORDINATE, EFFORTS, NQ
+from climbot.model.params import LIMBS
 from climbot.runtime.errors import InputError
 
 MPC_SOLVERS = ("rti", "ipopt")
@@ -274,6 +281,67 @@ def reaction_function(st: MpcStructure) -> ca.Function:
 
 
 @lru_cache(maxsize=None)
+def manifold_function(st: MpcStructure) -> ca.Function:
+    """manifold(x, theta, anchors (4: the held grippers' sites, x and y each, m)) -> x on
+    the grasps, T (nx x nz, nz = 10 + nu).
+
+    x on the grasps: its dependent coordinates moved by one Newton step onto the sites
+    (A[:, dependent] δq_D = −φ(q)) and their speeds set by A q̇ = 0, with A the pair's
+    grasp Jacobian (4 x 9) at x.  From a point within ε of the grasps this leaves O(ε²).
+    A linearisation point of the reduced QP (`assembly_function`) must hold the grasps:
+    its states cannot move off them, so a gap off them would never close.  The sites are
+    where the measured state's grippers are (a real grasp gives a little: a plant whose
+    grippers sit 1 mm off the plan's sites must be planned from where they are).
+
+    T: a basis of the states that keep the grasps to first order, δx = T δz, in
+    z = (q_I, q̇_I, u_a), the independent coordinates (`MpcStructure.independent`), their
+    speeds and the efforts.  The dependent ones follow from A δq = 0 and
+    A δq̇ + ∂(A q̇)/∂q δq = 0, through A[:, dependent]⁻¹ (the chain determinant that the
+    OCP's singularity margin keeps from zero).  T's rows of z are the identity.  It is
+    taken at x, not at the projected x: O(ε) apart."""
+    sym = symbolic_model()
+    nu = len(st.active)
+    nx, nz = 2 * NQ + nu, NZ_MOTION + nu
+    x, theta, anchors = ca.SX.sym("x", nx), ca.SX.sym("theta", 10), ca.SX.sym("anchors", 4)
+    q, qd = x[:NQ], x[NQ:2 * NQ]
+    ind = st.independent
+    dep = [i for i in range(NQ) if i not in ind]
+    ni = len(ind)
+    grasp = sym.grasp(st.pair)
+    a = grasp.jacobian(q, theta)
+    k = ca.solve(a[:, dep], ca.horzcat(a[:, ind], grasp.constraint(q, anchors, theta)))
+    x_on = ca.SX(x)
+    x_on[dep] = q[dep] - k[:, ni]
+    x_on[[NQ + i for i in dep]] = -k[:, :ni] @ qd[ind]
+    dq = ca.SX.zeros(NQ, ni)
+    dq[ind, :] = ca.SX.eye(ni)
+    dq[dep, :] = -k[:, :ni]
+    k_v = -ca.solve(a[:, dep], ca.jacobian(a @ qd, q) @ dq)
+    t = ca.SX.zeros(nx, nz)
+    t[:NQ, :ni] = dq
+    t[[NQ + i for i in ind], ni:NZ_MOTION] = ca.SX.eye(ni)
+    t[[NQ + i for i in dep], ni:NZ_MOTION] = -k[:, :ni]
+    t[[NQ + i for i in dep], :ni] = k_v
+    t[2 * NQ:, NZ_MOTION:] = ca.SX.eye(nu)
+    return ca.Function(f"mpc_manifold_{st.pair}_{st.dependent}_{st.passive or 'all'}",
+                       [x, theta, anchors], [x_on, ca.densify(t)])
+
+
+def reduced_indices(st: MpcStructure) -> list[int]:
+    """Indices in x = (q, q̇, u_a) of z = (q_I, q̇_I, u_a) (`manifold_function`)."""
+    ind = st.independent
+    return ind + [NQ + i for i in ind] + list(range(2 * NQ, 2 * NQ + len(st.active)))
+
+
+def dependent_bounded(st: MpcStructure) -> list[int]:
+    """Indices in x of the bounded dependent coordinates: the dependent effort's
+    coordinate (a stroke or a motor range) and its speed.  (The chassis' x, y, psi are
+    free.)"""
+    c = EFFORT_COORDINATE[st.dependent]
+    return [c, NQ + c]
+
+
+@lru_cache(maxsize=None)
 def separation_function(st: MpcStructure) -> ca.Function:
     """separation(x, theta) -> d (NSEP: the distances between the moving limb's axis and
     each held limb's, chassis vertex to gripper, in `climbot.model.collision.LIMB_PAIRS`'
@@ -281,7 +349,6 @@ def separation_function(st: MpcStructure) -> ca.Function:
     least the limb gap.  (The held limbs' axes end at fixed grippers: the flown run is
     checked for them, as for every pair.)"""
     from climbot.model.collision import LIMB_PAIRS, segment_distance_sx
-    from climbot.model.params import LIMBS
     moving = next(k for k in LIMBS if k not in st.pair)
     sym = symbolic_model()
     nx = 2 * NQ + len(st.active)
@@ -389,9 +456,11 @@ class StepMpc:
         self.relaxed = self.relaxed_grip = self.relaxed_sep = 0.0
         self.retries = 0
         if opts.solver == "rti":
-            self._qp, self._layout = _qp_solver(self.n, self.nx, self.nu, nsep=nsep)
-            self._qp_robust = _qp_solver(self.n, self.nx, self.nu, True, nsep)[0]
+            nz = NZ_MOTION + self.nu
+            self._qp, self._layout = _qp_solver(self.n, nz, self.nu, nsep=nsep)
+            self._qp_robust = _qp_solver(self.n, nz, self.nu, True, nsep)[0]
             self._assemble = assembly_function(st, self.n, opts.compiled, self.separated)
+            self._expand = expansion_function(st, self.n, opts.compiled)
         else:
             self._nlp = _nlp_solver(st, self.n, self.separated)
 
@@ -473,15 +542,15 @@ class StepMpc:
 
     def _rti(self, X_bar, V_bar, x_ref, weights):
         lay = self._layout
-        h, g, a, lba, uba, lbx, ubx, relaxed, relaxed_grip, relaxed_sep = self._assemble(
-            X_bar.T, V_bar.T, x_ref.T, weights, self.theta, self.dt, self.x_lo, self.x_hi,
-            self.sigma, self.rate_max, self.grip_max, self.sep_min)
+        (h, g, a, lba, uba, lbx, ubx, relaxed, relaxed_grip, relaxed_sep, tangent,
+         nodes) = self._assemble(X_bar.T, V_bar.T, x_ref.T, weights, self.theta, self.dt,
+                                 self.x_lo, self.x_hi, self.sigma, self.rate_max,
+                                 self.grip_max, self.sep_min)
         self.relaxed, self.relaxed_grip = float(relaxed), float(relaxed_grip)
         self.relaxed_sep = float(relaxed_sep)
         iterations = 0
         for qp in (self._qp, self._qp_robust):
-            w = np.asarray(qp(h=h, g=g, a=a, lba=lba, uba=uba, lbx=lbx, ubx=ubx)["x"]
-                           ).ravel()
+            w = qp(h=h, g=g, a=a, lba=lba, uba=uba, lbx=lbx, ubx=ubx)["x"]
             stats = qp.stats()
             iterations += int(stats.get("iter_count", 0))
             code = stats.get("return_status")
@@ -489,8 +558,8 @@ class StepMpc:
                 break
             self.retries += qp is self._qp
         status = "ok" if code == 0 else f"HPIPM status {code} ({_HPIPM_STATUS.get(code, '?')})"
-        X = np.vstack([X_bar[:1], X_bar[1:] + w[lay.x] * self.sigma])
-        return X, V_bar + w[lay.v] * self.rate_max, iterations, status
+        X = np.vstack([X_bar[:1], np.asarray(self._expand(nodes, tangent, w, self.sigma)).T])
+        return X, V_bar + np.asarray(w).ravel()[lay.v] * self.rate_max, iterations, status
 
     def _ipopt(self, X_bar, V_bar, x_ref, weights):
         n, nx, nu = self.n, self.nx, self.nu
@@ -547,16 +616,17 @@ _HPIPM_STATUS = {1: "maximum iterations", 2: "minimum step length", 3: "NaN in t
 
 @dataclass(frozen=True)
 class QpLayout:
-    """Where the horizon's QP keeps its parts.  Variables [v0, x1, v1, ..., v_{N-1}, x_N]
-    (steps, scaled), rows [gap0, gap1, node1, ..., gap_{N-1}, node_{N-1}, node_N] as
-    HPIPM's interface expects: the gaps A_j x_j + B_j v_j − x_{j+1} (x0 is the
-    measurement: no step) and at every node its rows C_j x_j, NG grasp reactions then
-    nsep limb separations (NSEP in a separated step, else none).
+    """Where the horizon's QP keeps its parts.  Variables [v0, z1, v1, ..., v_{N-1}, z_N]
+    (steps, scaled; z the reduced states of `manifold_function`), rows [gap0, gap1, node1,
+    ..., gap_{N-1}, node_{N-1}, node_N] as HPIPM's interface expects: the gaps
+    A_j z_j + B_j v_j − z_{j+1} (z0 is the measurement: no step) and at every node its rows
+    C_j z_j: NG grasp reactions, NDEP dependent bounds, then nsep limb separations (NSEP in
+    a separated step, else none).  The Hessian has a dense block per node's z.
 
     Attributes:
-        v, x: (N, nu) and (N, nx) indices of the rates v_j and the states x_{j+1}.
-        gap, grip: (N, nx) and (N, NG + nsep) indices of the gap rows of stage j and the rows
-            of node j + 1 (grasps, then separations).
+        v, x: (N, nu) and (N, nz) indices of the rates v_j and the states z_{j+1}.
+        gap, grip: (N, nz) and (N, NG + NDEP + nsep) indices of the gap rows of stage j and
+            the rows of node j + 1 (grasps, dependent bounds, then separations).
         gather: indices into [A_1..A_{N-1}, B_0..B_{N-1}, C_1..C_N (each row-major), −1]
             of the constraint matrix's nonzeros, in its column-major order.
     """
@@ -577,6 +647,11 @@ NG = 4
 """Grasp rows per node: R_x and R_y of each held gripper."""
 GRIP_SCALE = 100.0
 """N: the grasp rows' unit in the QP (their bounds are hundreds of newtons)."""
+NZ_MOTION = 10
+"""The QP's motion states per node: the five independent coordinates and their speeds
+(the grasps fix the other four and theirs: `manifold_function`)."""
+NDEP = 2
+"""Rows per node that bound the dependent coordinates (`dependent_bounded`)."""
 NSEP = 2
 """Separation rows per node of a separated step (`separated`): the moving limb's axis
 against each held limb's."""
@@ -594,10 +669,11 @@ and minus the lower one when the limbs need not be kept apart."""
 @lru_cache(maxsize=None)
 def _qp_solver(n: int, nx: int, nu: int, robust: bool = False, nsep: int = 0
                ) -> tuple[ca.Function, QpLayout]:
-    """The HPIPM conic of the horizon's QP and its layout.  (It is called with DM
+    """The HPIPM conic of the horizon's QP and its layout (nx: the QP's states per node, the
+    reduced z of `manifold_function`).  (It is called with DM
     arguments: through a `BufferCall`, CasADi 3.8.2's HPIPM interface returns its
     solution on the first call only, and zeros after.)"""
-    blk, nr = nu + nx, NG + nsep
+    blk, nr = nu + nx, NG + NDEP + nsep
     v = np.arange(n)[:, None] * blk + np.arange(nu)[None, :]
     x = np.arange(n)[:, None] * blk + nu + np.arange(nx)[None, :]
     nvar = n * blk
@@ -628,7 +704,7 @@ def _qp_solver(n: int, nx: int, nu: int, robust: bool = False, nsep: int = 0
     order = ca.DM.triplet(rows.tolist(), cols.tolist(), ca.DM(np.arange(1, len(rows) + 1)),
                           nrows, nvar)
     gather = src[np.asarray(order.nonzeros(), int) - 1]
-    h_sparsity = ca.Sparsity.diag(nvar)
+    h_sparsity = ca.diagcat(*[ca.Sparsity.diag(nu), ca.Sparsity.dense(nx, nx)] * n)
     qp = ca.conic("mpc_qp", "hpipm", {"h": h_sparsity, "a": order.sparsity()},
                   {"N": n, "nx": [0] + [nx] * n, "nu": [nu] * n + [0],
                    "ng": [0] + [nr] * n, "hpipm": dict(QP_RETRY if robust else QP_OPTIONS),
@@ -642,68 +718,98 @@ def assembly_function(st: MpcStructure, n: int, compiled: bool, separated: bool 
     """assemble(X (nx, N+1), V (nu, N), x_ref (nx, N+1), weights (N+1), theta, h, x_lo,
     x_hi, σ (nx), rate limits (nu), grip_max (NG), sep_min (m)) -> the QP's H, g, A,
     gaps, lbx, ubx (in `_qp_solver`'s layout and sparsity, scaled: states in σ, rates in
-    their limits), and the largest relaxation of a state bound (m, rad, m/s, N ...), of
-    a grasp row (N) and of a separation row (m).  A `separated` step adds the limb
-    separations, linearised at the nodes: `_separation_rows`.
+    their limits), the largest relaxation of a state bound (m, rad, m/s, N ...), of a
+    grasp row (N) and of a separation row (m), and the nodes' tangents T̂_1..T̂_N (nx,
+    N·nz; δx_j / σ = T̂_j z_j).  A `separated` step adds the limb separations, linearised
+    at the nodes: `_separation_rows`.
 
-    One call does the stages' sensitivities and the whole QP, so that only the small
-    inputs cross from numpy (converting the 10,800 matrix values to a DM took 0.7 ms a
-    solve).  The bounds are relaxed to the coasting prediction, the QP's states with the
-    rates unchanged (x_1 = d_0, x_{j+1} = A_j x_j + d_j): a bound that prediction
-    violates is relaxed to it, so the QP stays feasible after a disturbance (a push that
-    carries a joint past a bound whatever the efforts do), and the cost brings it back."""
+    The QP's states are the reduced z of `manifold_function` (15 with five active efforts,
+    not the 23 of x): the grasps fix the rest to first order, so a node's deviation is
+    T̂_j z_j, its stage map the z rows of Φ_j T̂_j, its cost on every coordinate of x
+    T̂_jᵀ T̂_j, and the dependent coordinate's stroke (or range) and speed general rows
+    (`dependent_bounded`).  One call does the stages' sensitivities and the whole QP, so
+    that only the small inputs cross from numpy.  The bounds are relaxed to the coasting
+    prediction, the QP's states with the rates unchanged (z_1 = d_0, z_{j+1} = A_j z_j +
+    d_j): a bound that prediction violates is relaxed to it, so the QP stays feasible
+    after a disturbance (a push that carries a joint past a bound whatever the efforts
+    do), and the cost brings it back.
+
+    Long because: the whole QP, stage by stage, in one graph."""
     nu = len(st.active)
-    nx = 2 * NQ + nu
+    nx, nz = 2 * NQ + nu, NZ_MOTION + nu
     nsep = NSEP if separated else 0
-    _, lay = _qp_solver(n, nx, nu, nsep=nsep)
-    X, V = ca.MX.sym("X", nx, n + 1), ca.MX.sym("V", nu, n)
+    _, lay = _qp_solver(n, nz, nu, nsep=nsep)
+    sel, bound = reduced_indices(st), dependent_bounded(st)
+    dep = [i for i in range(nx) if i not in sel]
+    bound_rows = [dep.index(i) for i in bound]
+    X_in, V = ca.MX.sym("X", nx, n + 1), ca.MX.sym("V", nu, n)
     x_ref, weight = ca.MX.sym("x_ref", nx, n + 1), ca.MX.sym("weight", n + 1)
     theta, h = ca.MX.sym("theta", 10), ca.MX.sym("h")
     x_lo, x_hi, sig, rate = (ca.MX.sym(k, m) for k, m in (("x_lo", nx), ("x_hi", nx),
                                                            ("sigma", nx), ("rate", nu)))
     grip_max, sep_min = ca.MX.sym("grip_max", NG), ca.MX.sym("sep_min")
+    held = symbolic_model().grippers(X_in[:NQ, 0], theta)
+    anchors = ca.vertcat(*[held[:, LIMBS.index(k)] for k in st.pair])
+    nodes, T = manifold_function(st).map(n)(X_in[:, 1:], theta, anchors)
+    X = ca.horzcat(X_in[:, 0], nodes)
     F, A, B = sensitivity_function(st, n, False)(X[:, :n], V, theta, h)
     lam, C = reaction_function(st).map(n)(X[:, 1:], theta)
     inv = 1 / sig
-    a_scale, b_scale = inv @ sig.T, inv @ rate.T
-    A = [A[:, j * nx:(j + 1) * nx] * a_scale for j in range(n)]
-    B = [B[:, j * nu:(j + 1) * nu] * b_scale for j in range(n)]
-    g, hess, lbx, ubx, gaps, over, over_grip, lg, ug, grip_rows, coasts = (
+    # T̂_j's rows of z are the identity: only its dependent rows are kept and multiplied
+    T = [T[dep, j * nz:(j + 1) * nz] * (inv[dep] @ sig[sel].T) for j in range(n)]
+
+    def through(m, j):
+        """m T̂_j, for m with a column per coordinate of x."""
+        return m[:, sel] + m[:, dep] @ T[j]
+
+    A = [A[sel, j * nx:(j + 1) * nx] * (inv[sel] @ sig.T) for j in range(n)]
+    A = [None] + [through(A[j], j - 1) for j in range(1, n)]
+    B = [B[sel, j * nu:(j + 1) * nu] * (inv[sel] @ rate.T) for j in range(n)]
+    g, hess, lbx, ubx, gaps, over, over_grip, lg, ug, rows, coasts = (
         [] for _ in range(11))
     coast = None
     for j in range(n):
-        defect = (F[:, j] - X[:, j + 1]) * inv
+        defect = ((F[:, j] - X[:, j + 1]) * inv)[sel]
         coast = defect if j == 0 else A[j] @ coast + defect
         dv = V[:, j] / rate
         lo, hi = (x_lo - X[:, j + 1]) * inv, (x_hi - X[:, j + 1]) * inv
-        g += [RATE_WEIGHT * dv, -weight[j + 1] * (x_ref[:, j + 1] - X[:, j + 1]) * inv]
-        hess += [RATE_WEIGHT * ca.DM.ones(nu), ca.fmax(weight[j + 1], STATE_FLOOR)
-                 * ca.DM.ones(nx)]
-        lbx += [-1 - dv, ca.fmin(lo, coast - RELAX_SLACK)]
-        ubx += [1 - dv, ca.fmax(hi, coast + RELAX_SLACK)]
+        r = weight[j + 1] * (x_ref[:, j + 1] - X[:, j + 1]) * inv
+        g += [RATE_WEIGHT * dv, -(r[sel] + T[j].T @ r[dep])]
+        hess += [ca.diag(RATE_WEIGHT * ca.DM.ones(nu)),
+                 ca.densify(ca.fmax(weight[j + 1], STATE_FLOOR)
+                            * (ca.DM.eye(nz) + T[j].T @ T[j]))]
+        lbx += [-1 - dv, ca.fmin(lo[sel], coast - RELAX_SLACK)]
+        ubx += [1 - dv, ca.fmax(hi[sel], coast + RELAX_SLACK)]
         gaps.append(-defect)
-        over.append(ca.fmax(lo - coast, coast - hi) * sig)
-        Cj = C[:, j * nx:(j + 1) * nx] * (ca.DM.ones(NG) @ sig.T) / GRIP_SCALE
+        over.append(ca.fmax(lo[sel] - coast, coast - hi[sel]) * sig[sel])
+        Dj = T[j][bound_rows, :]
+        reach = Dj @ coast
+        over.append(ca.fmax(lo[bound] - reach, reach - hi[bound]) * sig[bound])
+        Cj = through(C[:, j * nx:(j + 1) * nx] * (ca.DM.ones(NG) @ sig.T) / GRIP_SCALE, j)
         glo, ghi = (-grip_max - lam[:, j]) / GRIP_SCALE, (grip_max - lam[:, j]) / GRIP_SCALE
-        reach = Cj @ coast
-        lg.append(ca.fmin(glo, reach - RELAX_SLACK))
-        ug.append(ca.fmax(ghi, reach + RELAX_SLACK))
-        over_grip.append(ca.fmax(glo - reach, reach - ghi) * GRIP_SCALE)
-        grip_rows.append(Cj)
+        grip = Cj @ coast
+        lg.append(ca.vertcat(ca.fmin(glo, grip - RELAX_SLACK),
+                             ca.fmin(lo[bound], reach - RELAX_SLACK)))
+        ug.append(ca.vertcat(ca.fmax(ghi, grip + RELAX_SLACK),
+                             ca.fmax(hi[bound], reach + RELAX_SLACK)))
+        over_grip.append(ca.fmax(glo - grip, grip - ghi) * GRIP_SCALE)
+        rows.append(ca.vertcat(Cj, Dj))
         coasts.append(coast)
     relaxed_sep = ca.MX(0)
     if separated:
-        rows, s_lo, s_hi, relaxed_sep = _separation_rows(st, X, theta, sep_min, sig, coasts)
-        grip_rows = [ca.vertcat(c, r) for c, r in zip(grip_rows, rows)]
+        sep, s_lo, s_hi, relaxed_sep = _separation_rows(st, X, theta, sep_min, sig, coasts,
+                                                         through)
+        rows = [ca.vertcat(c, r) for c, r in zip(rows, sep)]
         lg = [ca.vertcat(a, b) for a, b in zip(lg, s_lo)]
         ug = [ca.vertcat(a, b) for a, b in zip(ug, s_hi)]
     source = ca.vertcat(*[ca.vec(A[j].T) for j in range(1, n)],
                         *[ca.vec(B[j].T) for j in range(n)],
-                        *[ca.vec(c.T) for c in grip_rows], ca.MX(-1.0))
+                        *[ca.vec(c.T) for c in rows], ca.MX(-1.0))
     a = ca.MX(lay.a_sparsity, source[lay.gather.tolist()])
     relaxed = ca.fmax(ca.mmax(ca.vertcat(*over)), 0)
     relaxed_grip = ca.fmax(ca.mmax(ca.vertcat(*over_grip)), 0)
-    lba, uba = ca.MX.zeros(n * (nx + NG + nsep)), ca.MX.zeros(n * (nx + NG + nsep))
+    nr = NG + NDEP + nsep
+    lba, uba = ca.MX.zeros(n * (nz + nr)), ca.MX.zeros(n * (nz + nr))
     gap_at, grip_at = lay.gap.ravel().tolist(), lay.grip.ravel().tolist()
     lba[gap_at] = ca.vertcat(*gaps)
     uba[gap_at] = ca.vertcat(*gaps)
@@ -711,23 +817,48 @@ def assembly_function(st: MpcStructure, n: int, compiled: bool, separated: bool 
     uba[grip_at] = ca.vertcat(*ug)
     fn = ca.Function(f"mpc_qp_data_{st.pair}_{st.dependent}_{st.passive or 'all'}_{n}"
                      f"{'_sep' if separated else ''}",
-                     [X, V, x_ref, weight, theta, h, x_lo, x_hi, sig, rate, grip_max,
+                     [X_in, V, x_ref, weight, theta, h, x_lo, x_hi, sig, rate, grip_max,
                       sep_min],
-                     [ca.diag(ca.vertcat(*hess)), ca.vertcat(*g), a, lba, uba,
+                     [ca.diagcat(*hess), ca.vertcat(*g), a, lba, uba,
                       ca.vertcat(*lbx), ca.vertcat(*ubx), relaxed, relaxed_grip,
-                      relaxed_sep])
+                      relaxed_sep, ca.horzcat(*T), X[:, 1:]])
     return _maybe_compiled(fn, compiled)
 
 
-def _separation_rows(st: MpcStructure, X, theta, sep_min, sig, coasts) -> tuple:
-    """The separation rows of nodes 1..N (`assembly_function`): per node S_j (NSEP x nx,
-    in σ and SEP_SCALE), its lower bounds (sep_min − d_j, relaxed to the coasting
-    prediction), its upper bounds, and the largest relaxation (m)."""
+@lru_cache(maxsize=None)
+def expansion_function(st: MpcStructure, n: int, compiled: bool) -> ca.Function:
+    """expand(nodes (nx, N), T̂_D (the tangents' dependent rows, nx − nz, N·nz), w (the
+    QP's solution), σ (nx)) -> X (nx, N): the states at nodes 1..N of a QP step,
+    nodes_j + σ T̂_j z_j (`assembly_function`)."""
+    sel = reduced_indices(st)
+    nu, nz = len(st.active), len(sel)
+    nx = 2 * NQ + nu
+    dep = [i for i in range(nx) if i not in sel]
+    nodes, tangent = ca.SX.sym("nodes", nx, n), ca.SX.sym("tangent", len(dep), n * nz)
+    w, sig = ca.SX.sym("w", n * (nu + nz)), ca.SX.sym("sigma", nx)
+    cols = []
+    for j in range(n):
+        z = w[j * (nu + nz) + nu:(j + 1) * (nu + nz)]
+        col = ca.SX(nodes[:, j])
+        col[sel] += sig[sel] * z
+        col[dep] += sig[dep] * (tangent[:, j * nz:(j + 1) * nz] @ z)
+        cols.append(col)
+    return _maybe_compiled(ca.Function(f"mpc_expand_{st.pair}_{st.dependent}_"
+                                       f"{st.passive or 'all'}_{n}",
+                                       [nodes, tangent, w, sig], [ca.horzcat(*cols)]),
+                           compiled)
+
+
+def _separation_rows(st: MpcStructure, X, theta, sep_min, sig, coasts, through) -> tuple:
+    """The separation rows of nodes 1..N (`assembly_function`; `through(m, j)` is m T̂_j):
+    per node S_j T̂_j
+    (NSEP x nz, in σ and SEP_SCALE), its lower bounds (sep_min − d_j, relaxed to the
+    coasting prediction), its upper bounds, and the largest relaxation (m)."""
     n, nx = len(coasts), X.shape[0]
     dist, DS = separation_function(st).map(n)(X[:, 1:], theta)
     rows, lo, hi, over = [], [], [], []
     for j, coast in enumerate(coasts):
-        Sj = DS[:, j * nx:(j + 1) * nx] * (ca.DM.ones(NSEP) @ sig.T) / SEP_SCALE
+        Sj = through(DS[:, j * nx:(j + 1) * nx] * (ca.DM.ones(NSEP) @ sig.T) / SEP_SCALE, j)
         low = (sep_min - dist[:, j]) / SEP_SCALE
         reach = Sj @ coast
         rows.append(Sj)
