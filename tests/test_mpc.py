@@ -112,6 +112,42 @@ def test_the_real_time_iteration_converges_to_ipopts_optimum(cycle):
     assert np.all(X[0] == start[0])  # the measured state is not moved
 
 
+def test_the_reduced_states_keep_the_grasps_and_the_projection_restores_them(cycle):
+    """The QP's 15 states (`manifold_function`): T spans the states that keep the grasps
+    to first order (a step ε T δz leaves the gripper positions and the velocity
+    constraint O(ε²) off, not O(ε)), its rows of z are the identity, and a state 1e-4
+    off the grasps is put back on them to O(ε²).  A sign flipped in any block of T, or
+    the speeds not re-solved, fails one of these."""
+    seg = read_trajectory(cycle).segments[1]
+    mpc = _step_mpc(seg, "rti")
+    st, theta = mpc.st, mpc.theta
+    grasp = symbolic_model().grasp(st.pair)
+    held = np.asarray(symbolic_model().grippers(seg.q[0], theta))
+    anchors = np.concatenate([held[:, "abc".index(k)] for k in st.pair])
+    manifold = manifold_function(st)
+    q, qd, _ = mpc.ref.at(seg.t[0] + 0.4)
+    x = np.r_[q[0], qd[0], np.zeros(mpc.nu)]
+    x = np.asarray(manifold(x, theta, anchors)[0]).ravel()
+
+    def off(x):
+        return np.r_[np.asarray(grasp.constraint(x[:9], anchors, theta)).ravel(),
+                     np.asarray(grasp.jacobian(x[:9], theta)) @ x[9:18]]
+
+    assert np.abs(off(x)).max() < 1e-12
+    T = np.asarray(manifold(x, theta, anchors)[1])
+    free = reduced_indices(st)
+    assert T.shape == (mpc.nx, len(free)) and np.array_equal(T[free], np.eye(len(free)))
+    rng = np.random.default_rng(3)
+    for dz in rng.normal(size=(4, len(free))):
+        first, second = (np.abs(off(x + eps * T @ dz)).max() for eps in (1e-4, 1e-5))
+        assert first < 1e-5 and second < first / 50  # O(ε²): a tenth of ε, a hundredth
+    shaken = x + 1e-4 * rng.normal(size=x.shape)
+    before = np.abs(off(shaken))
+    after = np.abs(off(np.asarray(manifold(shaken, theta, anchors)[0]).ravel()))
+    assert before.min() > 1e-6 and after[:4].max() < before[:4].max() / 100  # one Newton step
+    assert after[4:].max() < 1e-12  # the speeds solved at the projected positions
+
+
 def test_the_stage_sensitivities_match_finite_differences_of_the_rk4_step(cycle):
     """Φ and Γ (RK4's map of the stage-start Jacobian) against central differences of the
     RK4 step itself, on a state of the plan at 10 ms: within 2 % of their largest entry

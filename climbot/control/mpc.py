@@ -287,7 +287,7 @@ def manifold_function(st: MpcStructure) -> ca.Function:
 
     x on the grasps: its dependent coordinates moved by one Newton step onto the sites
     (A[:, dependent] δq_D = −φ(q)) and their speeds set by A q̇ = 0, with A the pair's
-    grasp Jacobian (4 x 9) at x.  From a point within ε of the grasps this leaves O(ε²).
+    grasp Jacobian (4 x 9).  From a point within ε of the grasps this leaves O(ε²).
     A linearisation point of the reduced QP (`assembly_function`) must hold the grasps:
     its states cannot move off them, so a gap off them would never close.  The sites are
     where the measured state's grippers are (a real grasp gives a little: a plant whose
@@ -297,8 +297,8 @@ def manifold_function(st: MpcStructure) -> ca.Function:
     z = (q_I, q̇_I, u_a), the independent coordinates (`MpcStructure.independent`), their
     speeds and the efforts.  The dependent ones follow from A δq = 0 and
     A δq̇ + ∂(A q̇)/∂q δq = 0, through A[:, dependent]⁻¹ (the chain determinant that the
-    OCP's singularity margin keeps from zero).  T's rows of z are the identity.  It is
-    taken at x, not at the projected x: O(ε) apart."""
+    OCP's singularity margin keeps from zero).  T's rows of z are the identity.  Both the
+    speeds and T are taken at the projected positions."""
     sym = symbolic_model()
     nu = len(st.active)
     nx, nz = 2 * NQ + nu, NZ_MOTION + nu
@@ -308,19 +308,24 @@ def manifold_function(st: MpcStructure) -> ca.Function:
     dep = [i for i in range(NQ) if i not in ind]
     ni = len(ind)
     grasp = sym.grasp(st.pair)
-    a = grasp.jacobian(q, theta)
-    k = ca.solve(a[:, dep], ca.horzcat(a[:, ind], grasp.constraint(q, anchors, theta)))
+    qs, qds = ca.SX.sym("q", NQ), ca.SX.sym("qd", NQ)
+    drift = ca.Function("drift", [qs, qds, theta],
+                        [ca.jacobian(grasp.jacobian(qs, theta) @ qds, qs)])
     x_on = ca.SX(x)
-    x_on[dep] = q[dep] - k[:, ni]
-    x_on[[NQ + i for i in dep]] = -k[:, :ni] @ qd[ind]
+    x_on[dep] = q[dep] - ca.solve(grasp.jacobian(q, theta)[:, dep],
+                                  grasp.constraint(q, anchors, theta))
+    q = x_on[:NQ]
+    a = grasp.jacobian(q, theta)
+    k = ca.solve(a[:, dep], a[:, ind])
+    x_on[[NQ + i for i in dep]] = -k @ qd[ind]
     dq = ca.SX.zeros(NQ, ni)
     dq[ind, :] = ca.SX.eye(ni)
-    dq[dep, :] = -k[:, :ni]
-    k_v = -ca.solve(a[:, dep], ca.jacobian(a @ qd, q) @ dq)
+    dq[dep, :] = -k
+    k_v = -ca.solve(a[:, dep], drift(q, x_on[NQ:2 * NQ], theta) @ dq)
     t = ca.SX.zeros(nx, nz)
     t[:NQ, :ni] = dq
     t[[NQ + i for i in ind], ni:NZ_MOTION] = ca.SX.eye(ni)
-    t[[NQ + i for i in dep], ni:NZ_MOTION] = -k[:, :ni]
+    t[[NQ + i for i in dep], ni:NZ_MOTION] = -k
     t[[NQ + i for i in dep], :ni] = k_v
     t[2 * NQ:, NZ_MOTION:] = ca.SX.eye(nu)
     return ca.Function(f"mpc_manifold_{st.pair}_{st.dependent}_{st.passive or 'all'}",
