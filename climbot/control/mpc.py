@@ -290,8 +290,8 @@ def manifold_function(st: MpcStructure) -> ca.Function:
     grasp Jacobian (4 x 9).  From a point within ε of the grasps this leaves O(ε²).
     A linearisation point of the reduced QP (`assembly_function`) must hold the grasps:
     its states cannot move off them, so a gap off them would never close.  The sites are
-    where the measured state's grippers are (a real grasp gives a little: a plant whose
-    grippers sit 1 mm off the plan's sites must be planned from where they are).
+    where the measured state's grippers are, not the plan's: MuJoCo's grasps are soft,
+    and anchored at the plan's sites the MPC missed grasps by 1.2 mm at 3 grid points.
 
     T: a basis of the states that keep the grasps to first order, δx = T δz, in
     z = (q_I, q̇_I, u_a), the independent coordinates (`MpcStructure.independent`), their
