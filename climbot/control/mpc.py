@@ -724,9 +724,12 @@ def assembly_function(st: MpcStructure, n: int, compiled: bool, separated: bool 
     x_hi, σ (nx), rate limits (nu), grip_max (NG), sep_min (m)) -> the QP's H, g, A,
     gaps, lbx, ubx (in `_qp_solver`'s layout and sparsity, scaled: states in σ, rates in
     their limits), the largest relaxation of a state bound (m, rad, m/s, N ...), of a
-    grasp row (N) and of a separation row (m), and the nodes' tangents T̂_1..T̂_N (nx,
-    N·nz; δx_j / σ = T̂_j z_j).  A `separated` step adds the limb separations, linearised
-    at the nodes: `_separation_rows`.
+    grasp row (N) and of a separation row (m), the dependent rows of the nodes' tangents
+    T̂_1..T̂_N (nx − nz, N·nz; δx_j / σ = T̂_j z_j, whose other rows are the identity) and
+    nodes 1..N put on the grasps (nx, N): what `expansion_function` turns the QP's
+    solution into states with.  The grasps are where the measured state's (node 0's)
+    grippers are.  A `separated` step adds the limb separations, linearised at the
+    nodes: `_separation_rows`.
 
     The QP's states are the reduced z of `manifold_function` (15 with five active efforts,
     not the 23 of x): the grasps fix the rest to first order, so a node's deviation is
