@@ -59,7 +59,8 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from climbot.model.dynamics import symbolic_model
+from climbot.model.closure import dependent_indices
+from climbot.model.dynamics import independent_indices, symbolic_model
 from climbot.model.kinematics import EFFORT_COORDINATE, EFFORTS, NQ
 from climbot.model.params import LIMBS
 from climbot.runtime.errors import InputError
@@ -177,7 +178,7 @@ class MpcStructure:
     def independent(self) -> list[int]:
         """Indices in q of z's positions (the coordinates of the efforts but the
         dependent one)."""
-        return [EFFORT_COORDINATE[n] for n in EFFORTS if n != self.dependent]
+        return independent_indices(self.dependent)
 
 
 def _acceleration(st: MpcStructure):
@@ -272,7 +273,7 @@ def reaction_function(st: MpcStructure) -> ca.Function:
     u6 = ca.SX.zeros(len(EFFORTS))
     for i, j in enumerate(st.active):
         u6[j] = ua[i]
-    dep = [i for i in range(NQ) if i not in st.independent]
+    dep = dependent_indices(st.dependent)
     rows = sym.generalised_force(q, qd, qdd, theta) - ca.DM(sym.B) @ u6
     lam = ca.solve(sym.grasp(st.pair).jacobian(q, theta)[:, dep].T, rows[dep])
     x = ca.vertcat(q, qd, ua)
@@ -295,39 +296,33 @@ def manifold_function(st: MpcStructure) -> ca.Function:
 
     T: a basis of the states that keep the grasps to first order, δx = T δz, in
     z = (q_I, q̇_I, u_a), the independent coordinates (`MpcStructure.independent`), their
-    speeds and the efforts.  The dependent ones follow from A δq = 0 and
-    A δq̇ + ∂(A q̇)/∂q δq = 0, through A[:, dependent]⁻¹ (the chain determinant that the
-    OCP's singularity margin keeps from zero).  T's rows of z are the identity.  Both the
-    speeds and T are taken at the projected positions."""
+    speeds and the efforts.  With G(q) the grasps' null basis of climbot's reduced model
+    (`SymbolicModel.reduced_function`: q̇ = G q̇_I, identity rows at the independent
+    coordinates, through A[:, dependent]⁻¹, whose determinant the OCP's singularity
+    margin keeps from zero): δq = G δq_I and δq̇ = G δq̇_I + ∂(G q̇_I)/∂q G δq_I.  T's
+    rows of z are the identity.  The speeds and T are taken at the projected positions."""
     sym = symbolic_model()
     nu = len(st.active)
     nx, nz = 2 * NQ + nu, NZ_MOTION + nu
     x, theta, anchors = ca.SX.sym("x", nx), ca.SX.sym("theta", 10), ca.SX.sym("anchors", 4)
-    q, qd = x[:NQ], x[NQ:2 * NQ]
-    ind = st.independent
-    dep = [i for i in range(NQ) if i not in ind]
+    ind, dep = st.independent, dependent_indices(st.dependent)
     ni = len(ind)
     grasp = sym.grasp(st.pair)
-    qs, qds = ca.SX.sym("q", NQ), ca.SX.sym("qd", NQ)
-    drift = ca.Function("drift", [qs, qds, theta],
-                        [ca.jacobian(grasp.jacobian(qs, theta) @ qds, qs)])
-    x_on = ca.SX(x)
-    x_on[dep] = q[dep] - ca.solve(grasp.jacobian(q, theta)[:, dep],
-                                  grasp.constraint(q, anchors, theta))
-    q = x_on[:NQ]
-    a = grasp.jacobian(q, theta)
-    k = ca.solve(a[:, dep], a[:, ind])
-    x_on[[NQ + i for i in dep]] = -k @ qd[ind]
-    dq = ca.SX.zeros(NQ, ni)
-    dq[ind, :] = ca.SX.eye(ni)
-    dq[dep, :] = -k
-    k_v = -ca.solve(a[:, dep], drift(q, x_on[NQ:2 * NQ], theta) @ dq)
+    q0 = x[:NQ]
+    q = ca.SX(q0)
+    q[dep] = q0[dep] - ca.solve(grasp.jacobian(q0, theta)[:, dep],
+                                grasp.constraint(q0, anchors, theta))
+    qs, qdi = ca.SX.sym("q", NQ), ca.SX.sym("qd_ind", ni)
+    basis = sym.reduced_function(st.pair, st.dependent)(qs, ca.SX.zeros(NQ), theta)[3]
+    speeds = ca.Function("speeds", [qs, qdi, theta],
+                         [basis, ca.jacobian(basis @ qdi, qs) @ basis])
+    g, dg = speeds(q, x[NQ:2 * NQ][ind], theta)
     t = ca.SX.zeros(nx, nz)
-    t[:NQ, :ni] = dq
-    t[[NQ + i for i in ind], ni:NZ_MOTION] = ca.SX.eye(ni)
-    t[[NQ + i for i in dep], ni:NZ_MOTION] = -k
-    t[[NQ + i for i in dep], :ni] = k_v
+    t[:NQ, :ni] = g
+    t[NQ:2 * NQ, :ni] = dg
+    t[NQ:2 * NQ, ni:NZ_MOTION] = g
     t[2 * NQ:, NZ_MOTION:] = ca.SX.eye(nu)
+    x_on = ca.vertcat(q, g @ x[NQ:2 * NQ][ind], x[2 * NQ:])
     return ca.Function(f"mpc_manifold_{st.pair}_{st.dependent}_{st.passive or 'all'}",
                        [x, theta, anchors], [x_on, ca.densify(t)])
 
@@ -336,6 +331,13 @@ def reduced_indices(st: MpcStructure) -> list[int]:
     """Indices in x = (q, q̇, u_a) of z = (q_I, q̇_I, u_a) (`manifold_function`)."""
     ind = st.independent
     return ind + [NQ + i for i in ind] + list(range(2 * NQ, 2 * NQ + len(st.active)))
+
+
+def dependent_states(st: MpcStructure) -> list[int]:
+    """Indices in x of the states that z leaves out: the dependent coordinates and their
+    speeds, which the grasps fix (`manifold_function`)."""
+    free = reduced_indices(st)
+    return [i for i in range(2 * NQ + len(st.active)) if i not in free]
 
 
 def dependent_bounded(st: MpcStructure) -> list[int]:
@@ -747,8 +749,7 @@ def assembly_function(st: MpcStructure, n: int, compiled: bool, separated: bool 
     nx, nz = 2 * NQ + nu, NZ_MOTION + nu
     nsep = NSEP if separated else 0
     _, lay = _qp_solver(n, nz, nu, nsep=nsep)
-    sel, bound = reduced_indices(st), dependent_bounded(st)
-    dep = [i for i in range(nx) if i not in sel]
+    sel, dep, bound = reduced_indices(st), dependent_states(st), dependent_bounded(st)
     bound_rows = [dep.index(i) for i in bound]
     X_in, V = ca.MX.sym("X", nx, n + 1), ca.MX.sym("V", nu, n)
     x_ref, weight = ca.MX.sym("x_ref", nx, n + 1), ca.MX.sym("weight", n + 1)
@@ -838,10 +839,9 @@ def expansion_function(st: MpcStructure, n: int, compiled: bool) -> ca.Function:
     """expand(nodes (nx, N), T̂_D (the tangents' dependent rows, nx − nz, N·nz), w (the
     QP's solution), σ (nx)) -> X (nx, N): the states at nodes 1..N of a QP step,
     nodes_j + σ T̂_j z_j (`assembly_function`)."""
-    sel = reduced_indices(st)
+    sel, dep = reduced_indices(st), dependent_states(st)
     nu, nz = len(st.active), len(sel)
     nx = 2 * NQ + nu
-    dep = [i for i in range(nx) if i not in sel]
     nodes, tangent = ca.SX.sym("nodes", nx, n), ca.SX.sym("tangent", len(dep), n * nz)
     w, sig = ca.SX.sym("w", n * (nu + nz)), ca.SX.sym("sigma", nx)
     cols = []
@@ -921,3 +921,4 @@ def prepare_step(st, opts: MpcOptions, dt: float, seg, theta, limb_gap: float | 
     if opts.solver == "rti":
         assembly_function(mst, opts.horizon, opts.compiled,
                           keeps_limbs_apart(mst, seg, theta, limb_gap))
+        expansion_function(mst, opts.horizon, opts.compiled)
