@@ -18,6 +18,7 @@ from climbot.control.tracking import structure_for
 from climbot.gait.steps import paper_gait
 from climbot.io.files import read_trajectory
 from climbot.model.dynamics import symbolic_model
+from climbot.model.kinematics import EFFORTS
 from climbot.model.params import Params
 from climbot.model.trajectory import Trajectory
 from climbot.sim.track import TrackOptions, track
@@ -317,6 +318,48 @@ def test_with_estimate_the_mpc_plans_with_the_masses_it_learns(cycle):
     assert plain.steps[-1]["mpc"]["planned_masses"]["m_chassis"] == PARAMS.robot.m_chassis
 
 
+def test_with_learnt_masses_the_plans_efforts_move_to_keep_its_accelerations(cycle):
+    """A step's MPC starts from, and weighs its efforts against, the plan's efforts.  Given
+    other masses (a chassis 12 kg heavier, pistons half as heavy) they move by what the
+    inverse dynamics of the plan's motion gains: under the new masses they give the plan's
+    accelerations at every sample to a hundredth of what the plan's own efforts miss them
+    by (the sag that sent a 12 kg payload's second step past a jack's stop), the passive
+    effort stays 0, and with the model's own masses nothing moves."""
+    seg = read_trajectory(cycle).segments[1]
+    mpc = _step_mpc(seg, "rti")
+    robot = PARAMS.robot
+    mpc.set_masses([robot.m_chassis, robot.m_cylinder, robot.m_piston])
+    np.testing.assert_array_equal(mpc.plan_u, seg.u)
+    theta0 = mpc.theta.copy()
+    mpc.set_masses([robot.m_chassis + 12.0, robot.m_cylinder, 0.5 * robot.m_piston])
+    assert np.count_nonzero(mpc.theta != theta0) == 2
+    fd = symbolic_model().forward_dynamics_function(seg.grasping, mpc.st.dependent)
+    none = np.zeros(3)
+    for k in range(len(seg.t)):
+        planned = np.asarray(fd(seg.q[k], seg.qd[k], seg.u[k], none, theta0)).ravel()
+        sag = np.asarray(fd(seg.q[k], seg.qd[k], seg.u[k], none, mpc.theta)).ravel()
+        moved = np.asarray(fd(seg.q[k], seg.qd[k], mpc.plan_u[k], none, mpc.theta)).ravel()
+        assert np.abs(sag - planned).max() > 0.5
+        assert np.abs(moved - planned).max() < np.abs(sag - planned).max() / 100
+    assert np.all(mpc.plan_u[:, EFFORTS.index(seg.passive)] == 0.0)
+
+
+def test_with_estimate_a_heavy_payloads_second_step_stays_on_the_plan(cycle):
+    """A 12 kg payload, unknown to the model (the chassis weighs 16 kg, not 4): the first
+    step, planned with the model's masses, strays 2.4 mm.  The second, planned with the
+    masses it learnt, starts from the efforts that carry them along the plan and stays
+    within a millimetre of it; started from the model's efforts, it sagged 20 mm, and
+    jack b passed its stop by 2.2 mm (the robustness grid's failure at 2 kg pistons)."""
+    from climbot.sim.track import with_payload
+    plan = Trajectory(read_trajectory(cycle).segments[:2])
+    res = track(plan, PARAMS, with_payload(PARAMS, 12.0),
+                _mpc(payload=12.0, mpc={"estimate": True}))
+    assert res.status == "ok", res.reason
+    first, second = res.steps
+    assert second["joint_limit_excess"] == 0.0
+    assert second["gripper_max_m"] < 1e-3 < first["gripper_max_m"]
+
+
 def test_the_adaptive_inner_law_corrects_what_the_mpcs_model_gets_wrong(cycle):
     """The same plant: computed torque of the model under the MPC (mpc_inner = ctm) errs
     by the unmodelled gravity, the adaptive law (the default) learns it, and its gripper
@@ -332,24 +375,34 @@ def test_the_adaptive_inner_law_corrects_what_the_mpcs_model_gets_wrong(cycle):
     assert rms(adaptive) < rms(ctm) / 2
 
 
-def test_the_mpc_keeps_the_grasps_within_what_the_grippers_hold(cycle):
-    """An 8 kg payload, the masses learnt (--estimate) and the rates free: the MPC bounds
-    each held gripper's predicted reaction at its site's limits less the margin, and every
-    grasp of the climb holds.  Bounded at the limits themselves (grip_margin 0), the flown
-    reaction passes what it predicted, and the flight slips."""
+def test_the_mpc_keeps_the_grasps_within_what_the_grippers_hold(cycle, monkeypatch):
+    """Grippers clamping 410 N (a 205 N hold along a pole), an 8 kg payload, the masses
+    learnt (--estimate) and the rates free, over the first two steps: the MPC bounds each
+    held gripper's predicted reaction at its site's limits less the margin, and every
+    grasp holds, within 3 % of its limit.  Bounded at the limits themselves (grip_margin
+    0), the flown reaction passes what it predicted, and the flight slips; unbounded, it
+    slips further (step 2's gripper b peaks mid-step, where the rows act, not at the
+    grasp switch, whose efforts the plan fixes)."""
+    from dataclasses import replace
     from climbot.model.reactions import gripper_report
-    from climbot.sim.track import with_payload
-    plan = read_trajectory(cycle)
-    plant = with_payload(PARAMS, 8.0)
+    from climbot.sim import track as tracking
+    weak = replace(PARAMS, grippers=replace(PARAMS.grippers, clamp_force=410.0))
+    plan = Trajectory(read_trajectory(cycle).segments[:2])
+    plant = tracking.with_payload(weak, 8.0)
     mpc = {"estimate": True, "rate_limits": False}
-    res = track(plan, PARAMS, plant, _mpc(payload=8.0, mpc=mpc))
+    res = track(plan, weak, plant, _mpc(payload=8.0, mpc=mpc))
     summary = res.summary()
     assert summary["status"] == "ok", summary["reason"]
     report = gripper_report(res.trajectory, res.plant)
     assert all(g["holds"] for g in report)
-    assert max(g["along_N"] for g in report) > 0.97 * PARAMS.grippers.along_limit
-    edge = track(plan, PARAMS, plant, _mpc(payload=8.0, mpc={**mpc, "grip_margin": 0.0}))
+    held = max(g["along_N"] for g in report)
+    assert held > 0.97 * weak.grippers.along_limit
+    edge = track(plan, weak, plant, _mpc(payload=8.0, mpc={**mpc, "grip_margin": 0.0}))
     assert edge.summary()["status"] == "slipped"
+    monkeypatch.setattr(tracking._Flight, "_grip_limits", lambda self, seg: None)
+    free = track(plan, weak, plant, _mpc(payload=8.0, mpc=mpc))
+    assert free.summary()["status"] == "slipped"
+    assert max(g["along_N"] for g in gripper_report(free.trajectory, free.plant)) > held + 5
 
 
 def test_the_horizon_shrinks_to_the_grasp_and_weighs_it_at_the_last_solve(cycle):

@@ -434,6 +434,7 @@ class StepMpc:
         self.theta = np.asarray(theta, float)
         self.theta0 = self.theta.copy()
         self.plan_t, self.plan_u = np.asarray(seg.t, float), np.asarray(seg.u, float)
+        self._plan, self._ratings = seg, np.asarray(limits.ratings(), float)
         act = st.active
         self.n, self.nu = opts.horizon, len(act)
         self.nx = 2 * NQ + self.nu
@@ -473,11 +474,26 @@ class StepMpc:
 
     def set_masses(self, masses) -> None:
         """Plan with these masses (kg: chassis, cylinder, piston; each at least
-        MASS_FLOOR of the model's) in place of the model's."""
+        MASS_FLOOR of the model's) in place of the model's.
+
+        The plan's efforts, which the MPC starts its first solve from and weighs its
+        efforts against, move with them: each sample's by what the inverse dynamics of
+        the plan's motion there gains from the model's masses to these.  Started from the
+        model's efforts, a heavier robot's first prediction sags under them, and the inner
+        law tracks the sag."""
         from climbot.control.tracking import MASS_INDEX
         floor = MASS_FLOOR * self.theta0[MASS_INDEX]
         self.theta = self.theta0.copy()
         self.theta[MASS_INDEX] = np.maximum(np.asarray(masses, float), floor)
+        seg, n = self._plan, len(self.plan_t)
+        inverse = symbolic_model().inverse_dynamics_function(
+            self.st.pair, self.st.passive or ()).map(n)
+        motion = (np.asarray(seg.q, float).T, np.asarray(seg.qd, float).T,
+                  np.asarray(seg.qdd, float).T, np.zeros((3, n)))
+        u_ref = np.tile(self._ratings[:, None], n)
+        shift = (np.asarray(inverse(*motion, np.tile(self.theta[:, None], n), u_ref)[0])
+                 - np.asarray(inverse(*motion, np.tile(self.theta0[:, None], n), u_ref)[0]))
+        self.plan_u = np.asarray(seg.u, float) + shift.T
 
     def targets(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """x_ref (N+1, 18 + nu) at the nodes from t (s), the plan's q, q̇ and active efforts
