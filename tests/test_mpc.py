@@ -220,6 +220,32 @@ def test_with_the_plant_equal_to_the_model_mpc_flies_the_plan_to_a_tenth_of_a_mi
         assert len(times) == 21 and np.all(np.diff(times) > 0)
 
 
+def test_on_mujoco_the_mpc_flies_the_cycle_the_model_and_the_main_jobs_plant(cycle):
+    """MuJoCo's plant (its own integrator, grasps held by soft equality constraints, so
+    the grippers sit a little off the plan's sites): the MPC, projecting onto where the
+    measured grippers are, flies the plan to 0.1 mm when the plant is the model, its
+    prediction one period on within 20 µm of where MuJoCo goes in every step (6 µm
+    measured; anchored at the plan's sites, 44-64 µm from the first grasp switch on), and
+    climbs the main job's flight plant (pistons 10 % heavier, 1 kg it does not know of)
+    with every target within the capture distance and every grasp held."""
+    pytest.importorskip("mujoco")
+    from dataclasses import replace
+    from climbot.model.reactions import gripper_report
+    from climbot.sim.track import with_payload
+    plan = read_trajectory(cycle)
+    same = track(plan, PARAMS, PARAMS, _mpc(engine="mujoco"))
+    assert same.status == "ok", same.reason
+    assert max(s["gripper_max_m"] for s in same.steps) < 1e-4
+    assert max(s["mpc"]["prediction_miss_m"] for s in same.steps) < 2e-5
+    plant = with_payload(replace(PARAMS, robot=replace(PARAMS.robot, m_piston=2.2)), 1.0)
+    other = track(plan, PARAMS, plant, _mpc(engine="mujoco", payload=1.0))
+    summary = other.summary()
+    assert summary["status"] == "ok" and summary["climbed"], summary["reason"]
+    assert all(s["target_reached"] and s["joint_limit_excess"] == 0.0 for s in other.steps)
+    assert all(g["holds"] for g in gripper_report(other.trajectory, other.plant))
+    assert summary["mpc"]["solves"] == sum(s["mpc"]["solves"] for s in other.steps)
+
+
 def test_a_failed_solve_stops_the_climb_with_its_status(cycle, monkeypatch):
     """The third solve's QP fails: the climb stops there, in step 1, with HPIPM's status in
     the reason; nothing past it is flown or passed off as a plan."""
