@@ -19,7 +19,7 @@ from climbot.gait.steps import paper_gait
 from climbot.io.files import read_trajectory
 from climbot.model.dynamics import symbolic_model
 from climbot.model.kinematics import EFFORTS
-from climbot.model.params import Params
+from climbot.model.params import LIMBS, Params
 from climbot.model.trajectory import Trajectory
 from climbot.sim.track import TrackOptions, track
 
@@ -147,6 +147,33 @@ def test_the_reduced_states_keep_the_grasps_and_the_projection_restores_them(cyc
     after = np.abs(off(np.asarray(manifold(shaken, theta, anchors)[0]).ravel()))
     assert before.min() > 1e-6 and after[:4].max() < before[:4].max() / 100  # one Newton step
     assert after[4:].max() < 1e-12  # the speeds solved at the projected positions
+
+
+def test_under_noise_the_nodes_hold_the_grasps_where_the_readings_put_them_on_average(
+        cycle):
+    """25 solves from readings of one state, each 0.1 mm and 1 mrad off in every
+    coordinate: the QP's nodes hold the grasps at the mean of the readings' gripper
+    sites, so at the last solve its end node's held grippers lie within a third of one
+    reading's error of the true sites (a ninth measured, 1/5 expected).  Anchored at
+    each reading alone, they follow that reading's error (1.3 times the mean one)."""
+    seg = read_trajectory(cycle).segments[1]
+    mpc = _step_mpc(seg, "rti")
+    held = [LIMBS.index(k) for k in mpc.st.pair]
+    grippers = symbolic_model().grippers
+
+    def sites(q):
+        return np.asarray(grippers(q, mpc.theta))[:, held]
+
+    true = sites(seg.q[0])
+    x = np.r_[seg.q[0], seg.qd[0]]
+    rng = np.random.default_rng(5)
+    one = []
+    for _ in range(25):
+        reading = x + np.r_[np.full(9, 1e-4), np.full(9, 1e-3)] * rng.standard_normal(18)
+        one.append(np.abs(sites(reading[:9]) - true).max())
+        sol = mpc.solve(float(seg.t[0]), reading)
+        assert sol.status == "ok"
+    assert np.abs(sites(sol.X[-1, :9]) - true).max() < np.mean(one) / 3
 
 
 def test_the_stage_sensitivities_match_finite_differences_of_the_rk4_step(cycle):

@@ -291,8 +291,9 @@ def manifold_function(st: MpcStructure) -> ca.Function:
     grasp Jacobian (4 x 9).  From a point within ε of the grasps this leaves O(ε²).
     A linearisation point of the reduced QP (`assembly_function`) must hold the grasps:
     its states cannot move off them, so a gap off them would never close.  The sites are
-    where the measured state's grippers are, not the plan's: MuJoCo's grasps are soft,
-    and anchored at the plan's sites the MPC missed grasps by 1.2 mm at 3 grid points.
+    where the step's readings put the grippers (`StepMpc._sites`), not the plan's:
+    MuJoCo's grasps are soft, and anchored at the plan's sites the MPC missed grasps by
+    1.2 mm at 3 grid points.
 
     T: a basis of the states that keep the grasps to first order, δx = T δz, in
     z = (q_I, q̇_I, u_a), the independent coordinates (`MpcStructure.independent`), their
@@ -463,6 +464,11 @@ class StepMpc:
         nsep = NSEP if self.separated else 0
         self.relaxed = self.relaxed_grip = self.relaxed_sep = 0.0
         self.retries = 0
+        # the held grippers' sites the QP's nodes are put back on are the mean of where
+        # the step's readings put them: the grasps are rigid, so the sites are constants
+        # of the step (MuJoCo's soft grasps move them by about 1e-9 m), and the mean of n
+        # noisy readings errs by 1/√n of one's
+        self._sites, self._readings = np.zeros(2 * len(st.pair)), 0
         if opts.solver == "rti":
             nz = NZ_MOTION + self.nu
             self._qp, self._layout = _qp_solver(self.n, nz, self.nu, nsep=nsep)
@@ -566,9 +572,12 @@ class StepMpc:
     def _rti(self, X_bar, V_bar, x_ref, weights):
         lay = self._layout
         (h, g, a, lba, uba, lbx, ubx, relaxed, relaxed_grip, relaxed_sep, tangent,
-         nodes) = self._assemble(X_bar.T, V_bar.T, x_ref.T, weights, self.theta, self.dt,
-                                 self.x_lo, self.x_hi, self.sigma, self.rate_max,
-                                 self.grip_max, self.sep_min)
+         nodes, reading) = self._assemble(X_bar.T, V_bar.T, x_ref.T, weights, self.theta,
+                                          self.dt, self.x_lo, self.x_hi, self.sigma,
+                                          self.rate_max, self.grip_max, self.sep_min,
+                                          self._sites, self._readings)
+        self._sites = self._sites + np.asarray(reading).ravel()
+        self._readings += 1
         self.relaxed, self.relaxed_grip = float(relaxed), float(relaxed_grip)
         self.relaxed_sep = float(relaxed_sep)
         iterations = 0
@@ -739,15 +748,19 @@ def _qp_solver(n: int, nx: int, nu: int, robust: bool = False, nsep: int = 0
 def assembly_function(st: MpcStructure, n: int, compiled: bool, separated: bool = False
                       ) -> ca.Function:
     """assemble(X (nx, N+1), V (nu, N), x_ref (nx, N+1), weights (N+1), theta, h, x_lo,
-    x_hi, σ (nx), rate limits (nu), grip_max (NG), sep_min (m)) -> the QP's H, g, A,
+    x_hi, σ (nx), rate limits (nu), grip_max (NG), sep_min (m), the sum of the step's
+    earlier readings of the held grippers' sites (4: x and y of each, m) and their
+    number) -> the QP's H, g, A,
     gaps, lbx, ubx (in `_qp_solver`'s layout and sparsity, scaled: states in σ, rates in
     their limits), the largest relaxation of a state bound (m, rad, m/s, N ...), of a
     grasp row (N) and of a separation row (m), the dependent rows of the nodes' tangents
     T̂_1..T̂_N (nx − nz, N·nz; δx_j / σ = T̂_j z_j, whose other rows are the identity) and
     nodes 1..N put on the grasps (nx, N): what `expansion_function` turns the QP's
-    solution into states with.  The grasps are where the measured state's (node 0's)
-    grippers are.  A `separated` step adds the limb separations, linearised at the
-    nodes: `_separation_rows`.
+    solution into states with, and this reading's sites (4, m).  The nodes are put on
+    the grasps at the mean of the sites of every reading of the step, this one's
+    included (`StepMpc._sites`).  A
+    `separated` step adds the limb separations, linearised at the nodes:
+    `_separation_rows`.
 
     The QP's states are the reduced z of `manifold_function` (15 with five active efforts,
     not the 23 of x): the grasps fix the rest to first order, so a node's deviation is
@@ -773,8 +786,10 @@ def assembly_function(st: MpcStructure, n: int, compiled: bool, separated: bool 
     x_lo, x_hi, sig, rate = (ca.MX.sym(k, m) for k, m in (("x_lo", nx), ("x_hi", nx),
                                                            ("sigma", nx), ("rate", nu)))
     grip_max, sep_min = ca.MX.sym("grip_max", NG), ca.MX.sym("sep_min")
+    sites_sum, readings = ca.MX.sym("sites_sum", 2 * len(st.pair)), ca.MX.sym("readings")
     held = symbolic_model().grippers(X_in[:NQ, 0], theta)
-    anchors = ca.vertcat(*[held[:, LIMBS.index(k)] for k in st.pair])
+    reading = ca.vertcat(*[held[:, LIMBS.index(k)] for k in st.pair])
+    anchors = (sites_sum + reading) / (readings + 1)
     nodes, T = manifold_function(st).map(n)(X_in[:, 1:], theta, anchors)
     X = ca.horzcat(X_in[:, 0], nodes)
     F, A, B = sensitivity_function(st, n, False)(X[:, :n], V, theta, h)
@@ -843,10 +858,10 @@ def assembly_function(st: MpcStructure, n: int, compiled: bool, separated: bool 
     fn = ca.Function(f"mpc_qp_data_{st.pair}_{st.dependent}_{st.passive or 'all'}_{n}"
                      f"{'_sep' if separated else ''}",
                      [X_in, V, x_ref, weight, theta, h, x_lo, x_hi, sig, rate, grip_max,
-                      sep_min],
+                      sep_min, sites_sum, readings],
                      [ca.diagcat(*hess), ca.vertcat(*g), a, lba, uba,
                       ca.vertcat(*lbx), ca.vertcat(*ubx), relaxed, relaxed_grip,
-                      relaxed_sep, ca.horzcat(*T), X[:, 1:]])
+                      relaxed_sep, ca.horzcat(*T), X[:, 1:], reading])
     return _maybe_compiled(fn, compiled)
 
 
