@@ -36,8 +36,9 @@ Solvers (`MpcOptions.solver`):
     step; `assembly_function` builds all its data in one compiled call.  The
     QP's states are the 10 + nu that the grasps leave free (z = the independent
     coordinates, their speeds and the efforts: `manifold_function`), not the
-    18 + nu of x: the linearisation points are put on the grasps, and a step
-    δx_j = T_j δz_j keeps them to first order.  HPIPM's Riccati recursion costs
+    18 + nu of x: the linearisation points are put on the grasps (at the mean of
+    the step's readings of the held grippers), and a step δx_j = T_j δz_j keeps
+    them to first order.  HPIPM's Riccati recursion costs
     about the cube of the states: 0.67 against 1.14 ms a solve at 200 Hz on the
     main job's cycle, for 0.07 ms more of data.
   * "ipopt": IPOPT solves the same multiple-shooting NLP to convergence from the
