@@ -38,9 +38,9 @@ Solvers (`MpcOptions.solver`):
     coordinates, their speeds and the efforts: `manifold_function`), not the
     18 + nu of x: the linearisation points are put on the grasps (at the mean of
     the step's readings of the held grippers), and a step δx_j = T_j δz_j keeps
-    them to first order.  HPIPM's Riccati recursion costs
-    about the cube of the states: 0.67 against 1.14 ms a solve at 200 Hz on the
-    main job's cycle, for 0.07 ms more of data.
+    them to first order.  HPIPM's Riccati recursion costs about the cube of the
+    states: 0.67 against 1.14 ms a solve at 200 Hz on the main job's cycle, for
+    0.07 ms more of data.
   * "ipopt": IPOPT solves the same multiple-shooting NLP to convergence from the
     shifted solution (limited-memory Hessian): the reference.  Its bounds are hard
     (no relaxation), so after a push it can be infeasible where "rti" is not.
@@ -751,17 +751,15 @@ def assembly_function(st: MpcStructure, n: int, compiled: bool, separated: bool 
     """assemble(X (nx, N+1), V (nu, N), x_ref (nx, N+1), weights (N+1), theta, h, x_lo,
     x_hi, σ (nx), rate limits (nu), grip_max (NG), sep_min (m), the sum of the step's
     earlier readings of the held grippers' sites (4: x and y of each, m) and their
-    number) -> the QP's H, g, A,
-    gaps, lbx, ubx (in `_qp_solver`'s layout and sparsity, scaled: states in σ, rates in
-    their limits), the largest relaxation of a state bound (m, rad, m/s, N ...), of a
-    grasp row (N) and of a separation row (m), the dependent rows of the nodes' tangents
-    T̂_1..T̂_N (nx − nz, N·nz; δx_j / σ = T̂_j z_j, whose other rows are the identity) and
-    nodes 1..N put on the grasps (nx, N): what `expansion_function` turns the QP's
-    solution into states with, and this reading's sites (4, m).  The nodes are put on
-    the grasps at the mean of the sites of every reading of the step, this one's
-    included (`StepMpc._sites`).  A
-    `separated` step adds the limb separations, linearised at the nodes:
-    `_separation_rows`.
+    number) -> the QP's H, g, A, gaps, lbx, ubx (in `_qp_solver`'s layout and sparsity,
+    scaled: states in σ, rates in their limits), the largest relaxation of a state bound
+    (m, rad, m/s, N ...), of a grasp row (N) and of a separation row (m), the dependent
+    rows of the nodes' tangents T̂_1..T̂_N (nx − nz, N·nz; δx_j / σ = T̂_j z_j, whose other
+    rows are the identity) and nodes 1..N put on the grasps (nx, N): what
+    `expansion_function` turns the QP's solution into states with, and this reading's
+    sites (4, m).  The nodes are put on the grasps at the mean of the sites of every
+    reading of the step, this one's included (`StepMpc._sites`).  A `separated` step
+    adds the limb separations, linearised at the nodes: `_separation_rows`.
 
     The QP's states are the reduced z of `manifold_function` (15 with five active efforts,
     not the 23 of x): the grasps fix the rest to first order, so a node's deviation is
