@@ -250,11 +250,11 @@ def test_with_the_plant_equal_to_the_model_mpc_flies_the_plan_to_a_tenth_of_a_mi
 def test_on_mujoco_the_mpc_flies_the_cycle_the_model_and_the_main_jobs_plant(cycle):
     """MuJoCo's plant (its own integrator, grasps held by soft equality constraints, so
     the grippers sit a little off the plan's sites): the MPC, projecting onto where the
-    measured grippers are, flies the plan to 0.1 mm when the plant is the model, its
-    prediction one period on within 20 µm of where MuJoCo goes in every step (6 µm
-    measured; anchored at the plan's sites, 44-64 µm from the first grasp switch on), and
-    climbs the main job's flight plant (pistons 10 % heavier, 1 kg it does not know of)
-    with every target within the capture distance and every grasp held."""
+    step's readings put the grippers, flies the plan to 0.1 mm when the plant is the
+    model, its prediction one period on within 20 µm of where MuJoCo goes in every step
+    (6 µm measured; anchored at the plan's sites, 44-64 µm from the first grasp switch
+    on), and climbs the main job's flight plant (pistons 10 % heavier, 1 kg it does not
+    know of) with every target within the capture distance and every grasp held."""
     pytest.importorskip("mujoco")
     from dataclasses import replace
     from climbot.model.reactions import gripper_report

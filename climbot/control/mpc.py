@@ -493,8 +493,7 @@ class StepMpc:
         self.theta = self.theta0.copy()
         self.theta[MASS_INDEX] = np.maximum(np.asarray(masses, float), floor)
         seg, n = self._plan, len(self.plan_t)
-        inverse = symbolic_model().inverse_dynamics_function(
-            self.st.pair, self.st.passive or ()).map(n)
+        inverse = _inverse_dynamics_map(self.st.pair, self.st.passive, n)
         motion = (np.asarray(seg.q, float).T, np.asarray(seg.qd, float).T,
                   np.asarray(seg.qdd, float).T, np.zeros((3, n)))
         u_ref = np.tile(self._ratings[:, None], n)
@@ -614,6 +613,13 @@ class StepMpc:
         X = np.vstack([X_bar[:1], w[:, nu:] * self.sigma])
         status = "ok" if stats["success"] else f"IPOPT {stats['return_status']}"
         return X, V, int(stats["iter_count"]), status
+
+
+@lru_cache(maxsize=None)
+def _inverse_dynamics_map(pair: str, passive: str, n: int) -> ca.Function:
+    """The step's inverse dynamics (`SymbolicModel.inverse_dynamics_function`) at n
+    samples at once, built once per structure and sample count."""
+    return symbolic_model().inverse_dynamics_function(pair, passive or ()).map(n)
 
 
 MASS_FLOOR = 0.1
