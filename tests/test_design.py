@@ -21,6 +21,7 @@ from climbot.gait.steps import paper_gait
 from climbot.model.density import follow_lengths, robot_values
 from climbot.model.dynamics import model_for
 from climbot.model.params import ROBOT_FIELDS, Params, RobotParams
+from climbot.runtime.progress import Progress
 from ocp.design import Case, DesignProblem, DesignSpace, sensitivities, warm_solver
 from ocp.problem import OCPOptions, gait_problem
 from ocp.solution import solve
@@ -342,3 +343,47 @@ def test_the_design_starts_from_the_searchs_own_solution(tmp_path, monkeypatch):
     prob = gait_problem(GAIT, 0, 4, OPTS, FREE.collision)
     f, _ = prob.transcription.nlp_function(starts[0], prob.p(FREE, GAIT))
     assert float(f) == pytest.approx(found.best["J"], rel=1e-12)
+
+
+@pytest.mark.parametrize("above", [1e-5, -1e-2])
+def test_the_check_solves_the_searchs_best_only_when_it_is_cheaper(tmp_path, monkeypatch,
+                                                                    above):
+    """The check at the design reads the search's best by its J alone unless it is cheaper
+    than the fixed-design solve on the coarse mesh by BETTER_TOL: only then is that
+    schedule solved (from its own optimum) to be resolved and compared.  IPOPT's restart
+    from the design's motion is solved either way."""
+    from types import SimpleNamespace
+    from ocp.design import study
+    res = gait_problem(GAIT, 0, 4, OPTS, FREE.collision).solve(PAPER_PASSIVE, FREE, GAIT)
+    space = DesignSpace.parse("robot.L2", "robot.L2=0.07:0.13")
+    problem = DesignProblem([Case("W=0.4", FREE, GAIT, PAPER_PASSIVE)], space, OPTS)
+    result = problem.solve([res.x], space.values(FREE))
+    assert result.valid, result.status
+    other = ("tau_d",) + PAPER_PASSIVE[1:]
+    assert other != PAPER_PASSIVE
+    fixed_J = problem.solve_fixed(0, result).cost
+    best = {"J": fixed_J * (1 + above), "schedule": list(other), "valid": True}
+    monkeypatch.setattr(study, "run_search", lambda *a, **k: SimpleNamespace(
+        best=best, xs={other: result.x[0]}, seed_x=None))
+    solved = []
+
+    def gait_problem_spy(*args, **kw):
+        real = gait_problem(*args, **kw)
+
+        def solve(schedule, *rest, **kws):
+            solved.append(tuple(schedule))
+            if tuple(schedule) == PAPER_PASSIVE:
+                return real.solve(schedule, *rest, **kws)
+            return SimpleNamespace(valid=False)  # a failed solve: nothing to resolve
+        return SimpleNamespace(solve=solve)
+
+    monkeypatch.setattr(study, "gait_problem", gait_problem_spy)
+    monkeypatch.setattr(study, "_resolved_motion", lambda res, *a: (
+        res, {"resolved": True}, a[-1], None))
+    monkeypatch.setattr(study, "_write_case", lambda *a, **k: None)
+    check, = study._check(problem, result, tmp_path, 1, Progress(None))
+    cheaper = above < 0
+    assert study._cheaper_coarse(best["J"], fixed_J) is cheaper
+    assert solved == ([other] if cheaper else []) + [PAPER_PASSIVE]
+    assert check["research_J"] == best["J"]
+    assert check["better_motion"] is False
