@@ -140,6 +140,40 @@ def test_the_planners_transitions_on_dask_are_the_local_pools(cluster, tmp_path)
     assert len(local) >= 2 and remote == local
 
 
+@pytest.mark.slow
+def test_design_on_dask_gives_the_local_pools_design(cluster, tmp_path, capsys):
+    """A co-design (robot.L2 free, N = 6, the schedule fixed) on two local workers and on
+    the cluster: the same design, J and rounds to the last bit, and every candidate solve
+    of its searches (the start's and the check's at the design) run on the cluster."""
+    argv = ["design", "--free", "robot.L2", "--N", "6", "--collisions", "off",
+            "--schedule", "tau_d,tau_e,tau_d,tau_d,tau_d", "--no-pictures"]
+
+    def solved_on_cluster():
+        prefix = cluster.scheduler.task_prefixes.get("on_dask_worker")
+        return 0 if prefix is None else prefix.state_counts["memory"]
+    assert main(argv + ["--workers", "2", "--out", str(tmp_path / "local")]) == 0
+    before = solved_on_cluster()
+    assert main(argv + ["--scheduler", cluster.scheduler_address,
+                        "--out", str(tmp_path / "dask")]) == 0
+    on_cluster = solved_on_cluster() - before
+    capsys.readouterr()
+
+    def design(folder):
+        summary = json.loads((folder / "design.json").read_text())
+        cases = [{k: c[k] for k in ("case", "design_J", "start_J", "resolve_J")}
+                 for c in summary["cases"]]
+        rounds = [{k: r[k] for k in ("round", "status", "objective", "design", "J",
+                                     "iterations")} for r in summary["rounds"]]
+        labelled = sorted((r["label"], r["status"], r["J"], r["iterations"]) for r in (
+            json.loads(p.read_text()) for p in folder.glob("*/*/*/*.json"))
+            if r.get("label"))  # the searches' candidates (start/ and design/)
+        return summary["status"], summary["design"], cases, rounds, labelled
+
+    local, remote = design(tmp_path / "local"), design(tmp_path / "dask")
+    assert local[0] == "ok" and remote == local
+    assert on_cluster == len(remote[4]) >= 2
+
+
 def test_an_unreachable_scheduler_is_one_line_exit_2(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("CLIMBOT_DASK_TIMEOUT", "1")
     for command in (["optimise", "--step", "1"], ["plan", "--to-height", "0.1"],
