@@ -124,6 +124,12 @@ def test_multiplier_gradient_matches_finite_differences_of_the_optimum(free_ends
 
 
 def test_worst_case_design_over_two_trusses_bounds_every_case():
+    """The worst of two trusses' J, minimised: the objective is the worst J, below the
+    starting robot's; each case's motion is its own optimum at the design (the ε·mean
+    term: without it the case that is not the worst sat 0.26 above its optimum, just
+    under the worst), so its fixed-design solve, warm from the design's multipliers over
+    the case's share, reproduces it; the weights are the shares, summing to one."""
+    from ocp.design.problem import WORST_REGULARIZATION
     cases = []
     for W in (0.38, 0.42):
         params = replace(FREE, truss=replace(FREE.truss, W=W))
@@ -142,6 +148,15 @@ def test_worst_case_design_over_two_trusses_bounds_every_case():
     design = np.array([result.design[n] for n in space.free])
     assert np.array_equal(space.stated(design), design)
     assert all(p.robot.L2 == result.design["robot.L2"] for p in result.params)
+    assert sum(result.weights) == pytest.approx(1.0, abs=1e-9)
+    assert min(result.weights) >= WORST_REGULARIZATION / 2 / (1 + WORST_REGULARIZATION) * 0.99
+    for i, J in enumerate(result.J):
+        fixed = problem.solve_fixed(i, result)
+        assert fixed.valid, fixed.status
+        assert fixed.cost == pytest.approx(J, rel=1e-3)
+        # at an optimum, warm: 8 and 1 iterations measured (17 and 3 with the multipliers
+        # not divided by the shares, 187 for a case left under the worst without ε)
+        assert fixed.iterations <= 12
 
 
 def test_designs_a_rounding_apart_key_the_same_records():

@@ -11,8 +11,8 @@ whose theta is the design's:
   * the stroke limits.d_max is a row d_k(t) <= d_max - margin at every state point of every
     case (the jacks' own bounds open to the stroke's upper bound).
 The objective is the mean of the cases' objectives (effort J by default) or the worst
-(an epigraph t >= J_i).  Θ is scaled by its starting values, so IPOPT sees numbers of
-order one.
+(an epigraph t >= J_i, plus WORST_REGULARIZATION times the mean).  Θ is scaled by its
+starting values, so IPOPT sees numbers of order one.
 
 The driver `run_design` (`climbot design`) fixes each case's schedule to its best at the
 starting robot (the `climbot optimise` search), solves the design, then checks it:
@@ -56,6 +56,13 @@ WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-9,
                 "ipopt.warm_start_bound_push": 1e-12, "ipopt.warm_start_slack_bound_push": 1e-12,
                 "ipopt.warm_start_mult_bound_push": 1e-12}
 """IPOPT's warm start from a solution and its multipliers (the fixed-design solve)."""
+WORST_REGULARIZATION = 1e-3
+"""ε of the worst case's objective t + ε·mean(J_i), with t >= J_i.  Without it a case that
+is not the worst has no objective: its motion is any that keeps J_i <= t, so its block of
+the Hessian is empty, IPOPT regularises it at every iteration, and the cases' motions are
+not their own optima at the design.  With it, at a fixed design each case's motion is its
+own optimum (t and the mean fall together), and the worst J reached is within ε of the
+least worst J, relatively: max J(θε) - max J(θ*) <= ε (mean J(θ*) - mean J(θε))."""
 @dataclass(frozen=True)
 class Case:
     """One scenario of a design: a name, the starting robot on its truss, the gait, and
@@ -85,9 +92,10 @@ class DesignResult:
             (a stroke row's multiplier moved onto its jack's bound).
         bound_multipliers: free parameter -> IPOPT's multiplier of its bounds, per m
             (nonzero only at a bound).
-        weights: per case, its share of the objective's gradient: 1/n for the mean,
-            the epigraph rows' multipliers for the worst (nonzero for the cases that are
-            the worst).
+        weights: per case, its share of the objective's gradient: 1/n for the mean;
+            for the worst, (λ_i + ε/n) / (1 + ε), with λ_i the epigraph rows' multipliers
+            (summing to one, nonzero for the cases that are the worst) and ε
+            WORST_REGULARIZATION.
         solver: the normalised statistics.
     """
 
@@ -177,12 +185,12 @@ class DesignProblem:
                   else cases[0].params.robot.L1)
             rule = [d_max - L1]
         extra, worst = [], []
-        if over == "mean":
-            objective = sum(fs) / len(fs)
-        else:
+        mean = sum(fs) / len(fs)
+        objective = solved = mean
+        if over == "worst":
             t = ca.SX.sym("t")
             extra = [t]
-            objective = t
+            objective, solved = t, t + WORST_REGULARIZATION * mean
             worst = [ca.vertcat(*fs) - t]
         X = ca.vertcat(*xs, y, *extra)
         G = ca.vertcat(*gs, *strokes, *rule, *worst)
@@ -198,7 +206,7 @@ class DesignProblem:
         self.constraints = ca.Function("constraints", [X, P], [G])
         self._stop = interrupts.StopCallback(self.nx, self.ng, P.numel())
         self.solver, self.options = ipopt_solver(
-            "climbot_design", {"x": X, "p": P, "f": objective, "g": G}, dict(self.opts.ipopt),
+            "climbot_design", {"x": X, "p": P, "f": solved, "g": G}, dict(self.opts.ipopt),
             self._stop)
         self._fixed = {}
         self.build_time = time.perf_counter() - t0
@@ -226,13 +234,11 @@ class DesignProblem:
         design = self.space.stated(X[self.y_slice] * self.scale)
         lam_y = lam_x[self.y_slice] / self.scale
         J = np.asarray(self.costs(X, P)).ravel().tolist()
-        params, trajs, xs, lams, worst_dyn = self._cases_at(X, lam_x, lam_g, design, preps)
+        shares = self._shares(lam_g)
+        params, trajs, xs, lams, worst_dyn = self._cases_at(X, lam_x, lam_g, design, preps,
+                                                            shares)
         valid = bool(stats["success"]) and viol < VALID_VIOLATION and worst_dyn < VALID_DYNAMICS
-        if self.over == "mean":
-            weights = [1.0 / self.n_cases] * self.n_cases
-        else:
-            lam = np.maximum(lam_g[-self.n_cases:], 0.0)
-            weights = (lam / lam.sum() if lam.sum() > 0 else lam).tolist()
+        weights = (shares / shares.sum()).tolist()
         return DesignResult(
             status=str(stats["return_status"]), success=bool(stats["success"]), valid=valid,
             objective=objective, design=dict(zip(space.free, design.tolist())),
@@ -307,9 +313,19 @@ class DesignProblem:
         lam_x, lam_g = np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()
         return X, lam_x, lam_g, stats, solve_time
 
-    def _cases_at(self, X, lam_x, lam_g, design, preps):
+    def _shares(self, lam_g) -> np.ndarray:
+        """Per case, the factor of its J in the NLP's Lagrangian: 1/n for the mean; for
+        the worst, its epigraph row's multiplier plus ε/n (module doc)."""
+        share = np.full(self.n_cases, 1.0 / self.n_cases)
+        if self.over == "worst":
+            share = share * WORST_REGULARIZATION + np.maximum(lam_g[-self.n_cases:], 0.0)
+        return share
+
+    def _cases_at(self, X, lam_x, lam_g, design, preps, shares):
         """Per case at the solution: (its robot at the design, trajectory, x, (lam_x,
-        lam_g) of its own problem, and the worst dynamics residual of all cases)."""
+        lam_g) of its own problem, and the worst dynamics residual of all cases).  Its
+        own problem's multipliers are the NLP's over the case's `shares` (its factor in
+        the NLP's Lagrangian): its problem alone has its J with factor one."""
         params, trajs, xs, lams, worst_dyn = [], [], [], [], 0.0
         x_at, g_at, s_at = 0, 0, sum(self.n_rows)
         for i, (c, prob, prep) in enumerate(zip(self.cases, self.problems, preps)):
@@ -320,6 +336,7 @@ class DesignProblem:
                 k = self.n_strokes[i]
                 lx[_jack_columns(prob.transcription)] += lam_g[s_at:s_at + k]
                 s_at += k
+            lx, lg = lx / shares[i], lg / shares[i]
             x_at, g_at = x_at + n, g_at + m
             traj, dyn = extract(prob.transcription, model_for(here), here.limits, x,
                                 prob.p(here, c.gait, self.opts.objective), prep.times,
