@@ -479,7 +479,8 @@ def assess(result: DesignResult, checks: list[dict], space: DesignSpace, over: s
     """The design's verdict from its cases' checks.
 
     The objective's re-solved value is the mean, or the worst, of the fixed-design
-    solves' J (in a worst-case design only the worst cases are at their own optima).
+    solves' J (in a worst-case design the others are at their own optima only to the
+    accuracy of their WORST_REGULARIZATION weight).
     Its gradient is the cases' weighted by `result.weights`.  The status is "ok", or the
     first check that fails: "not_reproduced" (the re-solved objective differs from the
     design's by more than REPRODUCE_TOL), "crossing" (limbs overlap between samples),
