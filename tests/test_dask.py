@@ -81,13 +81,9 @@ def test_optimise_on_dask_gives_the_local_pools_result(cluster, tmp_path, capsys
     assert best_dask["J"] == best_local["J"]
 
 
-@pytest.mark.slow
-def test_pareto_on_dask_gives_the_local_pools_front(cluster, tmp_path, capsys):
-    """pareto's schedule search (N = 8, the cycle) on two local workers and on the
-    cluster: the same candidates to the last bit, so the same schedule and front; every
-    candidate but the relaxation (solved here) solved on the cluster."""
-    argv = ["pareto", "--points", "2", "--N", "8", "--collisions", "off"]
-
+def _locally_then_on_dask(cluster, argv, tmp_path, capsys) -> int:
+    """Run the command `argv` on two local workers into tmp_path/local, then on the
+    cluster into tmp_path/dask, each exiting 0: how many tasks the cluster finished."""
     def solved_on_cluster():
         prefix = cluster.scheduler.task_prefixes.get("on_dask_worker")  # dask drops the "_"
         return 0 if prefix is None else prefix.state_counts["memory"]  # tasks done
@@ -95,8 +91,18 @@ def test_pareto_on_dask_gives_the_local_pools_front(cluster, tmp_path, capsys):
     before = solved_on_cluster()
     assert main(argv + ["--scheduler", cluster.scheduler_address,
                         "--out", str(tmp_path / "dask")]) == 0
-    on_cluster = solved_on_cluster() - before
     capsys.readouterr()
+    return solved_on_cluster() - before
+
+
+@pytest.mark.slow
+def test_pareto_on_dask_gives_the_local_pools_front(cluster, tmp_path, capsys):
+    """pareto's schedule search (N = 8, the cycle) on two local workers and on the
+    cluster: the same candidates to the last bit, so the same schedule and front; every
+    candidate but the relaxation (solved here) solved on the cluster."""
+    argv = ["pareto", "--points", "2", "--N", "8", "--collisions", "off"]
+
+    on_cluster = _locally_then_on_dask(cluster, argv, tmp_path, capsys)
 
     def front(folder):
         summary = json.loads((folder / "pareto.json").read_text())
@@ -148,15 +154,7 @@ def test_design_on_dask_gives_the_local_pools_design(cluster, tmp_path, capsys):
     argv = ["design", "--free", "robot.L2", "--N", "6", "--collisions", "off",
             "--schedule", "tau_d,tau_e,tau_d,tau_d,tau_d", "--no-pictures"]
 
-    def solved_on_cluster():
-        prefix = cluster.scheduler.task_prefixes.get("on_dask_worker")
-        return 0 if prefix is None else prefix.state_counts["memory"]
-    assert main(argv + ["--workers", "2", "--out", str(tmp_path / "local")]) == 0
-    before = solved_on_cluster()
-    assert main(argv + ["--scheduler", cluster.scheduler_address,
-                        "--out", str(tmp_path / "dask")]) == 0
-    on_cluster = solved_on_cluster() - before
-    capsys.readouterr()
+    on_cluster = _locally_then_on_dask(cluster, argv, tmp_path, capsys)
 
     def design(folder):
         summary = json.loads((folder / "design.json").read_text())
