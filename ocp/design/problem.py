@@ -58,11 +58,12 @@ WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-9,
 """IPOPT's warm start from a solution and its multipliers (the fixed-design solve)."""
 WORST_REGULARIZATION = 1e-3
 """ε of the worst case's objective t + ε·mean(J_i), with t >= J_i.  Without it a case that
-is not the worst has no objective: its motion is any that keeps J_i <= t, so its block of
-the Hessian is empty, IPOPT regularises it at every iteration, and the cases' motions are
-not their own optima at the design.  With it, at a fixed design each case's motion is its
-own optimum (t and the mean fall together), and the worst J reached is within ε of the
-least worst J, relatively: max J(θε) - max J(θ*) <= ε (mean J(θ*) - mean J(θε))."""
+is not the worst has no objective: its motion is any that keeps J_i <= t, its block of
+the Hessian has no curvature of its own, and IPOPT leaves it just under the worst, not
+at its own optimum at the design (0.26 above it at N = 8 over W = 0.38 and 0.42).  With
+it, at a fixed design each case's motion is its own optimum (t and the mean fall
+together), and the worst J reached is within ε of the least worst J, relatively:
+max J(θε) - max J(θ*) <= ε (mean J(θ*) - mean J(θε))."""
 @dataclass(frozen=True)
 class Case:
     """One scenario of a design: a name, the starting robot on its truss, the gait, and
